@@ -1,0 +1,19 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Model definition: names, D-H tables and anthropometric data (data only, no code paths).
+
+Everything that names a landmark, a joint, a centre of rotation or a digit, and every
+numeric table of the method, lives in this sub-package and nowhere else.
+"""
+
+from hand_kinematics.model.anthropometry import (
+    ANTHROPOMETRIC_CITATION, BONE_FRACTIONS, bone_lengths_from_hand_length)
+from hand_kinematics.model.names import (
+    CORS, DIGIT_CHAINS, DIGITS, DigitChain, JOINTS, LANDMARKS, PASSIVE_JOINTS,
+    cor_index, joint_index, landmark_index, prefixed_joint_names)
+
+__all__ = [
+    'ANTHROPOMETRIC_CITATION', 'BONE_FRACTIONS', 'CORS', 'DIGITS', 'DIGIT_CHAINS',
+    'DigitChain', 'JOINTS', 'LANDMARKS', 'PASSIVE_JOINTS', 'bone_lengths_from_hand_length',
+    'cor_index', 'joint_index', 'landmark_index', 'prefixed_joint_names',
+]
