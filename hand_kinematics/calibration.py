@@ -1,0 +1,334 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The calibration record of one subject, and its versioned YAML file (atomic writes).
+
+Everything identification produces, plus the inputs it was produced from (side, hand length,
+marker offsets ||h||, model variant), so that a file alone reproduces the model. Geometry is
+stored in the *right-hand-normalised* {BH} coordinates (a left hand's {BH} coordinates with z
+flipped, see ``kinematics/frames.py``), except ``bt2bh``, which is the real {BT} pose in the
+real {BH} (what TF publishes). Units: metres, radians.
+"""
+
+from dataclasses import dataclass, field
+import datetime
+import os
+import tempfile
+
+import numpy as np
+import yaml
+
+from hand_kinematics.kinematics.dh import LAYOUTS
+from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS
+from hand_kinematics.model.offsets import validate_offsets
+
+SCHEMA_VERSION = 1
+SIDES = ('right', 'left')
+THUMB_DOFS = (4, 5, 6)
+PALM_ARC_MODELS = ('2dof', 'static')
+
+
+class CalibrationError(ValueError):
+    """A calibration file or record is invalid; the message names the offending field."""
+
+
+@dataclass
+class DigitCalibration:
+    """Identified model of one digit (all in right-hand-normalised {BH}, m and rad).
+
+    Attributes
+    ----------
+    surface_base : ndarray, shape (4, 4)
+        Surface chain base frame {0} in {BH}. Its rotation is constant; its origin is used as
+        is for ring/little (the CMC point) and replaced each frame by the base marker for the
+        others (MCP marker; BT0 for the thumb).
+    skeletal_base : ndarray, shape (4, 4)
+        Skeletal chain base frame in {BH}: origin at the first joint (S1 mean), constant in
+        the forward (validation) path.
+    surface_theta_offset, skeletal_theta_offset : ndarray, shape (ndof,)
+        D-H angle offsets (rad) that make Q = 0 and q = 0 in the reference posture S1.
+    surface_offsets : ndarray, shape (n,)
+        Out-of-plane offsets D (m) measured in S1 (zero for two-DoF groups).
+    d_poly : list of list of float, length n
+        Per bone, coefficients (highest power first, m/rad^k) of the skeletal offset
+        ``d_k(q_k)`` of its one-DoF row; ``[0.0]`` for two-DoF groups.
+    marker_offsets : ndarray, shape (n, 3)
+        Constant marker offset vectors h (m) in the frame of the segment the marker rides
+        (NaN rows where a point carries no marker).
+    bone_lengths : ndarray, shape (n,)
+        Bone lengths l (m).
+    """
+
+    surface_base: np.ndarray
+    skeletal_base: np.ndarray
+    surface_theta_offset: np.ndarray
+    skeletal_theta_offset: np.ndarray
+    surface_offsets: np.ndarray
+    d_poly: list
+    marker_offsets: np.ndarray
+    bone_lengths: np.ndarray
+
+
+@dataclass
+class Calibration:
+    """Everything identified for one subject, and the inputs.
+
+    Attributes
+    ----------
+    side : str
+        ``'right'`` or ``'left'``.
+    hand_length : float
+        Hand length HL (m).
+    offsets : dict
+        ``{cor_name: ||h|| (m)}``.
+    thumb_dof : int
+        Thumb model: 6 (paper, with the passive IP pronation), 5 or 4.
+    palm_arc : str
+        ``'2dof'`` (paper) or ``'static'`` (ring/little CMC locked at S1).
+    bt2bh : ndarray, shape (4, 4)
+        {BT} in the real {BH}: rotation BH_R_BT (Algorithm 1) and the S1 origin of BT0.
+    digits : dict
+        ``{digit: DigitCalibration}``.
+    regression : dict
+        ``{joint: {'slope', 'intercept', 'r2', 'n'}}`` of q against Q from dynamic trials.
+    info : dict
+        Free-form provenance (creation time, frame counts, tool version, ...).
+    """
+
+    side: str
+    hand_length: float
+    offsets: dict
+    thumb_dof: int
+    palm_arc: str
+    bt2bh: np.ndarray
+    digits: dict
+    regression: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def locked_rows(self, digit):
+        """Return the row indices of ``digit`` held at q = 0 by the model variant."""
+        names = LAYOUTS[digit].names
+        locked = []
+        if digit == 'thumb':
+            if self.thumb_dof <= 5:
+                locked.append('thumb_ip_pron')
+            if self.thumb_dof <= 4:
+                locked.append('thumb_mcp_abd')
+        if digit in ('ring', 'little') and self.palm_arc == 'static':
+            locked += [f'{digit}_cmc_abd', f'{digit}_cmc_flex']
+        return tuple(names.index(n) for n in locked)
+
+    def cmc_positions(self):
+        """Return ``{'ring': (3,), 'little': (3,)}``: identified CMC joints in the real {BH} (m)."""
+        refl = 1.0 if self.side == 'right' else -1.0
+        out = {}
+        for digit in ('ring', 'little'):
+            p = np.array(self.digits[digit].skeletal_base[:3, 3], dtype=float)
+            p[2] *= refl
+            out[digit] = p
+        return out
+
+
+# --------------------------------------------------------------------------------- checks
+
+def validate_choice(value, choices, name):
+    """Return ``value`` if it is one of ``choices``, else raise ``ValueError`` naming it."""
+    if value not in choices:
+        raise ValueError(f'{name} must be one of {choices}, got {value!r}')
+    return value
+
+
+def _array(raw, shape, name):
+    try:
+        arr = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise CalibrationError(f'{name}: not a numeric array') from None
+    if arr.shape != shape:
+        raise CalibrationError(f'{name}: expected shape {shape}, got {arr.shape}')
+    return arr
+
+
+def _finite(arr, name, allow_nan_rows=False):
+    bad = ~np.isfinite(arr)
+    if allow_nan_rows:
+        bad = bad & ~np.isnan(arr).all(axis=-1, keepdims=True)
+    if bad.any():
+        raise CalibrationError(f'{name}: contains non-finite values')
+    return arr
+
+
+def _transform(raw, name):
+    T = _finite(_array(raw, (4, 4), name), name)
+    R = T[:3, :3]
+    if (np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or abs(np.linalg.det(R) - 1) > 1e-6
+            or np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-12):
+        raise CalibrationError(f'{name}: not a rigid transform (rotation not orthonormal)')
+    return T
+
+
+def _require(mapping, key, where):
+    if not isinstance(mapping, dict):
+        raise CalibrationError(f'{where}: expected a mapping')
+    if key not in mapping:
+        raise CalibrationError(f'{where}.{key}: missing')
+    return mapping[key]
+
+
+# ------------------------------------------------------------------------------- to/from
+
+def calibration_to_dict(cal):
+    """Return the YAML-ready dict of a ``Calibration`` (plain lists and numbers)."""
+    digits = {}
+    for digit in DIGITS:
+        dc = cal.digits[digit]
+        digits[digit] = {
+            'surface_base': np.asarray(dc.surface_base).tolist(),
+            'skeletal_base': np.asarray(dc.skeletal_base).tolist(),
+            'surface_theta_offset': np.asarray(dc.surface_theta_offset).tolist(),
+            'skeletal_theta_offset': np.asarray(dc.skeletal_theta_offset).tolist(),
+            'surface_offsets': np.asarray(dc.surface_offsets).tolist(),
+            'd_poly': [[float(c) for c in p] for p in dc.d_poly],
+            'marker_offsets': [None if np.isnan(r).all() else [float(v) for v in r]
+                               for r in np.asarray(dc.marker_offsets)],
+            'bone_lengths': np.asarray(dc.bone_lengths).tolist(),
+        }
+    return {
+        'schema_version': SCHEMA_VERSION,
+        'side': cal.side,
+        'hand_length': float(cal.hand_length),
+        'offsets': {k: float(v) for k, v in cal.offsets.items()},
+        'model': {'thumb_dof': int(cal.thumb_dof), 'palm_arc': cal.palm_arc},
+        'bt2bh': np.asarray(cal.bt2bh).tolist(),
+        'digits': digits,
+        'regression': {j: {k: float(v) for k, v in r.items()} for j, r in cal.regression.items()},
+        'info': dict(cal.info),
+    }
+
+
+def calibration_from_dict(data, source='calibration'):
+    """Build and check a ``Calibration`` from its dict form.
+
+    Raises
+    ------
+    CalibrationError
+        Naming the first missing or invalid field (e.g. ``digits.index.skeletal_base``).
+    """
+    if not isinstance(data, dict):
+        raise CalibrationError(f'{source}: expected a YAML mapping at the top level')
+    version = _require(data, 'schema_version', source)
+    if version != SCHEMA_VERSION:
+        raise CalibrationError(f'{source}.schema_version: {version!r} is not supported '
+                               f'(this version reads {SCHEMA_VERSION})')
+    side = _require(data, 'side', source)
+    if side not in SIDES:
+        raise CalibrationError(f'{source}.side: must be one of {SIDES}, got {side!r}')
+    try:
+        hand_length = float(_require(data, 'hand_length', source))
+    except (TypeError, ValueError):
+        raise CalibrationError(f'{source}.hand_length: not a number') from None
+    if not 0.05 <= hand_length <= 0.40:
+        raise CalibrationError(f'{source}.hand_length: {hand_length} m outside [0.05, 0.40]')
+    try:
+        offsets = validate_offsets(_require(data, 'offsets', source), f'{source}.offsets')
+    except ValueError as exc:
+        raise CalibrationError(str(exc)) from None
+    model = _require(data, 'model', source)
+    thumb_dof = _require(model, 'thumb_dof', f'{source}.model')
+    if thumb_dof not in THUMB_DOFS:
+        raise CalibrationError(f'{source}.model.thumb_dof: must be one of {THUMB_DOFS}')
+    palm_arc = _require(model, 'palm_arc', f'{source}.model')
+    if palm_arc not in PALM_ARC_MODELS:
+        raise CalibrationError(f'{source}.model.palm_arc: must be one of {PALM_ARC_MODELS}')
+    bt2bh = _transform(_require(data, 'bt2bh', source), f'{source}.bt2bh')
+    raw_digits = _require(data, 'digits', source)
+    digits = {}
+    for digit in DIGITS:
+        where = f'{source}.digits.{digit}'
+        raw = _require(raw_digits, digit, f'{source}.digits')
+        n = len(DIGIT_CHAINS[digit].bones)
+        ndof = len(LAYOUTS[digit].names)
+        d_poly = _require(raw, 'd_poly', where)
+        if not isinstance(d_poly, list) or len(d_poly) != n:
+            raise CalibrationError(f'{where}.d_poly: expected a list of {n} coefficient lists')
+        polys = []
+        for i, p in enumerate(d_poly):
+            arr = np.asarray(p, dtype=float) if isinstance(p, list) and p else None
+            if arr is None or arr.ndim != 1 or not np.isfinite(arr).all():
+                raise CalibrationError(f'{where}.d_poly[{i}]: expected finite coefficients')
+            polys.append(arr.tolist())
+        rows = _require(raw, 'marker_offsets', where)
+        if not isinstance(rows, list) or len(rows) != n:
+            raise CalibrationError(f'{where}.marker_offsets: expected a list of {n} rows')
+        h = np.array([[np.nan] * 3 if r is None else r for r in rows], dtype=float)
+        _finite(_array(h, (n, 3), f'{where}.marker_offsets'), f'{where}.marker_offsets',
+                allow_nan_rows=True)
+        lengths = _finite(_array(_require(raw, 'bone_lengths', where), (n,),
+                                 f'{where}.bone_lengths'), f'{where}.bone_lengths')
+        if (lengths <= 0).any():
+            raise CalibrationError(f'{where}.bone_lengths: must be positive')
+        digits[digit] = DigitCalibration(
+            surface_base=_transform(_require(raw, 'surface_base', where),
+                                    f'{where}.surface_base'),
+            skeletal_base=_transform(_require(raw, 'skeletal_base', where),
+                                     f'{where}.skeletal_base'),
+            surface_theta_offset=_finite(_array(_require(raw, 'surface_theta_offset', where),
+                                                (ndof,), f'{where}.surface_theta_offset'),
+                                         f'{where}.surface_theta_offset'),
+            skeletal_theta_offset=_finite(_array(_require(raw, 'skeletal_theta_offset', where),
+                                                 (ndof,), f'{where}.skeletal_theta_offset'),
+                                          f'{where}.skeletal_theta_offset'),
+            surface_offsets=_finite(_array(_require(raw, 'surface_offsets', where), (n,),
+                                           f'{where}.surface_offsets'),
+                                    f'{where}.surface_offsets'),
+            d_poly=polys, marker_offsets=h, bone_lengths=lengths)
+    regression = data.get('regression') or {}
+    if not isinstance(regression, dict) or not set(regression) <= set(JOINTS):
+        raise CalibrationError(f'{source}.regression: expected a mapping of joint names')
+    info = data.get('info') or {}
+    if not isinstance(info, dict):
+        raise CalibrationError(f'{source}.info: expected a mapping')
+    return Calibration(side, hand_length, offsets, int(thumb_dof), palm_arc, bt2bh, digits,
+                       regression, info)
+
+
+def save_calibration(cal, path):
+    """Write ``cal`` to ``path`` atomically (temporary file in the same folder, then rename).
+
+    A crash while writing leaves any previous file at ``path`` intact.
+    """
+    data = calibration_to_dict(cal)
+    data['info'].setdefault('written', datetime.datetime.now(datetime.timezone.utc)
+                            .isoformat(timespec='seconds'))
+    text = ('# hand_kinematics calibration (schema %d). Units: m, rad.\n' % SCHEMA_VERSION
+            + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100))
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp',
+                               dir=folder)
+    try:
+        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_calibration(path):
+    """Read and check a calibration file.
+
+    Raises
+    ------
+    CalibrationError
+        If the file is not YAML or a field is missing or invalid (the message names it).
+    FileNotFoundError
+        If there is no file at ``path``.
+    """
+    with open(path, encoding='utf-8') as stream:
+        try:
+            data = yaml.safe_load(stream)
+        except yaml.YAMLError as exc:
+            raise CalibrationError(f'{path}: not valid YAML ({exc})') from None
+    return calibration_from_dict(data, source=str(path))

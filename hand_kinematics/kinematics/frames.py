@@ -1,0 +1,118 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Marker-cluster frames: the hand base {BH} and the thumb base {BT}, batch-first.
+
+Units: metres. Convention (docs/conventions.md): a cluster (P0, Px, Py) defines
+``x = unit(Px - P0)``, ``z = unit(x cross (Py - P0))``, ``y = z cross x`` with origin P0: an
+orthonormal right-handed frame even though the cluster is never exactly orthogonal.
+
+A left hand is handled by one reflection, applied to coordinates in {BH}: with BHy placed
+toward the thumb on both hands, {BH} of a left hand has its z axis volar; flipping z
+(``SIDE_REFLECTION['left']``) turns the left hand into a right hand, so the kinematics code
+exists once. Positions map back with the same reflection; a rotation R maps as ``M R M``,
+which stays a proper rotation.
+"""
+
+import numpy as np
+
+from hand_kinematics.model.names import landmark_index
+
+#: Smallest cluster edge (m) and smallest sine of the angle between the cluster's two edges
+#: for which a frame is accepted; below them the cluster is degenerate.
+MIN_CLUSTER_EDGE = 0.005
+MIN_CLUSTER_SINE = 0.2
+
+SIDE_REFLECTION = {'right': np.diag([1.0, 1.0, 1.0]), 'left': np.diag([1.0, 1.0, -1.0])}
+
+_BH = tuple(landmark_index(n) for n in ('BH0', 'BHx', 'BHy'))
+_BT = tuple(landmark_index(n) for n in ('BT0', 'BTx', 'BTy'))
+
+
+def frame_from_cluster(origin, x_point, y_point):
+    """Return the frame of a three-marker cluster and whether it is well defined.
+
+    Parameters
+    ----------
+    origin, x_point, y_point : ndarray, shape (N, 3)
+        Cluster markers (m) in some parent frame P.
+
+    Returns
+    -------
+    cluster2parent : ndarray, shape (N, 4, 4)
+        The cluster frame in P; NaN where the cluster is degenerate or a marker is missing.
+    valid : ndarray of bool, shape (N,)
+        False where a marker is missing, an edge is shorter than ``MIN_CLUSTER_EDGE`` or the
+        edges are closer to collinear than ``MIN_CLUSTER_SINE``.
+    """
+    origin = np.asarray(origin, dtype=float)
+    ex = np.asarray(x_point, dtype=float) - origin
+    ey = np.asarray(y_point, dtype=float) - origin
+    nx = np.linalg.norm(ex, axis=-1)
+    ny = np.linalg.norm(ey, axis=-1)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        x = ex / nx[..., None]
+        z = np.cross(x, ey)
+        nz = np.linalg.norm(z, axis=-1)
+        valid = ((nx > MIN_CLUSTER_EDGE) & (ny > MIN_CLUSTER_EDGE)
+                 & (nz > MIN_CLUSTER_SINE * ny))
+        z = z / nz[..., None]
+    y = np.cross(z, x)
+    out = np.zeros(origin.shape[:-1] + (4, 4))
+    out[..., :3, 0] = x
+    out[..., :3, 1] = y
+    out[..., :3, 2] = z
+    out[..., :3, 3] = origin
+    out[..., 3, 3] = 1.0
+    out[~valid] = np.nan
+    return out, valid
+
+
+def bh_from_markers(markers):
+    """Return the hand base {BH} in the marker frame {W}: ``BH2W`` (N, 4, 4) and validity.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (N, 25, 3)
+        Markers (m) in {W}, canonical ``LANDMARKS`` order.
+    """
+    m = np.asarray(markers, dtype=float)
+    return frame_from_cluster(m[:, _BH[0]], m[:, _BH[1]], m[:, _BH[2]])
+
+
+def bt_from_markers(markers):
+    """Return the thumb cluster frame ``BT2P`` (N, 4, 4) in the frame of ``markers``."""
+    m = np.asarray(markers, dtype=float)
+    return frame_from_cluster(m[:, _BT[0]], m[:, _BT[1]], m[:, _BT[2]])
+
+
+def mean_rotation(rotations):
+    """Return the chordal mean (3, 3) of rotation matrices (N, 3, 3), ignoring NaN rows."""
+    R = np.asarray(rotations, dtype=float)
+    R = R[np.isfinite(R).all(axis=(1, 2))]
+    if len(R) == 0:
+        raise ValueError('rotations: no finite rotation to average')
+    u, _, vt = np.linalg.svd(R.sum(axis=0))
+    fix = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    return u @ fix @ vt
+
+
+def frame_from_axes(x_dir, z_hint):
+    """Return a rotation (3, 3) with x along ``x_dir`` and z the part of ``z_hint`` normal to x.
+
+    Raises
+    ------
+    ValueError
+        If ``x_dir`` is zero or parallel to ``z_hint``.
+    """
+    x = np.asarray(x_dir, dtype=float)
+    nx = np.linalg.norm(x)
+    if not np.isfinite(nx) or nx < 1e-9:
+        raise ValueError(f'x_dir must be a non-zero finite vector, got {x_dir!r}')
+    x = x / nx
+    z = np.asarray(z_hint, dtype=float)
+    z = z - (z @ x) * x
+    nz = np.linalg.norm(z)
+    if nz < 1e-6:
+        raise ValueError('z_hint is parallel to x_dir: cannot build a frame')
+    z = z / nz
+    return np.column_stack([x, np.cross(z, x), z])
