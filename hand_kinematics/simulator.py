@@ -52,13 +52,12 @@ noise (so changing ``noise`` never changes the pose). Every generator is
 
 from dataclasses import dataclass, field
 
-import numpy as np
-from scipy.spatial.transform import Rotation
-
 from hand_kinematics.model.anthropometry import (
     BONE_FRACTIONS, bone_lengths_from_hand_length, DEFAULT_HAND_LENGTH)
 from hand_kinematics.model.names import CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS
 from hand_kinematics.model.offsets import default_offsets, validate_offsets
+import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     'DEFAULT_DURATIONS', 'DEFAULT_HAND_LENGTH', 'DEFAULT_TRANSLATION', 'S2_POSTURE',
@@ -500,8 +499,9 @@ def _bone_lengths(hand_length, bone_mismatch, rng):
         for key, factor in bone_mismatch.items():
             if (not isinstance(key, tuple) or len(key) != 2 or key[0] not in BONE_FRACTIONS
                     or key[1] not in BONE_FRACTIONS[key[0]]):
+                bones = {d: tuple(b) for d, b in BONE_FRACTIONS.items()}
                 raise ValueError(f'bone_mismatch: unknown key {key!r}; expected (digit, bone) '
-                                 f'with bones {dict((d, tuple(b)) for d, b in BONE_FRACTIONS.items())}')
+                                 f'with bones {bones}')
             f = float(factor)
             if not np.isfinite(f) or not 0.5 <= f <= 1.5:
                 raise ValueError(f'bone_mismatch[{key!r}] = {factor!r} must be a length '

@@ -4,13 +4,12 @@
 
 import time as _time
 
-import numpy as np
-import pytest
-
 from hand_kinematics.model.names import CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS
 from hand_kinematics.model.offsets import default_offsets
 from hand_kinematics.simulator import (
     S2_POSTURE, simulate, simulate_sequence, SimulatedTrial, TASKS)
+import numpy as np
+import pytest
 
 RATE = 50.0
 
@@ -305,8 +304,8 @@ def test_flexion_truth_matches_bone_vectors(trials):
             off = 1 if digit in ('ring', 'little') else 0
             for j, joint in enumerate(('pip', 'dip')):
                 angle = _angle(v[:, off + j], v[:, off + j + 1])
-                np.testing.assert_allclose(angle, trial.q[:, JOINTS.index(f'{digit}_{joint}_flex')],
-                                           atol=1e-7, err_msg=f'{digit} {joint}')
+                truth = trial.q[:, JOINTS.index(f'{digit}_{joint}_flex')]
+                np.testing.assert_allclose(angle, truth, atol=1e-7, err_msg=f'{digit} {joint}')
         # the thumb IP is 2-DoF: the angle between its bones combines pron and flex
         v = vecs['thumb']
         pron = trial.q[:, JOINTS.index('thumb_ip_pron')]
