@@ -1,0 +1,45 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""ament_python set-up for hand_kinematics (colcon on a ROS 2 distro, or pip in a venv)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'hand_kinematics'
+
+
+def share_files(pattern):
+    """Return the regular files matching ``pattern`` (sorted; empty if the folder is absent)."""
+    return sorted(path for path in glob(pattern) if os.path.isfile(path))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    include_package_data=True,
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', share_files('launch/*.py')),
+        ('share/' + package_name + '/config', share_files('config/*')),
+        ('share/' + package_name + '/urdf', share_files('urdf/*')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='hand_kinematics maintainers',
+    maintainer_email='hand-kinematics@example.com',
+    description='Human hand kinematics from motion-capture markers, published as '
+                'JointState and TF.',
+    license='Apache-2.0',
+    extras_require={
+        'test': ['pytest'],
+    },
+    entry_points={
+        'console_scripts': [
+            'hand_kinematics_tool = hand_kinematics.tools.cli:main',
+        ],
+    },
+)
