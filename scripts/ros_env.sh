@@ -1,0 +1,40 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+#
+# The ONE place that defines how ROS 2 runs on a machine without a ROS distro (dev, CI):
+# all DDS traffic stays on loopback, each run gets a ROS domain of its own, and logs go to a
+# temporary folder. Source it (do not execute it):
+#
+#   source scripts/ros_env.sh
+#
+# test/conftest.py applies the same settings (setdefault) so that running pytest directly is
+# equally safe. Values already set in the environment are kept, except that
+# ROS_AUTOMATIC_DISCOVERY_RANGE is always LOCALHOST: no ROS traffic may leave this machine.
+
+_hk_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+# Discovery only with participants on this host (Kilted; ROS_LOCALHOST_ONLY is deprecated).
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# No static peers outside this host.
+export ROS_STATIC_PEERS="${ROS_STATIC_PEERS:-}"
+# Second guard: Fast DDS transports restricted to 127.0.0.1.
+export FASTDDS_DEFAULT_PROFILES_FILE="${FASTDDS_DEFAULT_PROFILES_FILE:-$_hk_root/config/fastdds_loopback.xml}"
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$FASTDDS_DEFAULT_PROFILES_FILE}"
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# A domain of its own per run (1..100 are valid on Linux and clear of the usual default 0).
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+    ROS_DOMAIN_ID=$(( (RANDOM % 100) + 1 ))
+fi
+export ROS_DOMAIN_ID
+# Logs and ROS home in a temporary folder, never in ~/.ros.
+if [ -z "${ROS_HOME:-}" ]; then
+    ROS_HOME="$(mktemp -d "${TMPDIR:-/tmp}/hand_kinematics-ros.XXXXXX")"
+fi
+export ROS_HOME
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$ROS_HOME/log}"
+mkdir -p "$ROS_LOG_DIR"
+# Outside a sourced ROS distro, the venv is the ament prefix (messages, rmw, hand_kinematics).
+if [ -z "${AMENT_PREFIX_PATH:-}" ] && [ -d "${HK_VENV:-$_hk_root/.venv}/share/ament_index" ]; then
+    export AMENT_PREFIX_PATH="${HK_VENV:-$_hk_root/.venv}"
+fi
+unset _hk_root

@@ -1,0 +1,192 @@
+#!/usr/bin/env bash
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+#
+# Creates .venv at the repository root for machines WITHOUT a ROS 2 distro (this dev machine
+# kind, CI, plain-Python users):
+#   1. the pinned ROS 2 Kilted wheels (rclpy, messages), numpy, scipy, ... and the test tools
+#      from requirements/venv.txt (a complete lock, installed with --no-deps);
+#   2. the tf2_msgs stand-in (interfaces/tf2_msgs), built with cmake against the venv, only
+#      because the distro's tf2_msgs is absent here;
+#   3. this package, editable, with its console scripts in .venv/bin/.
+#
+# Idempotent: a stamp (.venv/.setup-stamp) holds a hash of everything the venv is built from
+# (requirements/*.txt, the interface sources, setup.py/setup.cfg, this script, the Python used).
+# When it matches and the venv imports rclpy, tf2_msgs.msg and hand_kinematics, it exits in
+# seconds. Anything changed -> the venv is rebuilt from scratch (about a minute).
+#
+# Usage: bash scripts/setup_venv.sh [--force]
+# Environment: PYTHON (interpreter to build the venv from, default python3; must be 3.11),
+#              HK_VENV (venv location, default <repo>/.venv).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${HK_VENV:-$ROOT/.venv}"
+PYTHON="${PYTHON:-python3}"
+STAMP="$VENV/.setup-stamp"
+BUILD_DIR="$ROOT/build/setup_venv"
+LOG="$BUILD_DIR/setup_venv.log"
+IMPORT_CHECK='import rclpy, tf2_msgs.msg, hand_kinematics'
+
+FORCE=0
+for arg in "$@"; do
+    case "$arg" in
+        --force) FORCE=1 ;;
+        -h|--help) sed -n '4,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        *) echo "setup_venv.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
+    esac
+done
+
+die() {
+    echo "" >&2
+    echo "setup_venv.sh: ERROR: $*" >&2
+    exit 1
+}
+
+info() { echo "setup_venv.sh: $*"; }
+
+# Run one named step, output to the log; on failure show the end of the log and stop.
+step() {
+    local name="$1"
+    shift
+    local t0=$SECONDS
+    info "$name ..."
+    echo "===== $name: $*" >>"$LOG"
+    if ! "$@" >>"$LOG" 2>&1; then
+        echo "----- last lines of $LOG -----" >&2
+        grep -v "is ignored: it is neither a file nor a directory" "$LOG" | tail -n 40 >&2
+        echo "------------------------------" >&2
+        die "step '$name' failed (full log: $LOG). The venv is incomplete; fix the cause and re-run."
+    fi
+    info "$name done ($((SECONDS - t0)) s)"
+}
+
+command -v "$PYTHON" >/dev/null 2>&1 || die "Python interpreter '$PYTHON' not found (set PYTHON=...)."
+
+# ---- the stamp: what this venv is built from --------------------------------------------
+compute_stamp() {
+    (
+        cd "$ROOT"
+        echo "python: $("$PYTHON" -c 'import sys; print(sys.version)')"
+        echo "python-exe: $("$PYTHON" -c 'import sys; print(sys.executable)')"
+        echo "venv: $VENV"
+        find requirements interfaces/tf2_msgs -type f \
+            \( -name '*.txt' -o -name '*.xml' -o -name '*.msg' -o -name '*.srv' \) -print \
+            | LC_ALL=C sort \
+            | while read -r f; do sha256sum "$f"; done
+        sha256sum scripts/setup_venv.sh setup.py setup.cfg
+    ) | sha256sum | cut -d' ' -f1
+}
+
+WANT="$(compute_stamp)"
+if [ "$FORCE" = 0 ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$WANT" ]; then
+    if "$VENV/bin/python" -c "$IMPORT_CHECK" >/dev/null 2>&1; then
+        info "$VENV is up to date (stamp $WANT); nothing to do."
+        exit 0
+    fi
+    info "stamp matches but '$IMPORT_CHECK' fails: rebuilding."
+fi
+
+# ---- prerequisites (checked before anything is deleted) ---------------------------------
+PYVER="$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+[ "$PYVER" = "3.11" ] || die "Python 3.11 is required (the ROS 2 wheels are cp311); '$PYTHON' is $PYVER. Set PYTHON=/path/to/python3.11."
+"$PYTHON" -c 'import venv, ensurepip' 2>/dev/null \
+    || die "'$PYTHON' lacks the venv/ensurepip modules (Debian: apt-get install python3.11-venv)."
+command -v cmake >/dev/null 2>&1 \
+    || die "cmake (>= 3.16) is required to build the tf2_msgs stand-in (Debian: apt-get install cmake)."
+CMAKE_VER="$(cmake --version | sed -n '1s/[^0-9]*\([0-9][0-9.]*\).*/\1/p')"
+printf '%s\n3.16\n' "$CMAKE_VER" | sort -V -C -r 2>/dev/null \
+    || die "cmake >= 3.16 is required, found $CMAKE_VER."
+command -v cc >/dev/null 2>&1 && command -v c++ >/dev/null 2>&1 \
+    || die "a C and a C++ compiler (cc, c++) are required (Debian: apt-get install build-essential)."
+if command -v ninja >/dev/null 2>&1; then
+    GENERATOR=(-G Ninja)
+else
+    command -v make >/dev/null 2>&1 || die "make or ninja is required (Debian: apt-get install make)."
+    GENERATOR=(-G "Unix Makefiles")
+fi
+
+# ---- build from scratch -------------------------------------------------------------------
+T_START=$SECONDS
+mkdir -p "$BUILD_DIR"
+: >"$LOG"
+info "building $VENV (log: $LOG)"
+rm -rf "$VENV"
+
+step "create venv" "$PYTHON" -m venv "$VENV"
+VPY="$VENV/bin/python"
+
+# --no-deps: requirements/venv.txt is a complete lock; pip check below proves it consistent.
+step "install pinned wheels (requirements/venv.txt)" \
+    "$VPY" -m pip install --no-deps --disable-pip-version-check --no-input \
+    -r "$ROOT/requirements/venv.txt"
+step "check installed requirements (pip check)" "$VPY" -m pip check
+
+# The rosidl Python-generator cmake exports in the wheels name the wheel builder's Python
+# and numpy include folders (/opt/python/cp311-cp311/...): point them at this venv's.
+rewrite_wheel_paths() {
+    local py_inc np_inc files
+    py_inc="$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+    np_inc="$("$VPY" -c 'import numpy; print(numpy.get_include())')"
+    [ -f "$py_inc/Python.h" ] || { echo "Python.h not found in $py_inc (install python3.11-dev)"; return 1; }
+    files="$(grep -l '/opt/python/cp311-cp311' "$VENV"/share/*/cmake/*.cmake || true)"
+    [ -n "$files" ] || { echo "no wheel cmake file names /opt/python; nothing to rewrite"; return 0; }
+    echo "$files" | while read -r f; do
+        sed -i \
+            -e "s#/opt/python/cp311-cp311/include/python3\.11#$py_inc#g" \
+            -e "s#/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include#$np_inc#g" \
+            "$f"
+        echo "rewrote $f"
+    done
+    if grep -l '/opt/python/cp311-cp311' "$VENV"/share/*/cmake/*.cmake; then
+        echo "paths to /opt/python remain in the files above (unknown form); refusing to go on"
+        return 1
+    fi
+}
+step "point wheel cmake exports at this venv" rewrite_wheel_paths
+
+# The stand-in tf2_msgs: a real rosidl-generated interface package, installed into the venv.
+TF2_BUILD="$BUILD_DIR/tf2_msgs"
+rm -rf "$TF2_BUILD"
+step "configure tf2_msgs stand-in (cmake)" \
+    env PATH="$VENV/bin:$PATH" cmake -S "$ROOT/interfaces/tf2_msgs" -B "$TF2_BUILD" \
+    "${GENERATOR[@]}" \
+    -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_PREFIX_PATH="$VENV" \
+    -DCMAKE_INSTALL_PREFIX="$VENV" \
+    -DPython3_EXECUTABLE="$VPY" \
+    -DPython3_FIND_VIRTUALENV=ONLY \
+    -DBUILD_TESTING=OFF
+step "build and install tf2_msgs stand-in" \
+    env PATH="$VENV/bin:$PATH" cmake --build "$TF2_BUILD" --target install --parallel 2
+
+# This package, editable. pip's PEP 660 editable install writes the console scripts itself,
+# into $VENV/bin; setup.cfg's [develop] script_dir (lib/hand_kinematics, for colcon on a
+# distro) only applies to the legacy `setup.py develop` and does not redirect them here.
+# --no-build-isolation: build with the pinned setuptools above instead of fetching one.
+step "install hand_kinematics (editable)" \
+    "$VPY" -m pip install --no-deps --no-build-isolation --disable-pip-version-check \
+    --no-input -e "$ROOT"
+
+# Make the venv an ament prefix for this package too, as `colcon build --symlink-install`
+# would: the ament index marker and share/hand_kinematics/ linking the repo's package.xml,
+# config/, launch/ and urdf/ (links, so edits are live). scripts/ros_env.sh sets
+# AMENT_PREFIX_PATH to the venv, so ament_index_python finds hand_kinematics and the messages.
+link_share() {
+    local share="$VENV/share/hand_kinematics"
+    mkdir -p "$VENV/share/ament_index/resource_index/packages" "$share"
+    cp "$ROOT/resource/hand_kinematics" "$VENV/share/ament_index/resource_index/packages/"
+    ln -sfn "$ROOT/package.xml" "$share/package.xml"
+    for d in config launch urdf; do ln -sfn "$ROOT/$d" "$share/$d"; done
+    ls -l "$share"
+}
+step "register hand_kinematics in the venv's ament index" link_share
+
+verify() {
+    (cd / && "$VPY" -c "$IMPORT_CHECK; print('imports ok:', rclpy.__file__)") || return 1
+    [ -x "$VENV/bin/hand_kinematics_tool" ] || { echo "console script missing in $VENV/bin"; return 1; }
+}
+step "verify (imports, console scripts in .venv/bin)" verify
+
+echo "$WANT" >"$STAMP"
+info "ready: $VENV ($(du -sh "$VENV" | cut -f1), $((SECONDS - T_START)) s). Try: $VPY -c 'import rclpy, hand_kinematics'"

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+#
+# The test command for machines without a ROS 2 distro (README, CI): set up .venv if needed
+# (seconds when nothing changed), then run the whole test suite with ROS 2 kept on loopback.
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -k ros_env -x`.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup_venv.sh"
+# shellcheck source=scripts/ros_env.sh
+source "$ROOT/scripts/ros_env.sh"
+
+cd "$ROOT"
+echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" \
+    "FASTDDS_DEFAULT_PROFILES_FILE=$FASTDDS_DEFAULT_PROFILES_FILE"
+status=0
+"${HK_VENV:-$ROOT/.venv}/bin/python" -m pytest test -p no:cacheprovider -ra "$@" || status=$?
+rm -rf "$ROS_HOME"
+exit "$status"
