@@ -293,4 +293,23 @@ def identify(reference, hand_length, side='right', offsets=None, dynamic=(), deg
     return identify_dynamic(cal, dynamic, degree) if len(dynamic) else cal
 
 
-__all__ = ['forward_model', 'identify', 'identify_dynamic', 'identify_reference']
+def default_calibration(hand_length=None, side='right', offsets=None, thumb_dof=6,
+                        palm_arc='2dof'):
+    """Return a calibration of a default hand, for use before a subject is identified.
+
+    The default hand is the package's simulated hand (``simulator.py``: anthropometric bone
+    lengths x ``hand_length``, the marker protocol of docs/conventions.md) identified from its
+    noise-free reference posture S1. It gives a plausible URDF and model; it is not a
+    substitute for identifying the subject.
+    """
+    from hand_kinematics.model.anthropometry import DEFAULT_HAND_LENGTH
+    from hand_kinematics.simulator import simulate
+    hl = DEFAULT_HAND_LENGTH if hand_length is None else hand_length
+    trial = simulate('S1', side=side, duration=0.1, rate=10.0, noise=0.0, hand_length=hl,
+                     offsets=offsets, world_motion=False, world_pose=np.eye(4))
+    cal = identify_reference(trial.markers, hl, side, trial.offsets, thumb_dof, palm_arc)
+    cal.info['source'] = 'default hand (simulated S1, not a subject)'
+    return cal
+
+
+__all__ = ['default_calibration', 'forward_model', 'identify', 'identify_dynamic', 'identify_reference']

@@ -226,6 +226,51 @@ def forward_model(q, digit, dc):
     return cors_hat, markers_hat, world_frames
 
 
+def model_forward(calibration, q):
+    """Skeletal forward kinematics of the calibrated model in the real {BH}.
+
+    Parameters
+    ----------
+    calibration : Calibration
+    q : ndarray, shape (N, 26) or (26,)
+        Joint angles (rad), ``JOINTS`` order.
+
+    Returns
+    -------
+    cors : ndarray, shape (N, 15, 3)
+        Model CoRs (m) in {BH}, ``CORS`` order.
+    tips : ndarray, shape (N, 5, 3)
+        Model fingertips (m) in {BH}, ``DIGITS`` order.
+    cor2bh : ndarray, shape (N, 15, 4, 4)
+        Model joint frame at each CoR in {BH} (x along the distal bone, z the flexion axis).
+    markers : ndarray, shape (N, 25, 3)
+        Model markers X-hat (m) in {BH}; NaN for the cluster markers, which are not modelled.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if q.shape[1:] != (len(JOINTS),):
+        raise ValueError(f'q: expected shape (N, {len(JOINTS)}), got {q.shape}')
+    n = q.shape[0]
+    refl = SIDE_REFLECTION[calibration.side]
+    cors = np.full((n, len(CORS), 3), np.nan)
+    tips = np.full((n, len(DIGITS), 3), np.nan)
+    frames = np.full((n, len(CORS), 4, 4), np.nan)
+    markers = np.full((n, len(LANDMARKS), 3), np.nan)
+    for j, digit in enumerate(DIGITS):
+        idx = DIGIT_INDEX[digit]
+        pts, hat, jf = forward_model(q[:, idx.joint_slice], digit, calibration.digits[digit])
+        tips[:, j] = pts[:, -1] @ refl
+        for p, slot in enumerate(idx.cor_slots):
+            if slot >= 0:
+                cors[:, slot] = pts[:, p] @ refl
+                frames[:, slot] = jf[:, p]
+                frames[:, slot, :3, :3] = refl @ jf[:, p, :3, :3] @ refl
+                frames[:, slot, :3, 3] = pts[:, p] @ refl
+        for p, i in enumerate(idx.marker_idx):
+            if i >= 0:
+                markers[:, i] = hat[:, p] @ refl
+    return cors, tips, frames, markers
+
+
 @dataclass
 class HandResult:
     """Everything one pass of ``HandPipeline.process`` yields (N frames).
