@@ -4,7 +4,7 @@
   SPDX-License-Identifier: Apache-2.0
 
   Fast DDS profile that keeps all ROS 2 traffic on the loopback interface (127.0.0.1).
-  Exported as FASTDDS_DEFAULT_PROFILES_FILE / FASTRTPS_DEFAULT_PROFILES_FILE by
+  Exported as FASTDDS_DEFAULT_PROFILES_FILE by
   scripts/ros_env.sh and test/conftest.py. It is the second guard next to
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: the built-in transports (UDP on every interface,
   shared memory) are replaced by one UDPv4 transport allowed on 127.0.0.1 only.

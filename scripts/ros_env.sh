@@ -15,11 +15,13 @@ _hk_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 # Discovery only with participants on this host (Kilted; ROS_LOCALHOST_ONLY is deprecated).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-# No static peers outside this host.
-export ROS_STATIC_PEERS="${ROS_STATIC_PEERS:-}"
-# Second guard: Fast DDS transports restricted to 127.0.0.1.
+# No static peers: they could name another host.
+export ROS_STATIC_PEERS=''
+
+# Second guard: Fast DDS transports restricted to 127.0.0.1. Fast DDS 3 (Kilted) reads
+# FASTDDS_DEFAULT_PROFILES_FILE; the old name FASTRTPS_DEFAULT_PROFILES_FILE still works but
+# makes rmw_fastrtps print a deprecation warning for every participant, so it is not set here.
 export FASTDDS_DEFAULT_PROFILES_FILE="${FASTDDS_DEFAULT_PROFILES_FILE:-$_hk_root/config/fastdds_loopback.xml}"
-export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$FASTDDS_DEFAULT_PROFILES_FILE}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # A domain of its own per run (1..100 are valid on Linux and clear of the usual default 0).
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then

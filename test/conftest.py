@@ -40,8 +40,8 @@ def _apply_ros_environment():
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_STATIC_PEERS'] = ''
     profile = str(REPO_ROOT / 'config' / 'fastdds_loopback.xml')
+    # Fast DDS 3 reads FASTDDS_DEFAULT_PROFILES_FILE (FASTRTPS_... is deprecated: not set).
     env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', profile)
-    env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', env['FASTDDS_DEFAULT_PROFILES_FILE'])
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     if not env.get('ROS_DOMAIN_ID'):
         # Deliberately not seeded: each session must get a domain of its own.

@@ -75,15 +75,14 @@ def test_environment_keeps_ros_on_loopback(ros_context, ros_domain_id):
     assert os.environ['ROS_DOMAIN_ID'] == str(SESSION_ROS_DOMAIN_ID) == str(ros_domain_id)
     assert 1 <= ros_domain_id <= 232 and ros_domain_id != 0
     assert ros_context.get_domain_id() == ros_domain_id
-    profile = Path(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])
+    profile = Path(os.environ['FASTDDS_DEFAULT_PROFILES_FILE'])
     assert profile.is_file()
-    assert '127.0.0.1' in profile.read_text()
-    assert Path(os.environ['FASTDDS_DEFAULT_PROFILES_FILE']).is_file()
+    assert '<interface name="127.0.0.1"' in profile.read_text()
     assert rclpy.utilities.get_rmw_implementation_identifier() == 'rmw_fastrtps_cpp'
-    ros_home = Path(os.environ['ROS_HOME']).resolve()
-    assert ros_home != (Path.home() / '.ros').resolve()
-    assert Path(os.environ['ROS_LOG_DIR']).resolve().is_relative_to(ros_home) or \
-        not Path(os.environ['ROS_LOG_DIR']).resolve().is_relative_to(Path.home())
+    default_ros_home = (Path.home() / '.ros').resolve()
+    for var in ('ROS_HOME', 'ROS_LOG_DIR'):
+        path = Path(os.environ[var]).resolve()
+        assert path != default_ros_home and not path.is_relative_to(default_ros_home), var
 
 
 @pytest.mark.ros

@@ -45,7 +45,7 @@ def test_xmllint(monkeypatch):
 @pytest.mark.linter
 @pytest.mark.xmllint
 def test_xml_well_formed_and_package_xml_schema():
-    from lxml import etree
+    etree = pytest.importorskip('lxml.etree')
 
     schema = etree.XMLSchema(etree.parse(str(SCHEMA_DIR / 'package_format3.xsd')))
     errors = []
