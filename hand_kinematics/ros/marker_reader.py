@@ -1,0 +1,271 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+Read marker labels and positions from a ``visualization_msgs/MarkerArray``.
+
+Two readers return the same :class:`ParsedMarkers` record:
+
+* :func:`parsed_from_msg` takes a message that rclpy has already deserialised;
+* :func:`parse_marker_array` reads the CDR bytes that a raw subscription
+  (``create_subscription(..., raw=True)``) delivers and extracts only what the kinematics
+  needs (stamp, frame ids, ``ns``, ``text``, ``pose.position``). It is several times faster
+  than ``rclpy.serialization.deserialize_message``, which builds a Python object for every
+  field of every marker (about 1.9 ms for 25 markers).
+
+The CDR layout follows ``visualization_msgs/msg/Marker.msg`` of ROS 2 Kilted (with
+``texture``, ``uv_coordinates`` and ``mesh_file``), serialised as XCDR1 (plain CDR, the
+encoding rmw_fastrtps uses): a 4-byte encapsulation header (``00 00`` big endian,
+``00 01`` little endian, then two option bytes), then the body, in which every primitive is
+aligned to its own size (at most 8) relative to the start of the body. Strings are a
+``uint32`` length that counts a terminating NUL, then the bytes and the NUL; sequences are a
+``uint32`` element count, then the elements.
+"""
+
+import struct
+from typing import List, NamedTuple
+
+import numpy as np
+
+__all__ = ['ParsedMarkers', 'parsed_from_msg', 'parse_marker_array']
+
+#: Encapsulation identifiers (first two bytes) of plain XCDR1, mapped to struct byte order.
+_ENCAPSULATIONS = {b'\x00\x00': '>', b'\x00\x01': '<'}
+_HEADER_SIZE = 4
+
+
+class ParsedMarkers(NamedTuple):
+    """
+    Marker labels and positions of one MarkerArray.
+
+    Attributes
+    ----------
+    stamp_sec : int
+        ``header.stamp.sec`` of the first marker (0 for an empty array).
+    stamp_nanosec : int
+        ``header.stamp.nanosec`` of the first marker (0 for an empty array).
+    frame_id : str
+        ``header.frame_id`` of the first marker ('' for an empty array).
+    ns : list of str
+        ``ns`` of every marker, in message order.
+    text : list of str
+        ``text`` of every marker, in message order.
+    positions : numpy.ndarray
+        (K, 3) float64 ``pose.position`` of every marker, in the marker's own frame (in the
+        message's unit, normally metres).
+    frame_ids : list of str
+        ``header.frame_id`` of every marker, so that a consumer can drop markers given in
+        another frame than ``frame_id``.
+
+    """
+
+    stamp_sec: int
+    stamp_nanosec: int
+    frame_id: str
+    ns: List[str]
+    text: List[str]
+    positions: np.ndarray
+    frame_ids: List[str]
+
+
+def _record(stamps, frame_ids, ns, text, positions):
+    """Assemble a ParsedMarkers from per-marker lists (stamp and frame from marker 0)."""
+    if stamps:
+        sec, nanosec = stamps[0]
+        frame_id = frame_ids[0]
+    else:
+        sec, nanosec, frame_id = 0, 0, ''
+    pos = np.array(positions, dtype=np.float64).reshape(len(ns), 3)
+    return ParsedMarkers(int(sec), int(nanosec), frame_id, ns, text, pos, frame_ids)
+
+
+def parsed_from_msg(msg):
+    """
+    Return the ParsedMarkers of a deserialised MarkerArray.
+
+    Parameters
+    ----------
+    msg : visualization_msgs.msg.MarkerArray
+        The message (any object with ``markers``, each with ``header``, ``ns``, ``text`` and
+        ``pose.position``).
+
+    Returns
+    -------
+    ParsedMarkers
+        Stamp and frame id of the first marker, then per-marker labels, positions and
+        frame ids.
+
+    """
+    markers = msg.markers
+    stamps = []
+    frame_ids = []
+    ns = []
+    text = []
+    positions = []
+    for marker in markers:
+        header = marker.header
+        stamps.append((header.stamp.sec, header.stamp.nanosec))
+        frame_ids.append(header.frame_id)
+        ns.append(marker.ns)
+        text.append(marker.text)
+        p = marker.pose.position
+        positions.append((p.x, p.y, p.z))
+    return _record(stamps[:1], frame_ids, ns, text, positions)
+
+
+class _Malformed(Exception):
+    """Internal: raised by the cursor helpers, turned into ValueError at the API boundary."""
+
+
+def parse_marker_array(buf):
+    """
+    Parse the CDR serialisation of a MarkerArray (as a raw subscription delivers it).
+
+    Only the header stamp and frame id, ``ns``, ``text`` and ``pose.position`` of every marker
+    are extracted; every other field (including the variable-length ``points``, ``colors``,
+    ``texture_resource``, ``texture``, ``uv_coordinates``, ``mesh_resource`` and
+    ``mesh_file``) is skipped after its length has been checked. Nothing past the end of
+    ``buf`` is ever read. Trailing bytes after the last marker (payload padding) are ignored.
+
+    Parameters
+    ----------
+    buf : bytes or bytearray or memoryview
+        The serialised message including its 4-byte encapsulation header (XCDR1, little or
+        big endian).
+
+    Returns
+    -------
+    ParsedMarkers
+        The same record as :func:`parsed_from_msg` returns for the deserialised message.
+
+    Raises
+    ------
+    ValueError
+        If the buffer is truncated or malformed ('truncated or malformed MarkerArray: ...'),
+        or uses an encapsulation other than plain XCDR1.
+
+    """
+    try:
+        data = bytes(buf)
+    except TypeError as exc:
+        raise ValueError(f'truncated or malformed MarkerArray: not a byte buffer ({exc})')
+    try:
+        return _parse(data)
+    except _Malformed as exc:
+        raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
+    except struct.error as exc:  # a fixed-size read past the end (should be caught above)
+        raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
+
+
+def _parse(data):
+    """Parse ``data`` (bytes); raise _Malformed on any inconsistency."""
+    n = len(data)
+    if n < _HEADER_SIZE + 4:
+        raise _Malformed(f'{n} bytes, shorter than the encapsulation header and a count')
+    order = _ENCAPSULATIONS.get(data[:2])
+    if order is None:
+        raise _Malformed(f'unsupported encapsulation {data[:2].hex()} (plain XCDR1 expected)')
+
+    u32 = struct.Struct(order + 'I').unpack_from
+    stamp_s = struct.Struct(order + 'iI').unpack_from
+    # pose.position (3 d) after the 3 int32 id/type/action at an 8-aligned offset.
+    xyz_s = struct.Struct(order + '3d').unpack_from
+    base = _HEADER_SIZE  # alignment origin: end of the encapsulation header
+
+    def align(off, size):
+        """Return ``off`` advanced to a multiple of ``size`` relative to ``base``."""
+        return off + (-(off - base) % size)
+
+    def read_u32(off, what):
+        """Return (value, new offset) of the 4-aligned uint32 at ``off``."""
+        off = align(off, 4)
+        if off + 4 > n:
+            raise _Malformed(f'{what} at byte {off} past the end ({n} bytes)')
+        return u32(data, off)[0], off + 4
+
+    def skip_string(off, what):
+        """Return the offset after the string at ``off`` (length checked, bytes not decoded)."""
+        length, off = read_u32(off, what + ' length')
+        end = off + length
+        if end > n:
+            raise _Malformed(f'{what} of {length} bytes at byte {off} runs past the end '
+                             f'({n} bytes)')
+        if length and data[end - 1] != 0:
+            raise _Malformed(f'{what} at byte {off} is not NUL-terminated')
+        return end
+
+    def read_string(off, what):
+        """Return (decoded string, new offset) of the string at ``off``."""
+        start = align(off, 4) + 4
+        end = skip_string(off, what)
+        if end <= start:
+            return '', end
+        try:
+            return data[start:end - 1].decode('utf-8'), end
+        except UnicodeDecodeError as exc:
+            raise _Malformed(f'{what} at byte {start} is not UTF-8 ({exc.reason})') from None
+
+    def skip_sequence(off, element_size, element_align, what):
+        """Return the offset after a sequence of fixed-size elements at ``off``."""
+        count, off = read_u32(off, what + ' count')
+        if count:
+            off = align(off, element_align)
+            end = off + count * element_size
+            if end > n:
+                raise _Malformed(f'{what} of {count} elements at byte {off} runs past the end '
+                                 f'({n} bytes)')
+            off = end
+        return off
+
+    count, off = read_u32(base, 'marker count')
+    # Each marker needs at least ~200 bytes: reject absurd counts before allocating.
+    if count > (n - off) // 100 + 1:
+        raise _Malformed(f'{count} markers cannot fit in {n} bytes')
+    first_stamp = None
+    frame_ids = []
+    ns_list = []
+    text_list = []
+    positions = []
+    for i in range(count):
+        what = f'marker {i}'
+        # header.stamp (int32 sec, uint32 nanosec), header.frame_id
+        off = align(off, 4)
+        if off + 8 > n:
+            raise _Malformed(f'{what} header.stamp at byte {off} past the end ({n} bytes)')
+        if first_stamp is None:
+            first_stamp = stamp_s(data, off)
+        frame_id, off = read_string(off + 8, what + ' header.frame_id')
+        ns, off = read_string(off, what + ' ns')
+        # id, type, action (int32), then pose, scale (10 float64), color (4 float32),
+        # lifetime (int32, uint32), frame_locked (bool): one contiguous block from the
+        # 8-aligned pose (all members are naturally aligned inside it).
+        off = align(off, 4) + 12
+        off = align(off, 8)
+        if off + 105 > n:
+            raise _Malformed(f'{what} pose..frame_locked at byte {off} past the end '
+                             f'({n} bytes)')
+        positions.append(xyz_s(data, off))
+        off += 105
+        off = skip_sequence(off, 24, 8, what + ' points')
+        off = skip_sequence(off, 16, 4, what + ' colors')
+        off = skip_string(off, what + ' texture_resource')
+        # texture: sensor_msgs/CompressedImage (header, format, uint8[] data)
+        off = align(off, 4) + 8
+        if off > n:
+            raise _Malformed(f'{what} texture.header.stamp past the end ({n} bytes)')
+        off = skip_string(off, what + ' texture.header.frame_id')
+        off = skip_string(off, what + ' texture.format')
+        off = skip_sequence(off, 1, 1, what + ' texture.data')
+        off = skip_sequence(off, 8, 4, what + ' uv_coordinates')
+        text, off = read_string(off, what + ' text')
+        off = skip_string(off, what + ' mesh_resource')
+        off = skip_string(off, what + ' mesh_file.filename')
+        off = skip_sequence(off, 1, 1, what + ' mesh_file.data')
+        # mesh_use_embedded_materials (bool)
+        if off + 1 > n:
+            raise _Malformed(f'{what} mesh_use_embedded_materials past the end ({n} bytes)')
+        off += 1
+        frame_ids.append(frame_id)
+        ns_list.append(ns)
+        text_list.append(text)
+    stamps = [first_stamp] if first_stamp is not None else []
+    return _record(stamps, frame_ids, ns_list, text_list, positions)
