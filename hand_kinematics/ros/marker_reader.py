@@ -145,7 +145,7 @@ def parse_marker_array(buf):
 
     """
     try:
-        data = bytes(buf)
+        data = buf if isinstance(buf, bytes) else bytes(memoryview(buf))
     except TypeError as exc:
         raise ValueError(f'truncated or malformed MarkerArray: not a byte buffer ({exc})')
     try:
