@@ -1,0 +1,108 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""D-H links and chains: the transform itself, and the closed-form inverse (Appendix 2)."""
+
+import numpy as np
+import pytest
+
+from hand_kinematics.kinematics.dh import (
+    chain_forward, chain_inverse, chain_links, dh_transform, invert_transform, LAYOUTS,
+    transform_points)
+from hand_kinematics.model.dh_tables import DH_TABLE
+from hand_kinematics.model.names import DIGIT_CHAINS, JOINTS
+
+
+def _rot(axis, angle):
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == 'x':
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def test_dh_transform_is_rz_tz_tx_rx():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        theta, d, a, alpha = rng.uniform(-3, 3), rng.normal(), rng.normal(), rng.uniform(-3, 3)
+        expected = np.eye(4)
+        expected[:3, :3] = _rot('z', theta)
+        step = np.eye(4)
+        step[2, 3] = d
+        expected = expected @ step
+        step = np.eye(4)
+        step[0, 3] = a
+        expected = expected @ step
+        step = np.eye(4)
+        step[:3, :3] = _rot('x', alpha)
+        expected = expected @ step
+        np.testing.assert_allclose(dh_transform(theta, d, a, alpha), expected, atol=1e-12)
+
+
+def test_invert_transform_and_points():
+    T = dh_transform(0.3, 0.01, 0.05, 1.2)
+    np.testing.assert_allclose(T @ invert_transform(T), np.eye(4), atol=1e-12)
+    p = np.array([0.01, -0.02, 0.03])
+    np.testing.assert_allclose(transform_points(T, p), (T @ np.append(p, 1))[:3])
+
+
+def test_layouts_follow_tables_and_names():
+    assert tuple(n for d in DIGIT_CHAINS for n in LAYOUTS[d].names) == JOINTS
+    for digit, rows in DH_TABLE.items():
+        assert len(rows) == sum(DIGIT_CHAINS[digit].dofs)
+        # the last row of every table has no twist, every two-DoF group starts with +pi/2
+        assert rows[-1][3] == 0.0
+    assert DH_TABLE['thumb'][1][3] == pytest.approx(-np.pi / 2)
+    assert DH_TABLE['index'][1][3] == 0.0
+
+
+def test_two_dof_pair_position_formula():
+    """Rz(Qa) Rx(pi/2) Rz(Qb) [L 0 0] = L [cQb cQa, cQb sQa, sQb] (model notes)."""
+    qa, qb, length = 0.4, -0.7, 0.05
+    T = dh_transform(qa, 0, 0, np.pi / 2) @ dh_transform(qb, 0, length, 0)
+    expected = length * np.array([np.cos(qb) * np.cos(qa), np.cos(qb) * np.sin(qa), np.sin(qb)])
+    np.testing.assert_allclose(T[:3, 3], expected, atol=1e-15)
+
+
+@pytest.mark.parametrize('digit', list(DIGIT_CHAINS))
+def test_inverse_round_trip_with_offsets(digit):
+    """The paper's (B1b) lacks 1/cos Q1; the round trip shows the hypot form is right."""
+    rng = np.random.default_rng(7)
+    layout = LAYOUTS[digit]
+    n, ndof = len(layout.dofs), len(layout.names)
+    q = rng.uniform(-1.2, 1.2, (50, ndof))
+    lengths = rng.uniform(0.015, 0.06, n)
+    offsets = np.where(np.array(layout.dofs) == 1, rng.uniform(-0.003, 0.003, n), 0.0)
+    theta_offset = rng.uniform(-0.3, 0.3, ndof)
+    points, frames = chain_forward(q, lengths, offsets, layout, theta_offset)
+    q2, l2, d2, _, frames2 = chain_inverse(points, layout, theta_offset)
+    np.testing.assert_allclose(q2, q, atol=1e-9)
+    np.testing.assert_allclose(l2, np.broadcast_to(lengths, l2.shape), atol=1e-12)
+    np.testing.assert_allclose(d2, np.broadcast_to(offsets, d2.shape), atol=1e-12)
+    np.testing.assert_allclose(frames2, frames, atol=1e-9)
+
+
+def test_inverse_near_ninety_degrees_does_not_divide():
+    layout = LAYOUTS['index']
+    q = np.array([[np.pi / 2 - 1e-9, 0.3, 0.2, 0.1]])
+    points, _ = chain_forward(q, [0.04, 0.025, 0.02], [0, 0, 0], layout)
+    q2 = chain_inverse(points, layout)[0]
+    assert np.isfinite(q2).all()
+    np.testing.assert_allclose(q2[0, 1:], q[0, 1:], atol=1e-6)
+
+
+def test_locked_rows_hold_zero_and_project():
+    layout = LAYOUTS['thumb']
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.5, 0.5, (10, 6))
+    points, _ = chain_forward(q, [0.046, 0.036, 0.029], [0, 0, 0], layout)
+    q2 = chain_inverse(points, layout, locked=(4,))[0]
+    assert np.all(q2[:, 4] == 0.0)
+    np.testing.assert_allclose(q2[:, :4], q[:, :4], atol=1e-9)
+
+
+def test_chain_links_are_explicit_rows():
+    layout = LAYOUTS['ring']
+    links = chain_links(layout, [0.06, 0.05, 0.03, 0.02], [0, 0, 0.001, -0.001],
+                        np.arange(6) * 0.1)
+    assert [lk.name for lk in links] == list(layout.names)
+    assert links[1].a == 0.06 and links[1].alpha == pytest.approx(-np.pi / 2)
+    assert links[4].d == 0.001 and links[5].theta_offset == pytest.approx(0.5)

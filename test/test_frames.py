@@ -1,0 +1,64 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Cluster frames {BH}/{BT}: orthonormalisation, degenerate clusters, side reflection."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hand_kinematics.kinematics.frames import (
+    bh_from_markers, frame_from_axes, frame_from_cluster, mean_rotation, SIDE_REFLECTION)
+from hand_kinematics.model.names import landmark_index
+
+
+def test_non_orthogonal_cluster_gives_orthonormal_frame():
+    rng = np.random.default_rng(0)
+    R = Rotation.random(5, random_state=1).as_matrix()
+    o = rng.normal(size=(5, 3))
+    # y edge 8 degrees off perpendicular and 2 mm out of plane
+    x_pt = o + R @ np.array([0.04, 0, 0])
+    y_pt = o + R @ np.array([0.03 * np.sin(np.radians(8)), 0.03, 0.002])
+    T, ok = frame_from_cluster(o, x_pt, y_pt)
+    assert ok.all()
+    for Ti in T:
+        Rt = Ti[:3, :3]
+        np.testing.assert_allclose(Rt.T @ Rt, np.eye(3), atol=1e-12)
+        assert np.linalg.det(Rt) > 0.999999
+    # x along the x edge, model.md's construction
+    np.testing.assert_allclose(T[:, :3, 0], (x_pt - o) / 0.04, atol=1e-12)
+
+
+def test_degenerate_and_missing_clusters_are_flagged():
+    o = np.zeros((3, 3))
+    x_pt = np.array([[0.04, 0, 0], [0.04, 0, 0], [np.nan, 0, 0]])
+    y_pt = np.array([[0.08, 0.0001, 0], [0.0, 0.03, 0], [0, 0.03, 0]])
+    T, ok = frame_from_cluster(o, x_pt, y_pt)
+    assert ok.tolist() == [False, True, False]
+    assert np.isnan(T[0]).all() and np.isnan(T[2]).all()
+
+
+def test_bh_from_markers_uses_bh_labels():
+    m = np.full((1, 25, 3), np.nan)
+    m[0, landmark_index('BH0')] = [1, 2, 3]
+    m[0, landmark_index('BHx')] = [1.04, 2, 3]
+    m[0, landmark_index('BHy')] = [1, 2.03, 3]
+    T, ok = bh_from_markers(m)
+    assert ok[0]
+    np.testing.assert_allclose(T[0, :3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(T[0, :3, 3], [1, 2, 3])
+
+
+def test_mean_rotation_and_frame_from_axes():
+    R = Rotation.from_rotvec([0.1, 0.2, 0.3]).as_matrix()
+    noisy = np.stack([R @ Rotation.from_rotvec(v).as_matrix()
+                      for v in [[0.01, 0, 0], [-0.01, 0, 0]]])
+    np.testing.assert_allclose(mean_rotation(noisy), R, atol=1e-4)
+    F = frame_from_axes([1, 1, 0], [0, 0, 1])
+    np.testing.assert_allclose(F[:, 0], np.array([1, 1, 0]) / np.sqrt(2))
+    np.testing.assert_allclose(F[:, 2], [0, 0, 1], atol=1e-12)
+
+
+def test_reflection_conjugation_keeps_rotations_proper():
+    M = SIDE_REFLECTION['left']
+    R = Rotation.from_rotvec([0.3, -0.5, 0.8]).as_matrix()
+    assert np.linalg.det(M @ R @ M) > 0.999999
+    assert np.linalg.det(M) < 0
