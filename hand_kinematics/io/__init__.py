@@ -1,0 +1,89 @@
+# Copyright 2026 hand_kinematics contributors  # noqa: A005 (the package name is fixed)
+# SPDX-License-Identifier: Apache-2.0
+"""File input and output: marker trials (CSV, C3D), label maps, results and ground truth.
+
+All arrays are SI (m, s, rad) and use the canonical orders of ``hand_kinematics.model``.
+"""
+
+import os
+
+from hand_kinematics.model.names import LANDMARKS
+import yaml
+
+#: File name extensions of the marker trial formats, and their reader's name.
+MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d'}
+
+
+def load_label_map(path):
+    """Load a label map ``{their_label: canonical_label}`` from a YAML file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        YAML mapping; values must be canonical labels of ``LANDMARKS``.
+
+    Returns
+    -------
+    dict
+        ``{str: str}``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If the file is not a YAML mapping of strings to canonical labels (the bad entries
+        are named).
+    """
+    with open(path, encoding='utf-8') as stream:
+        try:
+            data = yaml.safe_load(stream)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{path}: not valid YAML ({exc})') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected a mapping {{their_label: canonical_label}}')
+    bad = {k: v for k, v in data.items() if str(v) not in LANDMARKS}
+    if bad:
+        raise ValueError(f'{path}: not canonical label(s) {bad}; expected one of '
+                         f'{list(LANDMARKS)}')
+    return {str(k): str(v) for k, v in data.items()}
+
+
+def read_markers(path, label_map=None):
+    """Read a marker trial, CSV or C3D by file name extension.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``*.csv`` (see ``markers_csv``) or ``*.c3d`` (see ``c3d``).
+    label_map : dict, optional
+        ``{their_label: canonical_label}``.
+
+    Returns
+    -------
+    time : ndarray, shape (N,)
+        Sample times (s).
+    markers : ndarray, shape (N, 25, 3)
+        Marker positions (m), ``LANDMARKS`` order; NaN where missing.
+
+    Raises
+    ------
+    ValueError
+        For an unknown extension or a file that does not parse.
+    FileNotFoundError
+        If the file does not exist.
+    """
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext not in MARKER_FORMATS:
+        raise ValueError(f'{path}: unknown marker file type {ext!r}; expected one of '
+                         f'{sorted(MARKER_FORMATS)}')
+    if not os.path.exists(path):
+        raise FileNotFoundError(f'no such file: {path}')
+    if ext == '.c3d':
+        from hand_kinematics.io.c3d import read_c3d
+        return read_c3d(path, label_map)
+    from hand_kinematics.io.markers_csv import read_marker_csv
+    return read_marker_csv(path, label_map)
+
+
+__all__ = ['MARKER_FORMATS', 'load_label_map', 'read_markers']

@@ -1,0 +1,52 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The offline command-line tool ``hand_kinematics_tool`` (one module per subcommand).
+
+Each ``cmd_<name>.py`` exposes ``HELP`` (one line), ``add_arguments(parser)`` and
+``run(args) -> int``; ``cli._COMMANDS`` lists the modules.
+"""
+
+import math
+
+import numpy as np
+
+
+def error_stats(values):
+    """Return ``{'mean', 'rms', 'max', 'n'}`` of the finite entries of ``values`` (any shape).
+
+    ``values`` are error magnitudes in any unit (the result keeps it); NaN entries are
+    skipped, and with no finite entry the statistics are NaN and ``n`` is 0.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {'mean': math.nan, 'rms': math.nan, 'max': math.nan, 'n': 0}
+    return {'mean': float(np.mean(v)), 'rms': float(np.sqrt(np.mean(v * v))),
+            'max': float(np.max(v)), 'n': int(len(v))}
+
+
+def text_table(headers, rows, floatfmt='.3f'):
+    """Return a plain-text table: left-aligned first column, right-aligned numbers.
+
+    Parameters
+    ----------
+    headers : sequence of str
+    rows : sequence of sequence
+        Cells; floats are formatted with ``floatfmt`` (NaN as ``-``), others with ``str``.
+    floatfmt : str
+    """
+    def cell(value):
+        if isinstance(value, float):
+            return '-' if not math.isfinite(value) else format(value, floatfmt)
+        return str(value)
+
+    body = [[cell(v) for v in row] for row in rows]
+    widths = [max([len(h)] + [len(r[i]) for r in body]) for i, h in enumerate(headers)]
+
+    def line(cells):
+        out = [cells[0].ljust(widths[0])]
+        out += [c.rjust(w) for c, w in zip(cells[1:], widths[1:])]
+        return '  '.join(out).rstrip()
+
+    sep = '  '.join('-' * w for w in widths)
+    return '\n'.join([line(list(headers)), sep] + [line(r) for r in body])

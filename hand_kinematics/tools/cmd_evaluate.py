@@ -1,0 +1,103 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""``hand_kinematics_tool evaluate``: accuracy tables (paper Figure 7), optionally vs truth."""
+
+import json
+
+from hand_kinematics.io.markers_csv import atomic_write_text
+from hand_kinematics.io.results_csv import read_truth_csv
+from hand_kinematics.model.names import CORS, JOINTS, landmark_index
+from hand_kinematics.pipeline import RECONSTRUCTED
+from hand_kinematics.tools import error_stats, text_table
+from hand_kinematics.tools.cmd_process import load_and_process
+import numpy as np
+
+HELP = 'per-marker reconstruction error (mm) and, with --truth, CoR and joint angle errors'
+
+#: Largest time difference (s) between a trial and its truth file for the same sample.
+TIME_TOLERANCE = 1e-6
+
+
+def add_arguments(parser):
+    """Add the ``evaluate`` options to ``parser``."""
+    parser.add_argument('--calibration', required=True, metavar='YAML',
+                        help='calibration file from `identify`')
+    parser.add_argument('--input', required=True, metavar='FILE',
+                        help='marker trial (.csv or .c3d)')
+    parser.add_argument('--truth', metavar='CSV',
+                        help='truth CSV from `simulate --truth` (same frames as --input)')
+    parser.add_argument('--label-map', metavar='YAML',
+                        help='{their_label: canonical_label} for C3D/CSV labels')
+    parser.add_argument('--json', metavar='JSON', help='also write the tables as JSON')
+
+
+def _rows(names, stats):
+    return [[name, s['mean'], s['rms'], s['max'], s['n']] for name, s in zip(names, stats)]
+
+
+def _jsonable(stats_by_name, unit):
+    out = {}
+    for name, s in stats_by_name.items():
+        out[name] = {f'{k}_{unit}': (None if not np.isfinite(v) else v)
+                     for k, v in s.items() if k != 'n'}
+        out[name]['n'] = s['n']
+    return out
+
+
+def evaluate(time, result, truth=None):
+    """Return the error statistics: ``{'markers', 'cors', 'joints'}`` of ``{name: stats}``.
+
+    Markers and CoRs in mm, joints in degrees (absolute error); ``'overall'`` entries pool
+    every sample. ``cors`` and ``joints`` only with ``truth`` (from ``read_truth_csv``).
+    """
+    err_mm = result.errors * 1000.0
+    markers = {label: error_stats(err_mm[:, landmark_index(label)]) for label in RECONSTRUCTED}
+    markers['overall'] = error_stats(err_mm[:, [landmark_index(m) for m in RECONSTRUCTED]])
+    out = {'frames': int(len(time)), 'markers': markers}
+    if truth is None:
+        return out
+    if len(truth['time']) != len(time):
+        raise ValueError(f'truth: {len(truth["time"])} frames, but the trial has {len(time)}')
+    if len(time) and np.max(np.abs(truth['time'] - time)) > TIME_TOLERANCE:
+        raise ValueError("truth: its time column does not match the trial's")
+    cor_mm = np.linalg.norm(result.cors - truth['cors'], axis=-1) * 1000.0
+    cors = {c: error_stats(cor_mm[:, i]) for i, c in enumerate(CORS)}
+    cors['overall'] = error_stats(cor_mm)
+    q_deg = np.degrees(np.abs(result.q - truth['q']))
+    joints = {j: error_stats(q_deg[:, i]) for i, j in enumerate(JOINTS)}
+    joints['overall'] = error_stats(q_deg)
+    out['cors'] = cors
+    out['joints'] = joints
+    return out
+
+
+def report(stats):
+    """Return the text tables of ``evaluate``'s statistics."""
+    parts = [f'frames: {stats["frames"]}', '',
+             'marker error |X - X_hat| (mm):',
+             text_table(['marker', 'mean', 'RMS', 'max', 'n'],
+                        _rows(list(stats['markers']), stats['markers'].values()))]
+    if 'cors' in stats:
+        parts += ['', 'CoR error vs truth (mm):',
+                  text_table(['CoR', 'mean', 'RMS', 'max', 'n'],
+                             _rows(list(stats['cors']), stats['cors'].values()))]
+        parts += ['', 'joint angle error vs truth (deg, absolute):',
+                  text_table(['joint', 'mean', 'RMS', 'max', 'n'],
+                             _rows(list(stats['joints']), stats['joints'].values()))]
+    return '\n'.join(parts)
+
+
+def run(args):
+    """Process the trial, print the tables and optionally write them as JSON; return 0."""
+    truth = read_truth_csv(args.truth) if args.truth else None
+    time, _, result = load_and_process(args.calibration, args.input, args.label_map)
+    stats = evaluate(time, result, truth)
+    print(report(stats))
+    if args.json:
+        doc = {'frames': stats['frames'], 'markers': _jsonable(stats['markers'], 'mm')}
+        if 'cors' in stats:
+            doc['cors'] = _jsonable(stats['cors'], 'mm')
+            doc['joints'] = _jsonable(stats['joints'], 'deg')
+        atomic_write_text(args.json, json.dumps(doc, indent=2) + '\n')
+        print(f'json: {args.json}')
+    return 0
