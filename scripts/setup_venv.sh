@@ -32,7 +32,7 @@ FORCE=0
 for arg in "$@"; do
     case "$arg" in
         --force) FORCE=1 ;;
-        -h|--help) sed -n '4,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '5,20p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "setup_venv.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -54,7 +54,7 @@ step() {
     echo "===== $name: $*" >>"$LOG"
     if ! "$@" >>"$LOG" 2>&1; then
         echo "----- last lines of $LOG -----" >&2
-        grep -v "is ignored: it is neither a file nor a directory" "$LOG" | tail -n 40 >&2
+        grep -v "is ignored: it is neither a file nor a directory" "$LOG" | tail -n 25 >&2
         echo "------------------------------" >&2
         die "step '$name' failed (full log: $LOG). The venv is incomplete; fix the cause and re-run."
     fi
