@@ -1,0 +1,219 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Refactoring consistency of the kinematics core against frozen outputs.
+
+``test/data/fast_path_reference.npz`` holds seeded simulator inputs and the outputs of
+``identify``, ``HandPipeline.process`` and ``model_forward`` as computed by the original
+(pre-optimisation, per-digit 4x4) implementation, commit 52442d9. These tests check that the
+fast implementation reproduces them to 1e-9 (NaN at the same places). They say nothing about
+accuracy against the truth, which other tests check.
+
+The file was made by running this module as a script (``python3 test/test_fast_path.py``)
+against that commit; re-running it against the current code would only freeze the current
+code, so do not regenerate it unless an intended change of the numbers is reviewed.
+"""
+
+import json
+from pathlib import Path
+
+from hand_kinematics.calibration import calibration_from_dict, calibration_to_dict
+from hand_kinematics.identification import identify
+from hand_kinematics.model.names import DIGITS, landmark_index
+from hand_kinematics.pipeline import HandPipeline, model_forward
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parent / 'data' / 'fast_path_reference.npz'
+TOL = 1e-9
+RESULT_FIELDS = ('q', 'Q', 'cors', 'cor2bh', 'markers_hat', 'errors', 'bh2w', 'bh_valid',
+                 'digit_valid', 'gap', 'skeletal_d')
+MODEL_FIELDS = ('cors', 'tips', 'cor2bh', 'markers')
+FRAMES_PER_TRIAL = 5
+#: Made-up d_k(q_k) coefficients (m/rad^k, highest power first) for the one-DoF bones.
+D_POLY_EXAMPLE = {
+    'index': [[0.0], [0.002, -0.001, 0.0005], [-0.001, 0.0003]],
+    'ring': [[0.0], [0.0], [0.0015, 0.0002, -0.0004], [0.0007]],
+}
+
+#: Calibration variants: (key, side, identify keyword arguments, dynamic trial or None).
+CALIBRATIONS = (
+    ('right', 'right', {}, None),
+    ('left', 'left', {}, None),
+    ('right_t4_static', 'right', {'thumb_dof': 4, 'palm_arc': 'static'}, None),
+    ('left_t4_static', 'left', {'thumb_dof': 4, 'palm_arc': 'static'}, None),
+    ('left_t5', 'left', {'thumb_dof': 5}, None),
+    ('right_dynamic', 'right', {'degree': 2}, 'D1'),
+)
+
+
+def _assert_close(actual, expected, what):
+    actual = np.asarray(actual)
+    expected = np.asarray(expected)
+    assert actual.shape == expected.shape, f'{what}: shape {actual.shape} != {expected.shape}'
+    if expected.dtype == bool:
+        assert (actual == expected).all(), f'{what}: boolean mask differs'
+        return
+    nan = np.isnan(expected)
+    assert (np.isnan(actual) == nan).all(), f'{what}: NaN positions differ'
+    if (~nan).any():
+        worst = np.abs(actual[~nan] - expected[~nan]).max()
+        assert worst <= TOL, f'{what}: differs by {worst:.3e}'
+
+
+@pytest.fixture(scope='module')
+def reference():
+    with np.load(DATA, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _calibration(reference, key):
+    return calibration_from_dict(json.loads(str(reference[f'cal_{key}_dict'])))
+
+
+def _case_names(reference):
+    return sorted({k.split('/')[0] for k in reference if k.startswith('case_')})
+
+
+def _digits_arrays(cal):
+    """Every number of a calibration's digit models, flattened, in a fixed order."""
+    parts = [np.asarray(cal.bt2bh).ravel()]
+    for digit in DIGITS:
+        dc = cal.digits[digit]
+        for name in ('surface_base', 'skeletal_base', 'surface_theta_offset',
+                     'skeletal_theta_offset', 'surface_offsets', 'marker_offsets',
+                     'bone_lengths'):
+            parts.append(np.asarray(getattr(dc, name), dtype=float).ravel())
+        parts.append(np.concatenate([np.asarray(p, dtype=float) for p in dc.d_poly]))
+    return np.concatenate(parts)
+
+
+def test_identify_unchanged(reference):
+    for key, side, kwargs, _ in CALIBRATIONS:
+        kwargs = dict(kwargs)
+        dyn = reference.get(f'cal_{key}_dynamic')
+        if dyn is not None:
+            kwargs['dynamic'] = [dyn]
+        cal = identify(reference[f'cal_{key}_reference'], float(reference['hand_length']),
+                       side=side, offsets=json.loads(str(reference['offsets'])), **kwargs)
+        frozen = _calibration(reference, key)
+        _assert_close(_digits_arrays(cal), _digits_arrays(frozen), f'identify {key}')
+        for joint, fit in frozen.regression.items():
+            for name, value in fit.items():
+                _assert_close(cal.regression[joint][name], value,
+                              f'identify {key} regression {joint}.{name}')
+
+
+def test_process_batch_unchanged(reference):
+    names = _case_names(reference)
+    assert len(names) >= 40
+    for name in names:
+        cal = _calibration(reference, str(reference[f'{name}/calibration']))
+        result = HandPipeline(cal).process(reference[f'{name}/markers'])
+        for field in RESULT_FIELDS:
+            _assert_close(getattr(result, field), reference[f'{name}/{field}'],
+                          f'{name} {field}')
+
+
+def test_process_single_frames_unchanged(reference):
+    for name in _case_names(reference)[::3]:
+        cal = _calibration(reference, str(reference[f'{name}/calibration']))
+        pipe = HandPipeline(cal)
+        markers = reference[f'{name}/markers']
+        for i in range(len(markers)):
+            result = pipe.process(markers[i])
+            for field in RESULT_FIELDS:
+                _assert_close(getattr(result, field), reference[f'{name}/{field}'][i:i + 1],
+                              f'{name} frame {i} {field}')
+
+
+def test_model_forward_unchanged(reference):
+    keys = [k[len('model_'):-len('/q')] for k in reference if k.startswith('model_')
+            and k.endswith('/q')]
+    assert len(keys) == len(CALIBRATIONS) + 1
+    for key in keys:
+        cal = _calibration(reference, key)
+        out = model_forward(cal, reference[f'model_{key}/q'])
+        for field, value in zip(MODEL_FIELDS, out):
+            _assert_close(value, reference[f'model_{key}/{field}'], f'model_forward {key}')
+
+
+# ------------------------------------------------------------------------- generation
+
+def _subsample(markers, n=FRAMES_PER_TRIAL):
+    return markers[np.linspace(0, len(markers) - 1, n).round().astype(int)]
+
+
+def _damaged(markers):
+    """Copy of ``markers`` with missing digit markers and degenerate BH clusters."""
+    m = markers.copy()
+    m[1:4, landmark_index('PIP3')] = np.nan            # middle invalid in frames 1-3
+    m[2, landmark_index('Tip1')] = np.nan              # and the thumb in frame 2
+    m[5, [landmark_index(n) for n in ('MCP4', 'PIP4', 'DIP4', 'Tip4')]] = np.nan
+    m[6:, landmark_index('DIP5')] = np.nan             # little invalid from frame 6 on
+    bh0, bhx, bhy = (landmark_index(n) for n in ('BH0', 'BHx', 'BHy'))
+    m[7, bhy] = 0.5 * (m[7, bh0] + m[7, bhx])          # collinear BH cluster
+    m[8, bhx] = m[8, bh0] + 1e-4                       # BH edge too short
+    m[9, bh0] = np.nan                                 # BH origin missing
+    return m
+
+
+def generate_reference(path=DATA):
+    """Write the reference file with the CURRENT code (see the module docstring)."""
+    from hand_kinematics.simulator import simulate
+    out = {}
+    ref_right = simulate('S1', side='right', duration=0.2, rate=50.0, seed=1)
+    out['hand_length'] = np.array(ref_right.hand_length)
+    out['offsets'] = np.array(json.dumps(ref_right.offsets))
+    cals = {}
+    for key, side, kwargs, dyn_task in CALIBRATIONS:
+        ref = simulate('S1', side=side, duration=0.2, rate=50.0, seed=1)
+        kwargs = dict(kwargs)
+        out[f'cal_{key}_reference'] = ref.markers
+        if dyn_task is not None:
+            dyn = simulate(dyn_task, side=side, duration=6.0, rate=6.0, seed=3).markers
+            out[f'cal_{key}_dynamic'] = dyn
+            kwargs['dynamic'] = [dyn]
+        cal = identify(ref.markers, ref.hand_length, side=side, offsets=ref.offsets,
+                       **kwargs)
+        data = calibration_to_dict(cal)
+        data['info'] = {}
+        out[f'cal_{key}_dict'] = np.array(json.dumps(data))
+        cals[key] = calibration_from_dict(json.loads(json.dumps(data)))
+    # A calibration with clearly non-zero d_k(q_k) polynomials (the simulated hand has d = 0).
+    data = json.loads(str(out['cal_right_dict']))
+    for digit, polys in D_POLY_EXAMPLE.items():
+        data['digits'][digit]['d_poly'] = polys
+    out['cal_right_dpoly_dict'] = np.array(json.dumps(data))
+    cals['right_dpoly'] = calibration_from_dict(data)
+    cases = []
+    for side in ('right', 'left'):
+        for task in ('S1', 'S2', 'D1', 'D3'):
+            for noise in (0.0, 0.0005):
+                m = simulate(task, side=side, rate=20.0, noise=noise, seed=7).markers
+                cases.append((f'{side}_{task}_{noise * 1e3:g}mm', side, _subsample(m)))
+        m = simulate('D3', side=side, rate=20.0, noise=0.0005, seed=8).markers
+        cases.append((f'{side}_damaged', side, _damaged(_subsample(m, 10))))
+    for key in [c[0] for c in CALIBRATIONS] + ['right_dpoly']:
+        for task in ('S2', 'D1', 'D3'):
+            m = simulate(task, side=side, rate=20.0, noise=0.0005, seed=9).markers
+            cases.append((f'{key}_{task}', key, _subsample(m, 4)))
+        cases.append((f'{key}_damaged', key, _damaged(_subsample(m, 10))))
+    for i, (label, key, markers) in enumerate(cases):
+        name = f'case_{i:03d}_{label}'
+        out[f'{name}/calibration'] = np.array(key)
+        out[f'{name}/markers'] = markers
+        result = HandPipeline(cals[key]).process(markers)
+        for field in RESULT_FIELDS:
+            out[f'{name}/{field}'] = getattr(result, field)
+        if label.endswith('_D3') and key in cals:
+            q = np.nan_to_num(result.q)
+            out[f'model_{key}/q'] = q
+            for field, value in zip(MODEL_FIELDS, model_forward(cals[key], q)):
+                out[f'model_{key}/{field}'] = value
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **out)
+    return path
+
+
+if __name__ == '__main__':
+    print(generate_reference())
