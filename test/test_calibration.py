@@ -1,0 +1,89 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The calibration file: round trip, atomic writes, and errors that name the field."""
+
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from hand_kinematics import calibration as calmod
+from hand_kinematics.calibration import CalibrationError, load_calibration, save_calibration
+from hand_kinematics.identification import identify
+from hand_kinematics.pipeline import HandPipeline
+from hand_kinematics.simulator import simulate
+
+
+@pytest.fixture(scope='module')
+def cal():
+    ref = simulate('S1', side='left', seed=0)
+    return identify(ref.markers, ref.hand_length, side='left', offsets=ref.offsets,
+                    dynamic=[simulate('D2', side='left', duration=3.0, rate=40.0).markers])
+
+
+def test_round_trip_reproduces_results(cal, tmp_path):
+    path = tmp_path / 'calib.yaml'
+    save_calibration(cal, path)
+    loaded = load_calibration(path)
+    assert loaded.side == 'left' and loaded.regression.keys() == cal.regression.keys()
+    trial = simulate('D3', side='left', seed=4, duration=2.0, rate=30.0)
+    a = HandPipeline(cal).process(trial.markers)
+    b = HandPipeline(loaded).process(trial.markers)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-12)
+    np.testing.assert_allclose(a.errors, b.errors, atol=1e-12)
+    assert os.listdir(tmp_path) == ['calib.yaml']   # no temporary files left
+
+
+def test_failed_write_keeps_the_old_file(cal, tmp_path, monkeypatch):
+    path = tmp_path / 'calib.yaml'
+    save_calibration(cal, path)
+    before = path.read_bytes()
+
+    def boom(*args, **kwargs):
+        raise OSError('disk full')
+    monkeypatch.setattr(calmod.os, 'fsync', boom)
+    with pytest.raises(OSError, match='disk full'):
+        save_calibration(cal, path)
+    assert path.read_bytes() == before
+    assert os.listdir(tmp_path) == ['calib.yaml']
+
+
+def _corrupt(tmp_path, cal, edit):
+    path = tmp_path / 'calib.yaml'
+    save_calibration(cal, path)
+    data = yaml.safe_load(path.read_text())
+    edit(data)
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize('edit, field', [
+    (lambda d: d.pop('hand_length'), 'hand_length'),
+    (lambda d: d.update(side='up'), 'side'),
+    (lambda d: d.update(schema_version=99), 'schema_version'),
+    (lambda d: d['digits']['ring'].update(skeletal_base=[[1, 0], [0, 1]]),
+     'digits.ring.skeletal_base'),
+    (lambda d: d['digits']['index']['bone_lengths'].__setitem__(0, 'x'),
+     'digits.index.bone_lengths'),
+    (lambda d: d['digits']['thumb']['skeletal_base'][0].__setitem__(0, 2.0),
+     'digits.thumb.skeletal_base'),
+    (lambda d: d['offsets'].update(index_pip=12.0), 'index_pip'),
+    (lambda d: d['model'].update(thumb_dof=7), 'model.thumb_dof'),
+    (lambda d: d['digits'].pop('little'), 'digits.little'),
+])
+def test_corrupt_fields_are_named(cal, tmp_path, edit, field):
+    path = _corrupt(tmp_path, cal, edit)
+    text = path.read_text()
+    with pytest.raises(CalibrationError, match=field.replace('.', r'\.')):
+        load_calibration(path)
+    assert path.read_text() == text    # loading never touches the file
+
+
+def test_not_yaml(tmp_path):
+    path = tmp_path / 'c.yaml'
+    path.write_text('a: [1, 2\n')
+    with pytest.raises(CalibrationError, match='not valid YAML'):
+        load_calibration(path)
+    with pytest.raises(FileNotFoundError):
+        load_calibration(tmp_path / 'absent.yaml')
