@@ -14,12 +14,11 @@ import datetime
 import os
 import tempfile
 
-import numpy as np
-import yaml
-
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS
 from hand_kinematics.model.offsets import validate_offsets
+import numpy as np
+import yaml
 
 SCHEMA_VERSION = 1
 SIDES = ('right', 'left')
@@ -118,7 +117,7 @@ class Calibration:
         return tuple(names.index(n) for n in locked)
 
     def cmc_positions(self):
-        """Return ``{'ring': (3,), 'little': (3,)}``: identified CMC joints in the real {BH} (m)."""
+        """Return the identified ring and little CMC joints in the real {BH} (m), shape (3,)."""
         refl = 1.0 if self.side == 'right' else -1.0
         out = {}
         for digit in ('ring', 'little'):

@@ -25,21 +25,21 @@ paper's Figures 9-10).
 import dataclasses
 import datetime
 
-import numpy as np
-
 from hand_kinematics import __version__
 from hand_kinematics.calibration import (
     Calibration, DigitCalibration, PALM_ARC_MODELS, SIDES, THUMB_DOFS, validate_choice)
-from hand_kinematics.kinematics.dh import ChainLayout, chain_inverse, LAYOUTS
+from hand_kinematics.kinematics.dh import chain_inverse, ChainLayout, LAYOUTS
 from hand_kinematics.kinematics.frames import (
-    bh_from_markers, frame_from_axes, frame_from_cluster, mean_rotation, SIDE_REFLECTION)
+    bh_from_markers, frame_from_axes, frame_from_cluster, SIDE_REFLECTION)
 from hand_kinematics.kinematics.joint_centres import cors_from_markers
 from hand_kinematics.model.anthropometry import bone_lengths_from_hand_length
-from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS, landmark_index
+from hand_kinematics.model.names import (
+    DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS)
 from hand_kinematics.model.offsets import validate_offsets
 from hand_kinematics.pipeline import (
-    check_marker_units, DIGIT_INDEX, forward_model, HandPipeline, segment_rotations,
-    skeletal_pass, surface_pass, to_bh)
+    check_marker_units, DIGIT_INDEX, HandPipeline, segment_rotations, skeletal_pass,
+    surface_pass, to_bh)
+import numpy as np
 
 #: Volar normal of the palm in right-hand-normalised {BH} coordinates.
 VOLAR = np.array([0.0, 0.0, -1.0])
@@ -77,7 +77,6 @@ def _mean_reference(markers, side):
                          'in every frame')
     X = to_bh(m[ok], bh2w[ok], side)
     present = np.isfinite(X).all(axis=2).mean(axis=0)
-    from hand_kinematics.model.names import LANDMARKS
     missing = [LANDMARKS[i] for i in np.flatnonzero(present < MIN_PRESENT_FRACTION)]
     if missing:
         raise ValueError(f'reference: markers missing in most frames: {missing}')
@@ -334,4 +333,4 @@ def default_calibration(hand_length=None, side='right', offsets=None, thumb_dof=
     return cal
 
 
-__all__ = ['default_calibration', 'forward_model', 'identify', 'identify_dynamic', 'identify_reference']
+__all__ = ['default_calibration', 'identify', 'identify_dynamic', 'identify_reference']

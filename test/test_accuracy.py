@@ -8,14 +8,13 @@ with the simulator's truth (CoRs, joint angles) or with the measured markers (va
 error X vs X-hat), never with the estimator's own intermediate values.
 """
 
-import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
-
 from hand_kinematics.identification import identify
 from hand_kinematics.model.names import JOINTS, landmark_index
 from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.simulator import simulate
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
 
 PIP_DIP = [i for i, j in enumerate(JOINTS) if j.endswith(('pip_flex', 'dip_flex'))]
 FINGER_MARKERS = [landmark_index(f'{j}{d}') for d in (5,) for j in ('MCP', 'PIP', 'DIP', 'Tip')]

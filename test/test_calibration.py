@@ -4,15 +4,14 @@
 
 import os
 
-import numpy as np
-import pytest
-import yaml
-
 from hand_kinematics import calibration as calmod
 from hand_kinematics.calibration import CalibrationError, load_calibration, save_calibration
 from hand_kinematics.identification import identify
 from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.simulator import simulate
+import numpy as np
+import pytest
+import yaml
 
 
 @pytest.fixture(scope='module')

@@ -2,14 +2,13 @@
 # SPDX-License-Identifier: Apache-2.0
 """D-H links and chains: the transform itself, and the closed-form inverse (Appendix 2)."""
 
-import numpy as np
-import pytest
-
 from hand_kinematics.kinematics.dh import (
     chain_forward, chain_inverse, chain_links, dh_transform, invert_transform, LAYOUTS,
     transform_points)
 from hand_kinematics.model.dh_tables import DH_TABLE
 from hand_kinematics.model.names import DIGIT_CHAINS, JOINTS
+import numpy as np
+import pytest
 
 
 def _rot(axis, angle):

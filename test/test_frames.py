@@ -2,12 +2,11 @@
 # SPDX-License-Identifier: Apache-2.0
 """Cluster frames {BH}/{BT}: orthonormalisation, degenerate clusters, side reflection."""
 
-import numpy as np
-from scipy.spatial.transform import Rotation
-
 from hand_kinematics.kinematics.frames import (
     bh_from_markers, frame_from_axes, frame_from_cluster, mean_rotation, SIDE_REFLECTION)
 from hand_kinematics.model.names import landmark_index
+import numpy as np
+from scipy.spatial.transform import Rotation
 
 
 def test_non_orthogonal_cluster_gives_orthonormal_frame():

@@ -2,15 +2,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """Identification from S1 (and dynamic trials), checked against the simulator's truth."""
 
-import numpy as np
-import pytest
-
 from hand_kinematics.identification import (
     default_calibration, identify, identify_dynamic, identify_reference)
 from hand_kinematics.kinematics.frames import bh_from_markers
 from hand_kinematics.model.names import JOINTS, landmark_index
 from hand_kinematics.pipeline import HandPipeline, model_forward
 from hand_kinematics.simulator import simulate
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')

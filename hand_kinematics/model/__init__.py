@@ -9,8 +9,8 @@ numeric table of the method, lives in this sub-package and nowhere else.
 from hand_kinematics.model.anthropometry import (
     ANTHROPOMETRIC_CITATION, BONE_FRACTIONS, bone_lengths_from_hand_length)
 from hand_kinematics.model.names import (
-    CORS, DIGIT_CHAINS, DIGITS, DigitChain, JOINTS, LANDMARKS, PASSIVE_JOINTS,
-    cor_index, joint_index, landmark_index, prefixed_joint_names)
+    cor_index, CORS, DIGIT_CHAINS, DigitChain, DIGITS, joint_index, JOINTS, landmark_index,
+    LANDMARKS, PASSIVE_JOINTS, prefixed_joint_names)
 
 __all__ = [
     'ANTHROPOMETRIC_CITATION', 'BONE_FRACTIONS', 'CORS', 'DIGITS', 'DIGIT_CHAINS',

@@ -10,10 +10,9 @@ tree in a development checkout.
 import os
 import sys
 
+from hand_kinematics.model.names import CORS
 import numpy as np
 import yaml
-
-from hand_kinematics.model.names import CORS
 
 OFFSETS_FILE = 'marker_offsets.yaml'
 
