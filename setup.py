@@ -40,6 +40,7 @@ setup(
     entry_points={
         'console_scripts': [
             'hand_kinematics_tool = hand_kinematics.tools.cli:main',
+            'mocap_simulator = hand_kinematics.ros.simulator_node:main',
         ],
     },
 )

@@ -26,7 +26,7 @@ from typing import List, NamedTuple
 
 import numpy as np
 
-__all__ = ['ParsedMarkers', 'parsed_from_msg', 'parse_marker_array']
+__all__ = ['ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg', 'parse_marker_array']
 
 #: Encapsulation identifiers (first two bytes) of plain XCDR1, mapped to struct byte order.
 _ENCAPSULATIONS = {b'\x00\x00': '>', b'\x00\x01': '<'}
@@ -156,8 +156,50 @@ def parse_marker_array(buf):
         raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
 
 
-def _parse(data):
-    """Parse ``data`` (bytes); raise _Malformed on any inconsistency."""
+def marker_field_offsets(buf):
+    """
+    Return where each marker's stamp and position sit in a serialised MarkerArray.
+
+    A publisher that sends the same markers (same strings and sequence lengths) every frame
+    can serialise one template and then overwrite only the stamps and positions in place.
+
+    Parameters
+    ----------
+    buf : bytes
+        A serialised MarkerArray (XCDR1).
+
+    Returns
+    -------
+    byte_order : str
+        ``'<'`` (little endian) or ``'>'`` (big endian), from the encapsulation header.
+    stamp_offsets : numpy.ndarray
+        (K,) int64 byte offsets of every marker's ``header.stamp.sec`` (int32, followed by
+        ``nanosec``, uint32).
+    position_offsets : numpy.ndarray
+        (K,) int64 byte offsets of every marker's ``pose.position.x`` (three float64).
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse_marker_array`.
+
+    """
+    data = bytes(buf)
+    offsets = []
+    try:
+        _parse(data, offsets)
+    except (_Malformed, struct.error) as exc:
+        raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
+    table = np.array(offsets, dtype=np.int64).reshape(-1, 2)
+    return _ENCAPSULATIONS[data[:2]], table[:, 0].copy(), table[:, 1].copy()
+
+
+def _parse(data, offsets=None):
+    """
+    Parse ``data`` (bytes); raise _Malformed on any inconsistency.
+
+    If ``offsets`` is a list, (stamp offset, position offset) of every marker is appended.
+    """
     n = len(data)
     if n < _HEADER_SIZE + 4:
         raise _Malformed(f'{n} bytes, shorter than the encapsulation header and a count')
@@ -233,6 +275,7 @@ def _parse(data):
             raise _Malformed(f'{what} header.stamp at byte {off} past the end ({n} bytes)')
         if first_stamp is None:
             first_stamp = stamp_s(data, off)
+        stamp_off = off
         frame_id, off = read_string(off + 8, what + ' header.frame_id')
         ns, off = read_string(off, what + ' ns')
         # id, type, action (int32), then pose, scale (10 float64), color (4 float32),
@@ -244,6 +287,8 @@ def _parse(data):
             raise _Malformed(f'{what} pose..frame_locked at byte {off} past the end '
                              f'({n} bytes)')
         positions.append(xyz_s(data, off))
+        if offsets is not None:
+            offsets.append((stamp_off, off))
         off += 105
         off = skip_sequence(off, 24, 8, what + ' points')
         off = skip_sequence(off, 16, 4, what + ' colors')

@@ -1,0 +1,349 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+A motion-capture simulator node: the independent simulated hand as a MarkerArray stream.
+
+The whole trial (``hand_kinematics.simulator.simulate_sequence``) is computed once at start-up
+at the publish rate; frame k is then published at ``t0 + k / rate``:
+
+* ``markers`` (visualization_msgs/MarkerArray): 25 SPHERE markers, ``ns`` = ``text`` = the
+  formatted label, ``id`` = landmark index, one ``header.stamp`` (now, ROS clock) for all
+  markers of a frame, ``header.frame_id`` = ``frame_id``, positions in metres;
+* ``~/truth/joint_states`` (sensor_msgs/JointState): the true 26 joint angles (rad), prefixed
+  names, the same stamp as the frame's markers;
+* ``~/phase`` (std_msgs/String, transient local): the current task (``S1`` ... ``D3``), sent
+  when it changes, and ``done`` after the last frame if ``loop`` is false.
+
+Speed: the MarkerArray is serialised once as a template; per frame only the 25 stamps and 75
+coordinates are overwritten in the bytes (``marker_reader.marker_field_offsets``) and the bytes
+are published raw. Building and serialising 25 Marker objects per frame would cost ~1 ms.
+Scheduling: by default a dedicated thread sleeps until each frame's deadline
+(``scheduler: thread``); an rclpy wall timer (``scheduler: timer``) is the alternative. If the
+thread falls more than 10 frames behind (a stalled machine) it re-anchors its schedule instead
+of bursting.
+"""
+
+import threading
+import time
+
+from hand_kinematics.model import LANDMARKS, prefixed_joint_names
+from hand_kinematics.ros.marker_reader import marker_field_offsets
+from hand_kinematics.simulator import DEFAULT_DURATIONS, simulate_sequence, TASKS
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+__all__ = ['MocapSimulatorNode', 'main']
+
+#: Frames a late thread may fall behind before it re-anchors its schedule.
+_MAX_LAG_FRAMES = 10
+#: Marker sphere diameter (m).
+_MARKER_SCALE = 0.012
+
+
+def _float_range(lo, hi):
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+def _descriptor(description, read_only=True, float_range=None, integer_range=None,
+                additional=''):
+    d = ParameterDescriptor(description=description, read_only=read_only,
+                            additional_constraints=additional)
+    if float_range is not None:
+        d.floating_point_range = _float_range(*float_range)
+    if integer_range is not None:
+        d.integer_range = [IntegerRange(from_value=integer_range[0],
+                                        to_value=integer_range[1], step=1)]
+    return d
+
+
+#: name -> (default, descriptor); all but ``loop`` fix the precomputed trial (read-only).
+PARAMETERS = {
+    'rate': (100.0, _descriptor(
+        'Publish rate = simulation sample rate (Hz)', float_range=(1.0, 5000.0))),
+    'tasks': (['S1', 'D1', 'D2', 'D3'], _descriptor(
+        'Tasks of the simulated trial, in order', additional='each of ' + ' '.join(TASKS))),
+    'durations': ([0.0], _descriptor(
+        'Duration of each task (s); [0.0] = the simulator defaults '
+        + str(DEFAULT_DURATIONS), additional='one positive value per task')),
+    'noise': (0.0005, _descriptor(
+        'Standard deviation of the marker noise per coordinate (m)', float_range=(0.0, 0.01))),
+    'seed': (0, _descriptor('Seed of every random draw (pose, noise)',
+                            integer_range=(0, 2**31 - 1))),
+    'side': ('right', _descriptor('Simulated hand side', additional='right or left')),
+    'hand_length': (0.1838, _descriptor(
+        'Hand length HL (m)', float_range=(0.10, 0.30))),
+    'world_motion': (True, _descriptor(
+        'Slow motion of the whole hand during dynamic tasks (bool)')),
+    'frame_id': ('mocap', _descriptor('header.frame_id of every marker (the mocap frame)')),
+    'label_format': ('{label}', _descriptor(
+        'Python format string of each marker label (ns and text), e.g. RHand:{label}',
+        additional='must contain {label}')),
+    'prefix': ('', _descriptor(
+        'Prefix of the truth joint names; empty = rh_ (right) or lh_ (left)')),
+    'scheduler': ('thread', _descriptor(
+        'thread: a dedicated thread sleeps until each deadline; timer: an rclpy timer',
+        additional='thread or timer')),
+    'loop': (False, _descriptor(
+        'Restart the trial after its last frame (bool); false: stop publishing',
+        read_only=False)),
+}
+
+
+def validate_parameter(name, value):
+    """
+    Return an error message for a bad parameter value, or None if it is acceptable.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name (a key of PARAMETERS).
+    value : object
+        Proposed value.
+
+    Returns
+    -------
+    str or None
+        Why the value is rejected.
+
+    """
+    if name == 'rate' and not 1.0 <= value <= 5000.0:
+        return f'rate must be in [1, 5000] Hz, got {value}'
+    if name == 'tasks':
+        bad = [t for t in value if t not in TASKS]
+        if not value or bad:
+            return f'tasks must be a non-empty list of {TASKS}, got {list(value)}'
+    if name == 'durations' and any(not d > 0.0 for d in value) and list(value) != [0.0]:
+        return f'durations must be positive (s), got {list(value)}'
+    if name == 'noise' and not 0.0 <= value <= 0.01:
+        return f'noise must be in [0, 0.01] m, got {value}'
+    if name == 'hand_length' and not 0.10 <= value <= 0.30:
+        return f'hand_length must be in [0.10, 0.30] m (metres, not mm), got {value}'
+    if name == 'side' and value not in ('right', 'left'):
+        return f'side must be right or left, got {value!r}'
+    if name == 'scheduler' and value not in ('thread', 'timer'):
+        return f'scheduler must be thread or timer, got {value!r}'
+    if name == 'label_format':
+        if '{label}' not in value:
+            return f'label_format must contain {{label}}, got {value!r}'
+        try:
+            value.format(label='BH0')
+        except (KeyError, IndexError, ValueError) as exc:
+            return f'label_format {value!r} is not a valid format string ({exc})'
+    if name == 'frame_id' and not value:
+        return 'frame_id must not be empty'
+    return None
+
+
+class MocapSimulatorNode(Node):
+    """Publish a precomputed simulated hand trial as MarkerArray frames, with its truth."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mocap_simulator', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        values = {}
+        for name in PARAMETERS:
+            value = self.get_parameter(name).value
+            if name in ('tasks', 'durations'):
+                value = list(value)
+            error = validate_parameter(name, value)
+            if error:
+                raise ValueError(f'mocap_simulator: {error}')
+            values[name] = value
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self._rate = float(values['rate'])
+        self._loop = bool(values['loop'])
+        durations = [d for d in values['durations'] if d > 0.0] or None
+        if durations is not None and len(durations) != len(values['tasks']):
+            raise ValueError(f'mocap_simulator: durations must have one value per task '
+                             f'({len(values["tasks"])}), got {values["durations"]}')
+        trial = simulate_sequence(
+            tasks=values['tasks'], durations=durations, side=values['side'], rate=self._rate,
+            noise=values['noise'], seed=values['seed'], hand_length=values['hand_length'],
+            world_motion=values['world_motion'])
+        self._time = trial.time
+        self._markers = np.ascontiguousarray(trial.markers, dtype=np.float64)
+        self._q = trial.q
+        self._phases = trial.phases
+        self._phase_of_frame = self._phase_indices(trial.time, trial.phases)
+        self._n_frames = len(trial.time)
+        labels = [values['label_format'].format(label=label) for label in LANDMARKS]
+        self._labels = labels
+        prefix = values['prefix'] or ('rh_' if values['side'] == 'right' else 'lh_')
+        self._joint_names = list(prefixed_joint_names(prefix))
+        self._template, self._stamp_view, self._stamp_idx, self._pos_view, self._pos_idx = \
+            self._marker_template(labels, values['frame_id'])
+        self._truth = JointState(name=self._joint_names)
+        self._pub = self.create_publisher(MarkerArray, 'markers', 10)
+        self._truth_pub = self.create_publisher(JointState, '~/truth/joint_states', 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._phase_pub = self.create_publisher(String, '~/phase', latched)
+        self._frame = 0
+        self._last_phase = None
+        self._published = 0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        self._timer = None
+        self.get_logger().info(
+            f'{self._n_frames} frames of {"+".join(values["tasks"])} '
+            f'({self._time[-1]:.1f} s) at {self._rate:g} Hz on {self._pub.topic_name}, '
+            f'labels {labels[0]!r}..., scheduler {values["scheduler"]}')
+        if values['scheduler'] == 'timer':
+            self._timer = self.create_timer(1.0 / self._rate, self.on_timer)
+        else:
+            self._thread = threading.Thread(target=self._run, name='mocap_simulator',
+                                            daemon=True)
+            self._thread.start()
+
+    @staticmethod
+    def _phase_indices(t, phases):
+        """Return the phase index of every frame (phase k covers [t_start, t_end))."""
+        starts = np.array([p[1] for p in phases])
+        return np.clip(np.searchsorted(starts, t + 1e-9, side='right') - 1, 0, len(phases) - 1)
+
+    def _marker_template(self, labels, frame_id):
+        """Serialise one MarkerArray and locate its stamps and positions in the bytes."""
+        msg = MarkerArray()
+        for i, label in enumerate(labels):
+            m = Marker(ns=label, text=label, id=i, type=Marker.SPHERE, action=Marker.ADD)
+            m.header.frame_id = frame_id
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = _MARKER_SCALE
+            m.color.r, m.color.g, m.color.b, m.color.a = 0.9, 0.6, 0.1, 1.0
+            msg.markers.append(m)
+        template = bytearray(serialize_message(msg))
+        order, stamp_offsets, position_offsets = marker_field_offsets(bytes(template))
+        # Views whose element k sits at byte 4 + k * size: body offsets are aligned to the
+        # element size relative to byte 4 (the end of the encapsulation header).
+        n_words = (len(template) - 4) // 4
+        stamp_view = np.ndarray((n_words,), dtype=order + 'u4', buffer=template, offset=4)
+        n_doubles = (len(template) - 4) // 8
+        pos_view = np.ndarray((n_doubles,), dtype=order + 'f8', buffer=template, offset=4)
+        stamp_idx = np.stack([(stamp_offsets - 4) // 4, (stamp_offsets - 4) // 4 + 1], axis=1)
+        pos_idx = ((position_offsets - 4) // 8)[:, None] + np.arange(3)
+        return template, stamp_view, stamp_idx, pos_view, pos_idx
+
+    @property
+    def n_frames(self):
+        """Number of frames of the precomputed trial."""
+        return self._n_frames
+
+    @property
+    def labels(self):
+        """The 25 published marker labels, formatted, in LANDMARKS order."""
+        return list(self._labels)
+
+    def on_set_parameters(self, params):
+        """Validate runtime parameter changes (only ``loop`` is writable)."""
+        for param in params:
+            if param.name in PARAMETERS:
+                error = validate_parameter(param.name, param.value)
+                if error:
+                    return SetParametersResult(successful=False, reason=error)
+        for param in params:
+            if param.name == 'loop':
+                self._loop = bool(param.value)
+        return SetParametersResult(successful=True)
+
+    def on_timer(self):
+        """Publish the next frame (timer scheduler)."""
+        if not self.publish_next():
+            self._timer.cancel()
+
+    def _run(self):
+        """Publish frames on a deadline schedule (thread scheduler)."""
+        period = 1.0 / self._rate
+        start = time.monotonic()
+        k = 0
+        while not self._stop.is_set():
+            deadline = start + k * period
+            delay = deadline - time.monotonic()
+            if delay > 0.0:
+                if self._stop.wait(delay):
+                    break
+            elif -delay > _MAX_LAG_FRAMES * period:
+                start, k = time.monotonic(), 0  # re-anchor, don't burst
+            try:
+                if not self.publish_next():
+                    break
+            except Exception as exc:  # context shut down under us
+                if self._stop.is_set() or not self.context.ok():
+                    break
+                self.get_logger().error(f'publishing failed: {exc}')
+                raise
+            k += 1
+
+    def publish_next(self):
+        """
+        Publish the next frame (markers, truth, phase on change).
+
+        Returns
+        -------
+        bool
+            False once the trial has ended and ``loop`` is false (nothing was published).
+
+        """
+        with self._lock:
+            k = self._frame
+            if k >= self._n_frames:
+                if not self._loop:
+                    return False
+                k = 0
+            self._frame = k + 1
+            now = self.get_clock().now()
+            sec, nanosec = now.seconds_nanoseconds()
+            self._stamp_view[self._stamp_idx[:, 0]] = np.uint32(sec & 0xFFFFFFFF)
+            self._stamp_view[self._stamp_idx[:, 1]] = nanosec
+            self._pos_view[self._pos_idx] = self._markers[k]
+            self._pub.publish(bytes(self._template))
+            truth = self._truth
+            truth.header.stamp.sec = sec
+            truth.header.stamp.nanosec = nanosec
+            truth.position = self._q[k].tolist()
+            self._truth_pub.publish(truth)
+            phase = int(self._phase_of_frame[k])
+            if phase != self._last_phase:
+                self._last_phase = phase
+                self._phase_pub.publish(String(data=self._phases[phase][0]))
+            self._published += 1
+            if k + 1 >= self._n_frames and not self._loop:
+                self._phase_pub.publish(String(data='done'))
+                self.get_logger().info(f'trial finished after {self._published} frames')
+            return True
+
+    def destroy_node(self):
+        """Stop the publishing thread, then destroy the node."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the mocap simulator node until Ctrl-C (console script ``mocap_simulator``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = MocapSimulatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(exc)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
