@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors  # noqa: A005 (the package name is fixed)
 # SPDX-License-Identifier: Apache-2.0
-"""File input and output: marker trials (CSV, C3D), label maps, results and ground truth.
+"""
+File input and output: marker trials (CSV, C3D), label maps, results and ground truth.
 
 All arrays are SI (m, s, rad) and use the canonical orders of ``hand_kinematics.model``.
 """
@@ -15,7 +16,8 @@ MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d'}
 
 
 def load_label_map(path):
-    """Load a label map ``{their_label: canonical_label}`` from a YAML file.
+    """
+    Load a label map ``{their_label: canonical_label}`` from a YAML file.
 
     Parameters
     ----------
@@ -34,6 +36,7 @@ def load_label_map(path):
     ValueError
         If the file is not a YAML mapping of strings to canonical labels (the bad entries
         are named).
+
     """
     with open(path, encoding='utf-8') as stream:
         try:
@@ -50,7 +53,8 @@ def load_label_map(path):
 
 
 def read_markers(path, label_map=None):
-    """Read a marker trial, CSV or C3D by file name extension.
+    """
+    Read a marker trial, CSV or C3D by file name extension.
 
     Parameters
     ----------
@@ -72,6 +76,7 @@ def read_markers(path, label_map=None):
         For an unknown extension or a file that does not parse.
     FileNotFoundError
         If the file does not exist.
+
     """
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext not in MARKER_FORMATS:

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Marker trials from C3D files (through ezc3d), matched to the canonical labels.
+"""
+Marker trials from C3D files (through ezc3d), matched to the canonical labels.
 
 Label matching, for each canonical label of ``LANDMARKS``, first hit wins:
 
@@ -57,7 +58,8 @@ def _strip_prefix(label):
 
 
 def match_labels(file_labels, label_map=None):
-    """Return, for each canonical label, the index of its file label.
+    """
+    Return, for each canonical label, the index of its file label.
 
     Parameters
     ----------
@@ -76,6 +78,7 @@ def match_labels(file_labels, label_map=None):
     ValueError
         If ``label_map`` maps to a non-canonical label, or a canonical label has no match
         (the message lists the missing ones and the labels the file has).
+
     """
     label_map = dict(label_map or {})
     bad = sorted(str(v) for v in label_map.values() if v not in LANDMARKS)
@@ -110,7 +113,8 @@ def match_labels(file_labels, label_map=None):
 
 
 def read_c3d(path, label_map=None):
-    """Read the 25 canonical markers from a C3D file.
+    """
+    Read the 25 canonical markers from a C3D file.
 
     Parameters
     ----------
@@ -132,6 +136,7 @@ def read_c3d(path, label_map=None):
         If the file does not exist.
     ValueError
         If the file cannot be read as C3D, its units are unknown, or labels are missing.
+
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -169,7 +174,8 @@ def read_c3d(path, label_map=None):
 
 
 def write_c3d(path, time, markers, units='mm', labels=None, residuals=None):
-    """Write markers to a C3D file with ezc3d (used by tests and for exporting trials).
+    """
+    Write markers to a C3D file with ezc3d (used by tests and for exporting trials).
 
     Parameters
     ----------
@@ -185,6 +191,7 @@ def write_c3d(path, time, markers, units='mm', labels=None, residuals=None):
         Point labels; default ``LANDMARKS`` (then K must be 25).
     residuals : ndarray, shape (N, K), optional
         Residuals to store; negative marks a point invalid. Default 0 (-1 where NaN).
+
     """
     if units not in UNIT_FACTORS:
         raise ValueError(f'units must be one of {sorted(UNIT_FACTORS)}, got {units!r}')

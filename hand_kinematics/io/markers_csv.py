@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Marker trials as CSV files, and the numeric-table helpers the other CSV formats share.
+"""
+Marker trials as CSV files, and the numeric-table helpers the other CSV formats share.
 
 Format (fixed): a header row, then one row per frame. Column ``time`` (s), then
 ``<Label>_x, <Label>_y, <Label>_z`` for the 25 canonical labels in ``LANDMARKS`` order, in
@@ -34,7 +35,8 @@ CELL_FORMAT = '%.10g'
 
 
 def atomic_write_text(path, text):
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder + rename).
+    """
+    Write ``text`` to ``path`` atomically (temporary file in the same folder + rename).
 
     Parameters
     ----------
@@ -47,6 +49,7 @@ def atomic_write_text(path, text):
     ------
     FileNotFoundError
         If the target folder does not exist.
+
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
@@ -67,7 +70,8 @@ def atomic_write_text(path, text):
 
 
 def format_table(columns, data):
-    """Return CSV text: a header row and one row per line of ``data`` (NaN -> empty cell).
+    """
+    Return CSV text: a header row and one row per line of ``data`` (NaN -> empty cell).
 
     Parameters
     ----------
@@ -75,6 +79,7 @@ def format_table(columns, data):
         Column names.
     data : ndarray, shape (N, K)
         Numbers; NaN is written as an empty cell.
+
     """
     data = np.asarray(data, dtype=float)
     if data.ndim != 2 or data.shape[1] != len(columns):
@@ -128,7 +133,8 @@ def _fill_empty_cells(body):
 
 
 def read_table(path, what='table'):
-    """Read a numeric CSV table with a header row.
+    """
+    Read a numeric CSV table with a header row.
 
     Parameters
     ----------
@@ -151,6 +157,7 @@ def read_table(path, what='table'):
     ValueError
         If the header is missing or repeats a name, or a cell is not a number (the message
         names its row and column), or a row has the wrong number of cells.
+
     """
     path = os.fspath(path)
     with open(path, encoding='utf-8', newline='') as stream:
@@ -194,7 +201,8 @@ def _group_axes(names):
 
 
 def select_columns(path, columns, data, wanted, what):
-    """Return the columns ``wanted`` of a table, shape (N, len(wanted)).
+    """
+    Return the columns ``wanted`` of a table, shape (N, len(wanted)).
 
     Missing columns raise ``ValueError`` naming all of them; unknown extra columns are
     ignored with one warning.
@@ -225,7 +233,8 @@ def _rename_columns(columns, label_map):
 
 
 def read_marker_csv(path, label_map=None):
-    """Read a marker trial.
+    """
+    Read a marker trial.
 
     Parameters
     ----------
@@ -248,6 +257,7 @@ def read_marker_csv(path, label_map=None):
     ValueError
         Missing columns (named), a non-numeric cell (row and column named), or a missing or
         non-finite time.
+
     """
     columns, data = read_table(path, 'marker CSV')
     columns = _rename_columns(columns, label_map)
@@ -262,7 +272,8 @@ def read_marker_csv(path, label_map=None):
 
 
 def write_marker_csv(path, time, markers):
-    """Write a marker trial atomically (NaN markers as empty cells).
+    """
+    Write a marker trial atomically (NaN markers as empty cells).
 
     Parameters
     ----------
@@ -272,6 +283,7 @@ def write_marker_csv(path, time, markers):
         Sample times (s).
     markers : ndarray, shape (N, 25, 3)
         Marker positions (m), ``LANDMARKS`` order.
+
     """
     time = np.asarray(time, dtype=float).reshape(-1)
     markers = np.asarray(markers, dtype=float)

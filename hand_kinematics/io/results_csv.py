@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Processing results and simulator ground truth as CSV files.
+"""
+Processing results and simulator ground truth as CSV files.
 
 Result CSV (``write_result_csv``), one row per frame:
 
@@ -41,7 +42,8 @@ def _time(time, n):
 
 
 def write_result_csv(path, time, result):
-    """Write a processing result atomically.
+    """
+    Write a processing result atomically.
 
     Parameters
     ----------
@@ -52,6 +54,7 @@ def write_result_csv(path, time, result):
     result : HandResult
         From ``HandPipeline.process`` (N frames): ``q`` (N, 26) rad, ``cors`` (N, 15, 3) m,
         ``errors`` (N, 25) m.
+
     """
     n = result.q.shape[0]
     time = _time(time, n)
@@ -61,11 +64,13 @@ def write_result_csv(path, time, result):
 
 
 def read_result_csv(path):
-    """Read a result CSV.
+    """
+    Read a result CSV.
 
     Parameters
     ----------
     path : str or os.PathLike
+        A file written by ``write_result_csv`` (column order may differ).
 
     Returns
     -------
@@ -78,6 +83,7 @@ def read_result_csv(path):
     ------
     ValueError
         If a column is missing (named) or a cell is not a number.
+
     """
     columns, data = read_table(path, 'result CSV')
     table = select_columns(path, columns, data, RESULT_COLUMNS, 'the result CSV')
@@ -93,7 +99,8 @@ def read_result_csv(path):
 
 
 def write_truth_csv(path, trial):
-    """Write the ground truth of a ``SimulatedTrial`` atomically.
+    """
+    Write the ground truth of a ``SimulatedTrial`` atomically.
 
     Parameters
     ----------
@@ -101,6 +108,7 @@ def write_truth_csv(path, trial):
         Target CSV file.
     trial : SimulatedTrial
         Needs ``time`` (N,) s, ``q`` (N, 26) rad, ``cors`` (N, 15, 3) m, ``tips`` (N, 5, 3) m.
+
     """
     n = len(trial.time)
     data = np.column_stack([trial.time, trial.q, trial.cors.reshape(n, -1),
@@ -109,7 +117,8 @@ def write_truth_csv(path, trial):
 
 
 def read_truth_csv(path):
-    """Read a truth CSV.
+    """
+    Read a truth CSV.
 
     Returns
     -------
@@ -120,6 +129,7 @@ def read_truth_csv(path):
     ------
     ValueError
         If a column is missing (named) or a cell is not a number.
+
     """
     columns, data = read_table(path, 'truth CSV')
     table = select_columns(path, columns, data, TRUTH_COLUMNS, 'the truth CSV')

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""The offline command-line tool ``hand_kinematics_tool`` (one module per subcommand).
+"""
+The offline command-line tool ``hand_kinematics_tool`` (one module per subcommand).
 
 Each ``cmd_<name>.py`` exposes ``HELP`` (one line), ``add_arguments(parser)`` and
 ``run(args) -> int``; ``cli._COMMANDS`` lists the modules.
@@ -12,7 +13,8 @@ import numpy as np
 
 
 def error_stats(values):
-    """Return ``{'mean', 'rms', 'max', 'n'}`` of the finite entries of ``values`` (any shape).
+    """
+    Return ``{'mean', 'rms', 'max', 'n'}`` of the finite entries of ``values`` (any shape).
 
     ``values`` are error magnitudes in any unit (the result keeps it); NaN entries are
     skipped, and with no finite entry the statistics are NaN and ``n`` is 0.
@@ -26,14 +28,18 @@ def error_stats(values):
 
 
 def text_table(headers, rows, floatfmt='.3f'):
-    """Return a plain-text table: left-aligned first column, right-aligned numbers.
+    """
+    Return a plain-text table: left-aligned first column, right-aligned numbers.
 
     Parameters
     ----------
     headers : sequence of str
+        Column titles.
     rows : sequence of sequence
         Cells; floats are formatted with ``floatfmt`` (NaN as ``-``), others with ``str``.
     floatfmt : str
+        ``format`` specification of float cells.
+
     """
     def cell(value):
         if isinstance(value, float):

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Console script ``hand_kinematics_tool``: simulate, identify, process and evaluate offline.
+"""
+Console script ``hand_kinematics_tool``: simulate, identify, process and evaluate offline.
 
 Every subcommand lives in ``hand_kinematics/tools/cmd_<name>.py`` and exposes ``HELP`` (one
 line), ``add_arguments(parser)`` and ``run(args) -> int``. To add one, write the module and
@@ -58,7 +59,8 @@ def _error_text(exc):
 
 
 def main(argv=None):
-    """Run the tool.
+    """
+    Run the tool.
 
     Parameters
     ----------
@@ -70,6 +72,7 @@ def main(argv=None):
     int
         0 on success, 2 on a user error (bad arguments or input), a command's own status
         otherwise.
+
     """
     parser = build_parser()
     try:

@@ -45,7 +45,8 @@ def _jsonable(stats_by_name, unit):
 
 
 def evaluate(time, result, truth=None):
-    """Return the error statistics: ``{'markers', 'cors', 'joints'}`` of ``{name: stats}``.
+    """
+    Return the error statistics: ``{'markers', 'cors', 'joints'}`` of ``{name: stats}``.
 
     Markers and CoRs in mm, joints in degrees (absolute error); ``'overall'`` entries pool
     every sample. ``cors`` and ``joints`` only with ``truth`` (from ``read_truth_csv``).

@@ -25,7 +25,8 @@ def add_arguments(parser):
 
 
 def load_and_process(calibration_path, input_path, label_map_path=None):
-    """Load a calibration and a trial and process it.
+    """
+    Load a calibration and a trial and process it.
 
     Returns
     -------
@@ -34,6 +35,7 @@ def load_and_process(calibration_path, input_path, label_map_path=None):
     markers : ndarray, shape (N, 25, 3)
         m, as read.
     result : HandResult
+
     """
     cal = load_calibration(calibration_path)
     label_map = load_label_map(label_map_path) if label_map_path else None

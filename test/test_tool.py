@@ -1,0 +1,200 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+The ``hand_kinematics_tool`` command line, run in-process on real files in tmp_path.
+
+Accuracy is checked against the simulator's ground truth (the truth CSV), never against the
+estimator's own forward model.
+"""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from hand_kinematics.io.markers_csv import read_marker_csv, write_marker_csv
+from hand_kinematics.io.results_csv import read_result_csv, read_truth_csv, RESULT_COLUMNS
+from hand_kinematics.model.names import CORS, JOINTS, LANDMARKS
+from hand_kinematics.pipeline import RECONSTRUCTED
+from hand_kinematics.tools.cli import _COMMANDS, main
+import numpy as np
+import pytest
+
+HL = '0.1838'
+FINGER_FLEX = [j for j in JOINTS if j.endswith(('_pip_flex', '_dip_flex'))]
+
+
+def run_tool(capsys, *argv):
+    """Run the tool in-process; return (status, stdout, stderr)."""
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.fixture(scope='module')
+def work(tmp_path_factory):
+    """Simulate S1 and D2 (noise-free, seeded) and identify; return the folder."""
+    d = tmp_path_factory.mktemp('tool')
+    assert main(['simulate', '--task', 'S1', '--duration', '0.5', '--rate', '50', '--seed', '4',
+                 '--output', str(d / 's1.csv')]) == 0
+    assert main(['simulate', '--task', 'D2', '--duration', '4', '--rate', '50', '--seed', '4',
+                 '--output', str(d / 'd2.csv'), '--truth', str(d / 'd2_truth.csv')]) == 0
+    assert main(['identify', '--reference', str(d / 's1.csv'), '--hand-length', HL,
+                 '--output', str(d / 'cal.yaml')]) == 0
+    return d
+
+
+def test_commands_are_listed():
+    assert _COMMANDS[:4] == ('simulate', 'identify', 'process', 'evaluate')
+
+
+def test_simulate_writes_truth_columns(work):
+    header = (work / 'd2_truth.csv').read_text().splitlines()[0].split(',')
+    assert header[:27] == ['time'] + list(JOINTS)
+    assert f'cor_{CORS[0]}_x' in header and header[-3:] == ['tip_little_x', 'tip_little_y',
+                                                            'tip_little_z']
+
+
+def test_process_matches_simulator_truth(work, capsys):
+    out_csv = work / 'result.csv'
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'd2.csv', '--output', out_csv)
+    assert status == 0, err
+    assert 'frames: 201' in out and 'marker error' in out
+    header = out_csv.read_text().splitlines()[0].split(',')
+    assert tuple(header) == RESULT_COLUMNS
+    result = read_result_csv(out_csv)
+    truth = read_truth_csv(work / 'd2_truth.csv')
+    # The trial flexes the fingers by tens of degrees: the check is not trivial.
+    idx = [JOINTS.index(j) for j in FINGER_FLEX]
+    assert np.degrees(np.ptp(truth['q'][:, idx], axis=0)).min() > 10.0
+    q_err = np.degrees(np.abs(result['q'][:, idx] - truth['q'][:, idx]))
+    assert q_err.max() < 0.5
+    cor_err = np.linalg.norm(result['cors'] - truth['cors'], axis=-1)
+    assert cor_err.max() < 0.5e-3
+
+
+def test_identify_with_dynamic_prints_regression(work, capsys):
+    status, out, err = run_tool(capsys, 'identify', '--reference', work / 's1.csv',
+                                '--dynamic', work / 'd2.csv', '--hand-length', HL,
+                                '--degree', '1', '--output', work / 'cal_dyn.yaml')
+    assert status == 0, err
+    assert 'q-Q regression' in out and 'intercept (deg)' in out and 'R^2' in out
+    assert 'index_pip_flex' in out
+    assert 'BH_R_BT' in out and 'ring' in out and 'little' in out and '(mm)' in out
+    assert (work / 'cal_dyn.yaml').is_file()
+
+
+def test_evaluate_tables_and_json(work, capsys):
+    status, out, err = run_tool(capsys, 'evaluate', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'd2.csv', '--truth', work / 'd2_truth.csv',
+                                '--json', work / 'eval.json')
+    assert status == 0, err
+    assert 'marker error' in out and 'CoR error' in out and 'joint angle error' in out
+    doc = json.loads((work / 'eval.json').read_text())
+    assert set(doc['markers']) == set(RECONSTRUCTED) | {'overall'}
+    assert doc['cors']['overall']['max_mm'] < 0.5
+    assert doc['joints']['index_pip_flex']['max_deg'] < 0.5
+
+
+def test_c3d_end_to_end(work, capsys):
+    from hand_kinematics.io.c3d import write_c3d
+    time, markers = read_marker_csv(work / 'd2.csv')
+    labels = [f'Subject:{lab}' for lab in LANDMARKS]
+    write_c3d(work / 'd2.c3d', time, markers, units='mm', labels=labels)
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'd2.c3d', '--output', work / 'c3d.csv')
+    assert status == 0, err
+    result = read_result_csv(work / 'c3d.csv')
+    truth = read_truth_csv(work / 'd2_truth.csv')
+    assert np.degrees(np.nanmax(np.abs(result['q'] - truth['q']))) < 0.5
+    assert np.nanmax(np.linalg.norm(result['cors'] - truth['cors'], axis=-1)) < 0.5e-3
+
+
+def test_missing_digit_markers_are_skipped(work, capsys):
+    time, markers = read_marker_csv(work / 'd2.csv')
+    markers[10:22, LANDMARKS.index('DIP2')] = np.nan
+    write_marker_csv(work / 'gaps.csv', time, markers)
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'gaps.csv', '--output', work / 'gaps_r.csv')
+    assert status == 0, err
+    assert 'index: 12 frames skipped (missing markers)' in out
+    assert 'middle:' not in out
+    rows = (work / 'gaps_r.csv').read_text().splitlines()
+    header = rows[0].split(',')
+    row = rows[1 + 15].split(',')  # frame 15
+    cell = dict(zip(header, row))
+    assert cell['index_pip_flex'] == '' and cell['cor_index_pip_x'] == ''
+    assert cell['err_DIP2'] == ''
+    assert cell['middle_pip_flex'] != '' and cell['thumb_ip_flex'] != ''
+    assert cell['cor_little_dip_z'] != ''
+    assert dict(zip(header, rows[1 + 30].split(',')))['index_pip_flex'] != ''
+
+
+def _assert_user_error(status, err, *words):
+    assert status == 2
+    assert 'Traceback' not in err
+    assert err.startswith('hand_kinematics_tool ')
+    assert ': error: ' in err
+    for word in words:
+        assert word in err, err
+
+
+def test_user_error_missing_file(work, capsys):
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'nope.csv', '--output', work / 'x.csv')
+    _assert_user_error(status, err, 'process', 'nope.csv')
+
+
+def test_user_error_corrupt_calibration_names_field(work, capsys):
+    text = (work / 'cal.yaml').read_text()
+    assert 'hand_length:' in text
+    bad = work / 'bad_cal.yaml'
+    bad.write_text(text.replace('hand_length:', 'hand_length: oops #', 1))
+    status, out, err = run_tool(capsys, 'process', '--calibration', bad,
+                                '--input', work / 'd2.csv', '--output', work / 'x.csv')
+    _assert_user_error(status, err, 'hand_length')
+    bad.write_text('side: right\n  : : [\n')
+    status, out, err = run_tool(capsys, 'evaluate', '--calibration', bad,
+                                '--input', work / 'd2.csv')
+    _assert_user_error(status, err, 'YAML')
+
+
+def test_user_error_millimetres(work, capsys):
+    time, markers = read_marker_csv(work / 'd2.csv')
+    write_marker_csv(work / 'mm.csv', time, markers * 1000.0)
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'mm.csv', '--output', work / 'x.csv')
+    _assert_user_error(status, err, 'millimetres')
+    status, out, err = run_tool(capsys, 'identify', '--reference', work / 's1.csv',
+                                '--hand-length', '183.8', '--output', work / 'x.yaml')
+    _assert_user_error(status, err, 'millimetres')
+
+
+def test_user_error_missing_columns(work, capsys):
+    lines = (work / 's1.csv').read_text().splitlines()
+    cut = [','.join(line.split(',')[:-3]) for line in lines]  # drop Tip5_x/_y/_z
+    (work / 'cut.csv').write_text('\n'.join(cut) + '\n')
+    status, out, err = run_tool(capsys, 'identify', '--reference', work / 'cut.csv',
+                                '--hand-length', HL, '--output', work / 'x.yaml')
+    _assert_user_error(status, err, 'identify', 'Tip5')
+    assert not (work / 'x.yaml').exists()
+
+
+def test_usage_error_returns_2(capsys):
+    status, out, err = run_tool(capsys, 'simulate', '--task', 'S9', '--output', 'x.csv')
+    assert status == 2 and 'invalid choice' in err
+
+
+def test_installed_console_script_help():
+    script = Path(sys.prefix) / 'bin' / 'hand_kinematics_tool'
+    if not script.exists():
+        script = Path(__file__).resolve().parent.parent / '.venv' / 'bin' / 'hand_kinematics_tool'
+    if not script.exists():
+        pytest.skip('the console script is not installed (build the venv: '
+                    'scripts/setup_venv.sh)')
+    done = subprocess.run([str(script), '--help'], capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    for name in ('simulate', 'identify', 'process', 'evaluate'):
+        assert name in done.stdout
