@@ -18,7 +18,7 @@ import pytest
 
 @pytest.fixture(scope='module')
 def trial():
-    """Simulate a short D2 trial (right hand, seeded; world frame, metres)."""
+    """Simulate 1 s of D2 at 50 Hz: right hand, seeded, world frame, metres."""
     return simulate('D2', duration=1.0, rate=50.0, noise=0.0002, seed=3)
 
 
