@@ -1,0 +1,506 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+The one boundary between ROS messages and the core's numpy arrays.
+
+Everything the node publishes or reads is converted here and nowhere else, and this module
+is the one place that knows the ROS quaternion order (x, y, z, w).
+
+Input: a :class:`hand_kinematics.ros.marker_reader.ParsedMarkers` record (from the raw CDR
+reader or from a deserialised ``visualization_msgs/MarkerArray``) becomes a (25, 3) array of
+canonical markers (metres, NaN where missing) and a :class:`MarkerReport` of what was wrong
+with the labels. Label resolution (:class:`LabelResolver`): the label is the marker's ``ns``
+or ``text``; a leading ``label_prefix`` (e.g. ``'RHand:'``) is stripped; the result (or, if
+that is not found, the full label) is looked up in ``label_map`` (``'their_label=canonical'``
+entries); a label that is already canonical maps to itself; anything else is unknown.
+
+Output: ``sensor_msgs/JointState`` (only the joints of valid digits, never NaN),
+``geometry_msgs/TransformStamped`` lists for TF, and the ``~/markers_estimated``
+``visualization_msgs/MarkerArray``.
+"""
+
+from dataclasses import dataclass, field
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, TransformStamped
+from hand_kinematics.model.names import (
+    CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names)
+import numpy as np
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+#: Colours (r, g, b, a) of the three ``~/markers_estimated`` namespaces.
+COLOURS = {
+    'measured': (0.1, 0.5, 1.0, 1.0),    # blue: the markers as measured
+    'estimated': (1.0, 0.55, 0.0, 1.0),  # orange: X-hat reconstructed from q by the model
+    'cors': (0.9, 0.1, 0.1, 1.0),        # red: centres of rotation
+}
+#: Sphere diameters (m) of the three namespaces.
+SIZES = {'measured': 0.008, 'estimated': 0.006, 'cors': 0.006}
+
+_LANDMARK_INDEX = {name: i for i, name in enumerate(LANDMARKS)}
+
+#: Joint slice of each digit in ``JOINTS`` order.
+DIGIT_JOINT_SLICES = {}
+_start = 0
+for _digit in DIGITS:
+    _n = len(DIGIT_CHAINS[_digit].joint_names)
+    DIGIT_JOINT_SLICES[_digit] = slice(_start, _start + _n)
+    _start += _n
+assert _start == len(JOINTS)
+#: CoR indices (``CORS`` order) of each digit.
+DIGIT_COR_INDICES = {d: tuple(CORS.index(c) for c in DIGIT_CHAINS[d].cor_names if c)
+                     for d in DIGITS}
+
+
+# ------------------------------------------------------------------------------- labels
+
+def parse_label_map(entries):
+    """
+    Parse ``'their_label=canonical'`` entries into a dict.
+
+    Parameters
+    ----------
+    entries : sequence of str or mapping
+        A mapping is taken as ``{their_label: canonical}`` directly.
+
+    Returns
+    -------
+    dict
+        ``{their_label: canonical}``.
+
+    Raises
+    ------
+    ValueError
+        If an entry has no ``=``, an empty side, a canonical label that is not one of the 25
+        ``LANDMARKS``, or repeats a label.
+    """
+    if isinstance(entries, dict):
+        items = list(entries.items())
+    else:
+        items = []
+        for entry in entries or ():
+            if not isinstance(entry, str) or '=' not in entry:
+                raise ValueError(f'label_map entry {entry!r} must read "their_label=canonical"')
+            theirs, _, canonical = entry.partition('=')
+            items.append((theirs.strip(), canonical.strip()))
+    out = {}
+    for theirs, canonical in items:
+        if not theirs or not canonical:
+            raise ValueError(f'label_map entry {theirs!r}={canonical!r} has an empty side')
+        if canonical not in _LANDMARK_INDEX:
+            raise ValueError(f'label_map entry {theirs}={canonical}: {canonical!r} is not a '
+                             f'canonical label; expected one of {list(LANDMARKS)}')
+        if theirs in out:
+            raise ValueError(f'label_map: label {theirs!r} is mapped twice')
+        out[theirs] = canonical
+    return out
+
+
+class LabelResolver:
+    """
+    Map a source label to its canonical landmark index (cached: labels repeat every frame).
+
+    Parameters
+    ----------
+    label_map : sequence of str or mapping
+        ``'their_label=canonical'`` entries (see :func:`parse_label_map`).
+    label_prefix : str
+        Stripped from the start of every label that has it (e.g. ``'RHand:'``).
+    """
+
+    def __init__(self, label_map=(), label_prefix=''):
+        self.label_map = parse_label_map(label_map)
+        self.label_prefix = label_prefix or ''
+        self._cache = {}
+
+    def __call__(self, label):
+        """Return the ``LANDMARKS`` index of ``label``, or -1 if it is unknown."""
+        try:
+            return self._cache[label]
+        except KeyError:
+            pass
+        name = label
+        if self.label_prefix and name.startswith(self.label_prefix):
+            name = name[len(self.label_prefix):]
+        canonical = self.label_map.get(name, self.label_map.get(label, name))
+        index = _LANDMARK_INDEX.get(canonical, -1)
+        if len(self._cache) < 10000:  # a source inventing labels must not grow it forever
+            self._cache[label] = index
+        return index
+
+
+@dataclass
+class MarkerReport:
+    """
+    What was wrong with the labels and positions of one MarkerArray.
+
+    Attributes
+    ----------
+    unknown : list of str
+        Source labels that map to no canonical landmark (ignored).
+    duplicates : list of str
+        Canonical labels given by more than one marker (treated as missing).
+    nonfinite : list of str
+        Canonical labels with a NaN or infinite coordinate (treated as missing).
+    other_frame : list of str
+        Source labels whose ``header.frame_id`` differs from the first marker's (dropped).
+    missing : list of str
+        Canonical labels absent from the frame after all of the above.
+    """
+
+    unknown: list = field(default_factory=list)
+    duplicates: list = field(default_factory=list)
+    nonfinite: list = field(default_factory=list)
+    other_frame: list = field(default_factory=list)
+    missing: list = field(default_factory=list)
+
+    @property
+    def label_problems(self):
+        """Return True if any label was unknown, duplicated, non-finite or in another frame."""
+        return bool(self.unknown or self.duplicates or self.nonfinite or self.other_frame)
+
+
+def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix='',
+                        unit_scale=1.0, resolver=None, out=None):
+    """
+    Convert one parsed MarkerArray into the canonical (25, 3) marker array.
+
+    Parameters
+    ----------
+    parsed : ParsedMarkers
+        From ``marker_reader.parse_marker_array`` or ``parsed_from_msg``.
+    label_source : {'ns', 'text'}
+        Which marker field carries the label.
+    label_map : sequence of str or mapping
+        ``'their_label=canonical'`` entries (ignored when ``resolver`` is given).
+    label_prefix : str
+        Prefix stripped from labels (ignored when ``resolver`` is given).
+    unit_scale : float
+        Factor from the source unit to metres (1.0; 0.001 for millimetres).
+    resolver : LabelResolver, optional
+        A prepared resolver (the node keeps one; faster than re-parsing ``label_map``).
+    out : ndarray, shape (25, 3), optional
+        Array to fill (e.g. a ring-buffer slot); a new one is allocated if omitted.
+
+    Returns
+    -------
+    markers : ndarray, shape (25, 3)
+        Positions (m) in ``parsed.frame_id``, ``LANDMARKS`` order; NaN where missing.
+    report : MarkerReport
+    """
+    if label_source not in ('ns', 'text'):
+        raise ValueError(f"label_source must be 'ns' or 'text', got {label_source!r}")
+    if resolver is None:
+        resolver = LabelResolver(label_map, label_prefix)
+    labels = parsed.ns if label_source == 'ns' else parsed.text
+    markers = np.full((len(LANDMARKS), 3), np.nan) if out is None else out
+    markers.fill(np.nan)
+    report = MarkerReport()
+    positions = np.asarray(parsed.positions, dtype=float).reshape(-1, 3)
+    frame_ids = getattr(parsed, 'frame_ids', None)
+    frame_id = parsed.frame_id
+    seen = {}
+    rows = []
+    targets = []
+    for k, label in enumerate(labels):
+        if frame_ids is not None and frame_ids[k] != frame_id:
+            report.other_frame.append(label)
+            continue
+        index = resolver(label)
+        if index < 0:
+            report.unknown.append(label)
+            continue
+        if index in seen:
+            seen[index] += 1
+            continue
+        seen[index] = 1
+        rows.append(k)
+        targets.append(index)
+    if rows:
+        values = positions[rows] * unit_scale
+        finite = np.isfinite(values).all(axis=1)
+        for index, value, ok in zip(targets, values, finite):
+            if seen[index] > 1:
+                continue
+            if ok:
+                markers[index] = value
+            else:
+                report.nonfinite.append(LANDMARKS[index])
+    report.duplicates = [LANDMARKS[i] for i, n in seen.items() if n > 1]
+    present = np.isfinite(markers).all(axis=1)
+    report.missing = [LANDMARKS[i] for i in np.flatnonzero(~present)]
+    return markers, report
+
+
+# ------------------------------------------------------------------------------- rotations
+
+def quaternions_from_matrices(R):
+    """
+    Return unit quaternions (x, y, z, w), w >= 0, of rotation matrices.
+
+    Parameters
+    ----------
+    R : ndarray, shape (..., 3, 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        ROS order (x, y, z, w).
+    """
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    # Shepperd: the four candidate squares, take the largest per matrix (numerically safe).
+    t = np.stack([1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
+                  1.0 - m00 - m11 + m22, 1.0 + m00 + m11 + m22], axis=-1)
+    k = np.argmax(t, axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))
+    s = 0.5 / np.sqrt(np.maximum(np.take_along_axis(t, k[..., None], -1)[..., 0], 1e-300))
+    r10, r01 = R[..., 1, 0], R[..., 0, 1]
+    r20, r02 = R[..., 2, 0], R[..., 0, 2]
+    r21, r12 = R[..., 2, 1], R[..., 1, 2]
+    cand = [
+        np.stack([t[..., 0], r01 + r10, r02 + r20, r21 - r12], -1),
+        np.stack([r01 + r10, t[..., 1], r12 + r21, r02 - r20], -1),
+        np.stack([r02 + r20, r12 + r21, t[..., 2], r10 - r01], -1),
+        np.stack([r21 - r12, r02 - r20, r10 - r01, t[..., 3]], -1),
+    ]
+    for i in range(4):
+        sel = k == i
+        q[sel] = cand[i][sel]
+    q *= s[..., None]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q[q[..., 3] < 0] *= -1.0
+    return q
+
+
+def quaternion_from_matrix(R):
+    """Return the unit quaternion ``(x, y, z, w)`` (ROS order, w >= 0) of a 3x3 rotation."""
+    return tuple(float(v) for v in quaternions_from_matrices(np.asarray(R)[:3, :3]))
+
+
+# ------------------------------------------------------------------------------- messages
+
+def to_time(stamp):
+    """Return a ``builtin_interfaces/Time`` from a Time, a ``(sec, nanosec)`` pair or seconds."""
+    if isinstance(stamp, Time):
+        return stamp
+    if isinstance(stamp, (tuple, list)):
+        return Time(sec=int(stamp[0]), nanosec=int(stamp[1]))
+    seconds = float(stamp)
+    sec = int(np.floor(seconds))
+    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999999999))
+
+
+def transform_from_matrix(T, stamp, parent, child, quaternion=None):
+    """Return a ``TransformStamped`` of the 4x4 pose ``T`` of ``child`` in ``parent``."""
+    msg = TransformStamped()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = parent
+    msg.child_frame_id = child
+    tr = msg.transform.translation
+    tr.x, tr.y, tr.z = (float(v) for v in T[:3, 3])
+    x, y, z, w = quaternion if quaternion is not None else quaternion_from_matrix(T[:3, :3])
+    rot = msg.transform.rotation
+    rot.x, rot.y, rot.z, rot.w = float(x), float(y), float(z), float(w)
+    return msg
+
+
+def valid_joint_mask(result, index=0):
+    """Return the (26,) bool mask of joints to publish: valid digit and finite angle."""
+    mask = np.zeros(len(JOINTS), dtype=bool)
+    for j, digit in enumerate(DIGITS):
+        if result.digit_valid[index, j]:
+            mask[DIGIT_JOINT_SLICES[digit]] = True
+    return mask & np.isfinite(result.q[index])
+
+
+def joint_state_from_result(result, stamp, prefix, index=0, names=None):
+    """
+    Return the ``JointState`` of one frame: only the joints of valid digits, never NaN.
+
+    Parameters
+    ----------
+    result : HandResult
+        From ``HandPipeline.process``.
+    stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+        The incoming marker stamp.
+    prefix : str
+        Joint name prefix (``'rh_'``).
+    index : int
+        Frame of ``result``.
+    names : sequence of str, optional
+        Precomputed ``prefixed_joint_names(prefix)``.
+
+    Returns
+    -------
+    sensor_msgs.msg.JointState or None
+        None if no digit is valid. ``header.frame_id`` is empty; velocities and efforts are
+        empty; positions are radians in ``prefixed_joint_names`` order (invalid digits left
+        out).
+    """
+    mask = valid_joint_mask(result, index)
+    if not mask.any():
+        return None
+    if names is None:
+        names = prefixed_joint_names(prefix)
+    msg = JointState()
+    msg.header.stamp = to_time(stamp)
+    if mask.all():
+        msg.name = list(names)
+        msg.position = result.q[index].tolist()
+    else:
+        rows = np.flatnonzero(mask)
+        msg.name = [names[i] for i in rows]
+        msg.position = result.q[index, rows].tolist()
+    return msg
+
+
+def bh_transform(bh2w, stamp, frame_id, prefix):
+    """Return the ``{marker frame} -> {prefix}bh`` transform of a 4x4 {BH} pose."""
+    return transform_from_matrix(bh2w, stamp, frame_id, prefix + 'bh')
+
+
+def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=None):
+    """
+    Return the TF transforms of one frame, for ONE ``sendTransform`` call.
+
+    ``{frame_id} -> {prefix}bh`` when the BH cluster is valid, then ``{prefix}bh ->
+    {prefix}cor_<cor>`` for the CoRs of every valid digit, with the rotation of that joint's
+    skeletal frame (``result.cor2bh``: x along the distal bone, z the flexion axis).
+
+    Parameters
+    ----------
+    result : HandResult
+    stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+    frame_id : str
+        The marker frame.
+    prefix : str
+    index : int
+        Frame of ``result``.
+    cor_frames : sequence of str, optional
+        Precomputed child frame names, ``CORS`` order.
+
+    Returns
+    -------
+    list of geometry_msgs.msg.TransformStamped
+    """
+    out = []
+    if not result.bh_valid[index]:
+        return out
+    stamp = to_time(stamp)
+    out.append(bh_transform(result.bh2w[index], stamp, frame_id, prefix))
+    if cor_frames is None:
+        cor_frames = [f'{prefix}cor_{c}' for c in CORS]
+    slots = [c for j, d in enumerate(DIGITS) if result.digit_valid[index, j]
+             for c in DIGIT_COR_INDICES[d]]
+    if not slots:
+        return out
+    frames = result.cor2bh[index, slots]
+    finite = np.isfinite(frames).all(axis=(1, 2))
+    quats = quaternions_from_matrices(np.nan_to_num(frames[:, :3, :3]))
+    parent = prefix + 'bh'
+    for slot, T, quat, ok in zip(slots, frames, quats, finite):
+        if ok:
+            out.append(transform_from_matrix(T, stamp, parent, cor_frames[slot], quat))
+    return out
+
+
+def _sphere_list(ns, points, stamp, frame_id):
+    marker = Marker()
+    marker.header.stamp = stamp
+    marker.header.frame_id = frame_id
+    marker.ns = ns
+    marker.id = 0
+    marker.type = Marker.SPHERE_LIST
+    pts = points[np.isfinite(points).all(axis=1)]
+    if len(pts) == 0:
+        marker.action = Marker.DELETE
+        return marker
+    marker.action = Marker.ADD
+    marker.pose.orientation.w = 1.0
+    size = SIZES[ns]
+    marker.scale.x = marker.scale.y = marker.scale.z = size
+    r, g, b, a = COLOURS[ns]
+    marker.color = ColorRGBA(r=r, g=g, b=b, a=a)
+    marker.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in pts]
+    return marker
+
+
+def marker_array_from_result(result, markers, stamp, frame_id, index=0):
+    """
+    Return the ``~/markers_estimated`` MarkerArray of one frame (in the marker frame).
+
+    Three SPHERE_LIST markers: namespace ``measured`` (the measured markers, blue),
+    ``estimated`` (X-hat reconstructed from q by the calibrated model, orange) and ``cors``
+    (centres of rotation, red). A namespace with no point is sent as a DELETE.
+
+    Parameters
+    ----------
+    result : HandResult
+    markers : ndarray, shape (25, 3)
+        The measured markers of that frame (m).
+    stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+    frame_id : str
+    index : int
+
+    Returns
+    -------
+    visualization_msgs.msg.MarkerArray
+    """
+    stamp = to_time(stamp)
+    msg = MarkerArray()
+    msg.markers = [
+        _sphere_list('measured', np.asarray(markers, dtype=float), stamp, frame_id),
+        _sphere_list('estimated', result.markers_hat[index], stamp, frame_id),
+        _sphere_list('cors', result.cors[index], stamp, frame_id),
+    ]
+    return msg
+
+
+def marker_array_from_positions(positions, labels, stamp, frame_id, label_source='ns'):
+    """
+    Build a MarkerArray with one SPHERE marker per labelled position (tests, simulators).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (K, 3)
+    labels : sequence of str
+    stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+    frame_id : str
+    label_source : {'ns', 'text'}
+        Field that carries the label.
+
+    Returns
+    -------
+    visualization_msgs.msg.MarkerArray
+    """
+    stamp = to_time(stamp)
+    out = MarkerArray()
+    for k, (label, p) in enumerate(zip(labels, np.asarray(positions, dtype=float))):
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        if label_source == 'ns':
+            m.ns = label
+        else:
+            m.text = label
+        m.id = k
+        m.type = Marker.SPHERE
+        m.action = Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in p)
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 0.01
+        m.color.a = 1.0
+        out.markers.append(m)
+    return out
+
+
+__all__ = [
+    'COLOURS', 'DIGIT_COR_INDICES', 'DIGIT_JOINT_SLICES', 'LabelResolver', 'MarkerReport',
+    'bh_transform', 'joint_state_from_result', 'marker_array_from_positions',
+    'marker_array_from_result', 'markers_from_parsed', 'parse_label_map',
+    'quaternion_from_matrix', 'quaternions_from_matrices', 'to_time', 'transform_from_matrix',
+    'transforms_from_result', 'valid_joint_mask',
+]

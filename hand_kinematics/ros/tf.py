@@ -1,0 +1,89 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+TF broadcasters: the real ``tf2_ros`` ones when available, else a minimal stand-in.
+
+On a ROS 2 distro ``tf2_ros`` exists and :data:`TransformBroadcaster` /
+:data:`StaticTransformBroadcaster` are tf2_ros's own classes. On a machine without a distro
+(this project's dev and CI machines: rclpy from PyPI wheels, no tf2_ros) they are the
+stand-ins below, which publish ``tf2_msgs/TFMessage`` exactly the way tf2_ros does, so real tf2
+listeners interoperate with them. Both offer ``sendTransform(transform_or_list)``.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from tf2_msgs.msg import TFMessage
+
+try:  # pragma: no cover - exercised on a ROS 2 distro only
+    from tf2_ros import StaticTransformBroadcaster, TransformBroadcaster
+    HAVE_TF2_ROS = True
+except ImportError:
+    HAVE_TF2_ROS = False
+    TransformBroadcaster = StaticTransformBroadcaster = None
+
+#: QoS of ``/tf`` as tf2_ros uses it (reliable, volatile, depth 100).
+TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+#: QoS of ``/tf_static`` as tf2_ros uses it (reliable, transient local, depth 1).
+TF_STATIC_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _as_list(transforms):
+    return list(transforms) if isinstance(transforms, (list, tuple)) else [transforms]
+
+
+class StandInTransformBroadcaster:
+    """
+    Stand-in for ``tf2_ros.TransformBroadcaster``, used ONLY because tf2_ros is absent here.
+
+    Publishes ``tf2_msgs/TFMessage`` on ``/tf`` (QoS depth 100, reliable, volatile), one
+    message per :meth:`sendTransform` call, like tf2_ros does.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    qos : QoSProfile, optional
+    """
+
+    def __init__(self, node, qos=None):
+        self._pub = node.create_publisher(TFMessage, '/tf', qos or TF_QOS)
+
+    def sendTransform(self, transform):  # noqa: N802 - tf2_ros's name
+        """Publish one ``TransformStamped`` or a list of them in ONE TFMessage."""
+        self._pub.publish(TFMessage(transforms=_as_list(transform)))
+
+
+class StandInStaticTransformBroadcaster:
+    """
+    Stand-in for ``tf2_ros.StaticTransformBroadcaster``, used ONLY because tf2_ros is absent.
+
+    Publishes on ``/tf_static`` (reliable, transient local, depth 1). Like tf2_ros it keeps
+    every static transform sent so far (keyed by child frame; a new transform of the same
+    child replaces the old one) and re-publishes them all in one TFMessage, so a late joiner
+    receives the whole static tree.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    qos : QoSProfile, optional
+    """
+
+    def __init__(self, node, qos=None):
+        self._pub = node.create_publisher(TFMessage, '/tf_static', qos or TF_STATIC_QOS)
+        self._transforms = {}
+
+    def sendTransform(self, transform):  # noqa: N802 - tf2_ros's name
+        """Add (or replace by child frame) one or more transforms and publish them all."""
+        for t in _as_list(transform):
+            self._transforms[t.child_frame_id] = t
+        self._pub.publish(TFMessage(transforms=list(self._transforms.values())))
+
+
+if not HAVE_TF2_ROS:
+    TransformBroadcaster = StandInTransformBroadcaster  # noqa: F811
+    StaticTransformBroadcaster = StandInStaticTransformBroadcaster  # noqa: F811
+
+__all__ = ['HAVE_TF2_ROS', 'StandInStaticTransformBroadcaster', 'StandInTransformBroadcaster',
+           'StaticTransformBroadcaster', 'TF_QOS', 'TF_STATIC_QOS', 'TransformBroadcaster']
