@@ -33,6 +33,7 @@ import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -147,25 +148,18 @@ class MocapSimulatorNode(Node):
     """Publish a precomputed simulated hand trial as MarkerArray frames, with its truth."""
 
     def __init__(self, **kwargs):
+        self._stop = threading.Event()
+        self._thread = None
         super().__init__('mocap_simulator', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
-        values = {}
-        for name in PARAMETERS:
-            value = self.get_parameter(name).value
-            if name in ('tasks', 'durations'):
-                value = list(value)
-            error = validate_parameter(name, value)
-            if error:
-                raise ValueError(f'mocap_simulator: {error}')
-            values[name] = value
+        try:
+            values = self._declare_parameters()
+        except ValueError:
+            self.destroy_node()
+            raise
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self._rate = float(values['rate'])
         self._loop = bool(values['loop'])
-        durations = [d for d in values['durations'] if d > 0.0] or None
-        if durations is not None and len(durations) != len(values['tasks']):
-            raise ValueError(f'mocap_simulator: durations must have one value per task '
-                             f'({len(values["tasks"])}), got {values["durations"]}')
+        durations = None if values['durations'] == [0.0] else values['durations']
         trial = simulate_sequence(
             tasks=values['tasks'], durations=durations, side=values['side'], rate=self._rate,
             noise=values['noise'], seed=values['seed'], hand_length=values['hand_length'],
@@ -191,8 +185,6 @@ class MocapSimulatorNode(Node):
         self._last_phase = None
         self._published = 0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = None
         self._timer = None
         self.get_logger().info(
             f'{self._n_frames} frames of {"+".join(values["tasks"])} '
@@ -204,6 +196,26 @@ class MocapSimulatorNode(Node):
             self._thread = threading.Thread(target=self._run, name='mocap_simulator',
                                             daemon=True)
             self._thread.start()
+
+    def _declare_parameters(self):
+        """Declare every parameter and return the validated values (ValueError if bad)."""
+        values = {}
+        for name, (default, descriptor) in PARAMETERS.items():
+            try:
+                value = self.declare_parameter(name, default, descriptor).value
+            except ParameterException as exc:
+                raise ValueError(f'mocap_simulator: parameter {name}: {exc}') from None
+            if name in ('tasks', 'durations'):
+                value = list(value)
+            error = validate_parameter(name, value)
+            if error:
+                raise ValueError(f'mocap_simulator: {error}')
+            values[name] = value
+        durations = values['durations']
+        if durations != [0.0] and len(durations) != len(values['tasks']):
+            raise ValueError(f'mocap_simulator: durations must have one value per task '
+                             f'({len(values["tasks"])}), got {durations}')
+        return values
 
     @staticmethod
     def _phase_indices(t, phases):
@@ -347,3 +359,7 @@ def main(args=None):
         if rclpy.ok():
             rclpy.shutdown()
     return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

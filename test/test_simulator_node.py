@@ -1,0 +1,128 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""The mocap simulator node over real (loopback) DDS, with an in-process executor."""
+
+import time
+
+from hand_kinematics.model import JOINTS, LANDMARKS
+from hand_kinematics.ros.marker_reader import parse_marker_array
+from hand_kinematics.ros.simulator_node import MocapSimulatorNode
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+pytestmark = pytest.mark.ros
+
+RATE = 200.0
+
+
+def _overrides(**values):
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+@pytest.fixture
+def received(ros_context):
+    """Run a short simulated trial and collect what a subscriber in the same process gets."""
+    listener = Node('listener', context=ros_context)
+    out = {'raw': [], 'msgs': [], 'truth': [], 'phase': []}
+    listener.create_subscription(
+        MarkerArray, 'markers', lambda b: out['raw'].append((time.monotonic(), b)), 500,
+        raw=True)
+    listener.create_subscription(MarkerArray, 'markers', out['msgs'].append, 500)
+    listener.create_subscription(
+        JointState, '/mocap_simulator/truth/joint_states', out['truth'].append, 500)
+    latched = QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    listener.create_subscription(
+        String, '/mocap_simulator/phase', lambda m: out['phase'].append(m.data), latched)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(listener)
+    # Let discovery settle before the simulator starts its thread.
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    sim = MocapSimulatorNode(context=ros_context, parameter_overrides=_overrides(
+        rate=RATE, tasks=['S1', 'D1'], durations=[0.5, 1.0], label_format='RHand:{label}',
+        seed=3))
+    executor.add_node(sim)
+    out['n_frames'] = sim.n_frames
+    start = time.monotonic()
+    deadline = start + 10.0
+    while time.monotonic() < deadline and 'done' not in out['phase']:
+        executor.spin_once(timeout_sec=0.05)
+    end = time.monotonic() + 0.3  # drain
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    out['elapsed'] = time.monotonic() - start
+    executor.shutdown()
+    sim.destroy_node()
+    listener.destroy_node()
+    return out
+
+
+def test_markers_labels_stamps_truth_and_rate(received):
+    n_frames = received['n_frames']
+    assert n_frames == round(1.5 * RATE) + 1
+    raw = received['raw']
+    # Most frames arrive (DDS may drop a few at start-up); generous bound.
+    assert len(raw) >= 0.5 * n_frames
+    assert len(raw) <= n_frames
+    labels = ['RHand:' + label for label in LANDMARKS]
+    stamps = []
+    for _, buf in raw:
+        parsed = parse_marker_array(buf)
+        assert parsed.ns == labels and parsed.text == labels
+        assert parsed.frame_ids == ['mocap'] * 25
+        assert parsed.positions.shape == (25, 3)
+        assert np.all(np.isfinite(parsed.positions))
+        assert np.all(np.abs(parsed.positions) < 3.0)  # metres, not mm
+        stamps.append(parsed.stamp_sec * 1_000_000_000 + parsed.stamp_nanosec)
+    assert np.all(np.diff(stamps) > 0), 'stamps must increase strictly'
+    # Deserialised messages: one stamp per frame, SPHERE markers of 12 mm, ids = index.
+    for msg in received['msgs'][:20]:
+        assert len(msg.markers) == 25
+        assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in msg.markers}) == 1
+        assert [m.id for m in msg.markers] == list(range(25))
+        assert all(m.type == Marker.SPHERE for m in msg.markers)
+        assert all(abs(m.scale.x - 0.012) < 1e-12 for m in msg.markers)
+    # Truth: 26 prefixed names, stamped like the markers.
+    truth = received['truth']
+    assert len(truth) >= 0.5 * n_frames
+    assert list(truth[0].name) == ['rh_' + j for j in JOINTS]
+    assert len(truth[0].position) == 26
+    marker_stamps = set(stamps)
+    truth_stamps = {t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec for t in truth}
+    assert len(marker_stamps & truth_stamps) >= 0.5 * len(marker_stamps)
+    # Phases in order, then done.
+    assert received['phase'][-1] == 'done'
+    assert [p for p in received['phase'] if p != 'done'][-1] == 'D1'
+    # Rate roughly as asked: the 1.5 s trial took between 1.2 s and 6 s.
+    receipt = np.array([t for t, _ in raw])
+    span = receipt[-1] - receipt[0]
+    assert 0.8 * (len(raw) - 1) / RATE < span < 6.0
+
+
+def test_bad_parameters_rejected(ros_context):
+    for bad in ({'rate': 0.0}, {'tasks': ['S9']}, {'label_format': 'RHand'},
+                {'hand_length': 183.8}, {'side': 'middle'}, {'durations': [1.0]}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            MocapSimulatorNode(context=ros_context, parameter_overrides=_overrides(**bad))
+
+
+def test_loop_is_settable_and_trial_parameters_read_only(ros_context):
+    sim = MocapSimulatorNode(context=ros_context, parameter_overrides=_overrides(
+        tasks=['S1'], durations=[0.2], rate=50.0))
+    try:
+        assert sim.set_parameters([Parameter('loop', value=True)])[0].successful
+        assert not sim.set_parameters([Parameter('rate', value=10.0)])[0].successful
+        assert sim.get_parameter('rate').value == 50.0
+        descriptor = sim.describe_parameter('noise')
+        assert '(m)' in descriptor.description
+        assert descriptor.floating_point_range[0].to_value == pytest.approx(0.01)
+    finally:
+        sim.destroy_node()
