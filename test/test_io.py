@@ -15,6 +15,8 @@ from hand_kinematics.simulator import simulate
 import numpy as np
 import pytest
 
+EZC3D_REASON = 'ezc3d is not installed (the project venv has it: scripts/setup_venv.sh)'
+
 
 @pytest.fixture(scope='module')
 def trial():
@@ -110,8 +112,8 @@ def test_csv_write_is_atomic(tmp_path, trial):
 
 @pytest.mark.parametrize('units', ['mm', 'm'])
 def test_c3d_round_trip_honours_units(tmp_path, trial, units):
+    ezc3d = pytest.importorskip('ezc3d', reason=EZC3D_REASON)
     from hand_kinematics.io.c3d import read_c3d, write_c3d
-    import ezc3d
     m = _with_gaps(trial.markers)
     path = tmp_path / f'trial_{units}.c3d'
     write_c3d(path, trial.time, m, units=units)
@@ -128,6 +130,7 @@ def test_c3d_round_trip_honours_units(tmp_path, trial, units):
 
 
 def test_c3d_subject_prefix_and_label_map(tmp_path, trial):
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
     from hand_kinematics.io.c3d import read_c3d, write_c3d
     theirs = {'RH_Index_Tip': 'Tip2', 'RH_Thumb_Tip': 'Tip1'}
     inverse = {v: k for k, v in theirs.items()}
@@ -155,6 +158,7 @@ def test_label_map_values_must_be_canonical(tmp_path):
 
 
 def test_c3d_negative_residual_and_zero_point_are_missing(tmp_path, trial):
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
     from hand_kinematics.io.c3d import read_c3d, write_c3d
     n = len(trial.time)
     residuals = np.full((n, 25), 0.4)

@@ -20,6 +20,8 @@ from hand_kinematics.tools.cli import _COMMANDS, main
 import numpy as np
 import pytest
 
+EZC3D_REASON = 'ezc3d is not installed (the project venv has it: scripts/setup_venv.sh)'
+
 HL = '0.1838'
 FINGER_FLEX = [j for j in JOINTS if j.endswith(('_pip_flex', '_dip_flex'))]
 
@@ -98,11 +100,17 @@ def test_evaluate_tables_and_json(work, capsys):
 
 
 def test_c3d_end_to_end(work, capsys):
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
     from hand_kinematics.io.c3d import write_c3d
     time, markers = read_marker_csv(work / 'd2.csv')
     labels = [f'Subject:{lab}' for lab in LANDMARKS]
     write_c3d(work / 'd2.c3d', time, markers, units='mm', labels=labels)
-    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+    s1_time, s1_markers = read_marker_csv(work / 's1.csv')
+    write_c3d(work / 's1.c3d', s1_time, s1_markers, units='m')
+    status, out, err = run_tool(capsys, 'identify', '--reference', work / 's1.c3d',
+                                '--hand-length', HL, '--output', work / 'cal_c3d.yaml')
+    assert status == 0, err
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal_c3d.yaml',
                                 '--input', work / 'd2.c3d', '--output', work / 'c3d.csv')
     assert status == 0, err
     result = read_result_csv(work / 'c3d.csv')
