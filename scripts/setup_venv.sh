@@ -10,10 +10,11 @@
 #      because the distro's tf2_msgs is absent here;
 #   3. this package, editable, with its console scripts in .venv/bin/.
 #
-# Idempotent: a stamp (.venv/.setup-stamp) holds a hash of everything the venv is built from
-# (requirements/*.txt, the interface sources, setup.py/setup.cfg, this script, the Python used).
+# Idempotent: a stamp (.venv/.setup-stamp) holds hashes of everything the venv is built from
+# (requirements/*.txt, the interface sources, this script, the Python used; setup.py/setup.cfg).
 # When it matches and the venv imports rclpy, tf2_msgs.msg and hand_kinematics, it exits in
-# seconds. Anything changed -> the venv is rebuilt from scratch (about a minute).
+# seconds. A changed pin, interface or script -> the venv is rebuilt from scratch (under a
+# minute); only setup.py/setup.cfg changed -> just this package is re-installed (seconds).
 #
 # Usage: bash scripts/setup_venv.sh [--force]
 # Environment: PYTHON (interpreter to build the venv from, default python3; must be 3.11),
@@ -32,7 +33,7 @@ FORCE=0
 for arg in "$@"; do
     case "$arg" in
         --force) FORCE=1 ;;
-        -h|--help) sed -n '5,20p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '5,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "setup_venv.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -64,7 +65,9 @@ step() {
 command -v "$PYTHON" >/dev/null 2>&1 || die "Python interpreter '$PYTHON' not found (set PYTHON=...)."
 
 # ---- the stamp: what this venv is built from --------------------------------------------
-compute_stamp() {
+# Two parts: "base" (Python, pins, interface sources, this script) -> a change rebuilds the venv;
+# "pkg" (setup.py, setup.cfg) -> a change only re-installs this package (seconds).
+compute_base_stamp() {
     (
         cd "$ROOT"
         echo "python: $("$PYTHON" -c 'import sys; print(sys.version)')"
@@ -74,17 +77,98 @@ compute_stamp() {
             \( -name '*.txt' -o -name '*.xml' -o -name '*.msg' -o -name '*.srv' \) -print \
             | LC_ALL=C sort \
             | while read -r f; do sha256sum "$f"; done
-        sha256sum scripts/setup_venv.sh setup.py setup.cfg
+        sha256sum scripts/setup_venv.sh
     ) | sha256sum | cut -d' ' -f1
 }
+compute_pkg_stamp() {
+    (cd "$ROOT" && sha256sum setup.py setup.cfg) | sha256sum | cut -d' ' -f1
+}
 
-WANT="$(compute_stamp)"
-if [ "$FORCE" = 0 ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$WANT" ]; then
-    if "$VENV/bin/python" -c "$IMPORT_CHECK" >/dev/null 2>&1; then
-        info "$VENV is up to date (stamp $WANT); nothing to do."
-        exit 0
+# ---- locking: several shells (or engineers) may share this work tree ----------------------
+# A shared lock while checking, an exclusive one while changing the venv. scripts/test.sh holds
+# the shared lock while its tests run, so a rebuild waits for running test sessions.
+LOCK="$BUILD_DIR/setup_venv.lock"
+mkdir -p "$BUILD_DIR"
+lock() {  # lock -s|-x
+    command -v flock >/dev/null 2>&1 || return 0
+    exec 9>"$LOCK"
+    if ! flock -n "$1" 9; then
+        info "waiting for another set-up or test run using $VENV (lock $LOCK) ..."
+        flock -w 1800 "$1" 9 || die "timed out waiting for the lock $LOCK"
     fi
+}
+unlock() { command -v flock >/dev/null 2>&1 && flock -u 9 || true; }
+
+WANT_BASE="$(compute_base_stamp)"
+WANT="base=$WANT_BASE pkg=$(compute_pkg_stamp)"
+VPY="$VENV/bin/python"
+up_to_date() {
+    [ "$FORCE" = 0 ] && [ "$(cat "$STAMP" 2>/dev/null || true)" = "$WANT" ] \
+        && "$VPY" -c "$IMPORT_CHECK" >/dev/null 2>&1
+}
+lock -s
+if up_to_date; then
+    info "$VENV is up to date ($WANT); nothing to do."
+    exit 0
+fi
+unlock
+lock -x
+if up_to_date; then  # built by another run meanwhile
+    info "$VENV is up to date ($WANT); nothing to do."
+    exit 0
+fi
+HAVE="$(cat "$STAMP" 2>/dev/null || true)"
+if [ "$FORCE" = 1 ]; then
+    info "--force: rebuilding."
+    HAVE=""
+elif [ "$HAVE" = "$WANT" ]; then
     info "stamp matches but '$IMPORT_CHECK' fails: rebuilding."
+    HAVE=""
+fi
+ONLY_PACKAGE=0
+if [ "$FORCE" = 0 ] && [ "${HAVE%% *}" = "base=$WANT_BASE" ] && [ -x "$VPY" ]; then
+    ONLY_PACKAGE=1
+fi
+
+# ---- this package (also the whole job when only setup.py / setup.cfg changed) ---------------
+install_package() {
+    # This package, editable. pip's PEP 660 editable install writes the console scripts itself,
+    # into $VENV/bin; setup.cfg's [develop] script_dir (lib/hand_kinematics, for colcon on a
+    # distro) only applies to the legacy `setup.py develop` and does not redirect them here.
+    # --no-build-isolation: build with the pinned setuptools above instead of fetching one.
+    step "install hand_kinematics (editable)" \
+        "$VPY" -m pip install --no-deps --no-build-isolation --disable-pip-version-check \
+        --no-input -e "$ROOT"
+
+    # Make the venv an ament prefix for this package too, as `colcon build --symlink-install`
+    # would: the ament index marker and share/hand_kinematics/ linking the repo's package.xml,
+    # config/, launch/ and urdf/ (links, so edits are live). scripts/ros_env.sh sets
+    # AMENT_PREFIX_PATH to the venv, so ament_index_python finds hand_kinematics and the messages.
+    link_share() {
+        local share="$VENV/share/hand_kinematics"
+        mkdir -p "$VENV/share/ament_index/resource_index/packages" "$share"
+        cp "$ROOT/resource/hand_kinematics" "$VENV/share/ament_index/resource_index/packages/"
+        ln -sfn "$ROOT/package.xml" "$share/package.xml"
+        for d in config launch urdf; do ln -sfn "$ROOT/$d" "$share/$d"; done
+        ls -l "$share"
+    }
+    step "register hand_kinematics in the venv's ament index" link_share
+
+    verify() {
+        (cd / && "$VPY" -c "$IMPORT_CHECK; print('imports ok:', rclpy.__file__)") || return 1
+        [ -x "$VENV/bin/hand_kinematics_tool" ] || { echo "console script missing in $VENV/bin"; return 1; }
+    }
+    step "verify (imports, console scripts in .venv/bin)" verify
+}
+
+if [ "$ONLY_PACKAGE" = 1 ]; then
+    : >"$LOG"
+    info "only setup.py / setup.cfg changed: re-installing hand_kinematics (log: $LOG)"
+    rm -f "$STAMP"
+    install_package
+    echo "$WANT" >"$STAMP"
+    info "ready: $VENV"
+    exit 0
 fi
 
 # ---- prerequisites (checked before anything is deleted) ---------------------------------
@@ -108,13 +192,12 @@ fi
 
 # ---- build from scratch -------------------------------------------------------------------
 T_START=$SECONDS
-mkdir -p "$BUILD_DIR"
 : >"$LOG"
 info "building $VENV (log: $LOG)"
-rm -rf "$VENV"
+rm -f "$STAMP"
+rm -rf "$VENV" || die "could not remove the old $VENV (is another process writing into it?)"
 
 step "create venv" "$PYTHON" -m venv "$VENV"
-VPY="$VENV/bin/python"
 
 # --no-deps: requirements/venv.txt is a complete lock; pip check below proves it consistent.
 step "install pinned wheels (requirements/venv.txt)" \
@@ -160,33 +243,7 @@ step "configure tf2_msgs stand-in (cmake)" \
 step "build and install tf2_msgs stand-in" \
     env PATH="$VENV/bin:$PATH" cmake --build "$TF2_BUILD" --target install --parallel 2
 
-# This package, editable. pip's PEP 660 editable install writes the console scripts itself,
-# into $VENV/bin; setup.cfg's [develop] script_dir (lib/hand_kinematics, for colcon on a
-# distro) only applies to the legacy `setup.py develop` and does not redirect them here.
-# --no-build-isolation: build with the pinned setuptools above instead of fetching one.
-step "install hand_kinematics (editable)" \
-    "$VPY" -m pip install --no-deps --no-build-isolation --disable-pip-version-check \
-    --no-input -e "$ROOT"
-
-# Make the venv an ament prefix for this package too, as `colcon build --symlink-install`
-# would: the ament index marker and share/hand_kinematics/ linking the repo's package.xml,
-# config/, launch/ and urdf/ (links, so edits are live). scripts/ros_env.sh sets
-# AMENT_PREFIX_PATH to the venv, so ament_index_python finds hand_kinematics and the messages.
-link_share() {
-    local share="$VENV/share/hand_kinematics"
-    mkdir -p "$VENV/share/ament_index/resource_index/packages" "$share"
-    cp "$ROOT/resource/hand_kinematics" "$VENV/share/ament_index/resource_index/packages/"
-    ln -sfn "$ROOT/package.xml" "$share/package.xml"
-    for d in config launch urdf; do ln -sfn "$ROOT/$d" "$share/$d"; done
-    ls -l "$share"
-}
-step "register hand_kinematics in the venv's ament index" link_share
-
-verify() {
-    (cd / && "$VPY" -c "$IMPORT_CHECK; print('imports ok:', rclpy.__file__)") || return 1
-    [ -x "$VENV/bin/hand_kinematics_tool" ] || { echo "console script missing in $VENV/bin"; return 1; }
-}
-step "verify (imports, console scripts in .venv/bin)" verify
+install_package
 
 echo "$WANT" >"$STAMP"
 info "ready: $VENV ($(du -sh "$VENV" | cut -f1), $((SECONDS - T_START)) s). Try: $VPY -c 'import rclpy, hand_kinematics'"

@@ -15,7 +15,13 @@ source "$ROOT/scripts/ros_env.sh"
 cd "$ROOT"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" \
     "FASTDDS_DEFAULT_PROFILES_FILE=$FASTDDS_DEFAULT_PROFILES_FILE"
+# Hold the set-up lock shared while the tests run: a concurrent set-up waits instead of
+# rebuilding the venv under our feet.
+if command -v flock >/dev/null 2>&1; then
+    exec 9>"$ROOT/build/setup_venv/setup_venv.lock"
+    flock -s 9
+fi
 status=0
-"${HK_VENV:-$ROOT/.venv}/bin/python" -m pytest test -p no:cacheprovider -ra "$@" || status=$?
+"${HK_VENV:-$ROOT/.venv}/bin/python" -m pytest test -p no:cacheprovider -ra "$@" 9>&- || status=$?
 rm -rf "$ROS_HOME"
 exit "$status"
