@@ -143,6 +143,7 @@ def render_primitives(output, primitives, markers=None, markers_hat=None, title=
     markers, markers_hat : ndarray, shape (K, 3), optional
         Measured and reconstructed markers (m) in the root frame; NaN rows are skipped.
     title : str, optional
+        Picture title; default ``'hand_kinematics skeletal hand'``.
     view : (float, float)
         Elevation and azimuth (deg).
 
@@ -225,6 +226,7 @@ def render_urdf(output, urdf, q=None, markers=None, markers_hat=None, title=None
     markers, markers_hat : ndarray, shape (K, 3), optional
         Measured / reconstructed markers (m) in the URDF root frame ({BH}).
     title : str, optional
+        Picture title.
     view : (float, float)
         Elevation and azimuth (deg).
     """

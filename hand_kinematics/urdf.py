@@ -290,7 +290,9 @@ def digit_geometry(cal, digit):
     Parameters
     ----------
     cal : Calibration
+        The hand's calibration (right-hand-normalised geometry, ``cal.side``).
     digit : str
+        One of ``DIGITS``.
 
     Returns
     -------
@@ -482,7 +484,9 @@ def write_urdf(path, text):
     Parameters
     ----------
     path : str or os.PathLike
+        Target file (``*.urdf``).
     text : str
+        The URDF document (``urdf_from_calibration``).
 
     Raises
     ------
