@@ -7,14 +7,16 @@ The tree, in the real hand base {BH} (metres, radians)::
     {p}bh (root) -- fixed --> {p}bt                      (cal.bt2bh)
                  -- fixed --> {p}palm                    (visual/inertial only)
                  -- fixed --> {p}<digit>_base            (skeletal base frame of the digit)
-                                -- revolute ... revolute --> {p}cor_<digit>_<joint> ...
+                                -- revolute ... revolute --> {p}<digit>_<bone> ...
                                 -- fixed --> {p}<digit>_tip
 
 One revolute joint per DoF, named ``{p}<JOINTS name>``, so the movable joints are exactly the
 JointState names. A two-DoF joint is two revolute joints with a massless intermediate link
 ``{p}<digit>_<joint>_<first>_link``; the link after each joint's last rotation is the joint
 frame ``cor2bh`` of ``pipeline.model_forward`` (x along the distal bone, z the flexion axis),
-named ``{p}cor_<digit>_<joint>`` (ring/little CMC, which has no CoR: ``{p}<digit>_cmc``).
+named after the bone it carries, ``{p}<digit>_<bone>`` (``rh_index_mp`` is the PIP joint
+frame; ``bone_link_name``). The CoR TF frames ``{p}cor_<cor>`` are the node's (measured
+CoRs); the URDF does not use those names, so that no TF frame gets two parents.
 Every joint axis is +z of its joint frame; the D-H angle offset (which makes q = 0 the
 reference posture S1) is the rotation of the joint origin.
 
@@ -114,6 +116,21 @@ def limit_key(name):
     if joint == 'cmc':
         return f'palm_cmc_{dof}'
     return f'finger_{joint}_{dof}'
+
+
+def bone_link_name(cor, prefix=''):
+    """Return the URDF link whose frame is the joint frame at a CoR (e.g. ``rh_index_mp``).
+
+    Parameters
+    ----------
+    cor : str
+        A name of ``CORS`` (``'index_pip'``) or a ring/little CMC (``'ring_cmc'``).
+    prefix : str
+        Side prefix (``'rh_'``).
+    """
+    digit, joint = cor.split('_')
+    chain = DIGIT_CHAINS[digit]
+    return f'{prefix}{digit}_{chain.bones[chain.joints.index(joint)]}'
 
 
 def joint_limits():
@@ -376,7 +393,7 @@ def urdf_from_calibration(cal, prefix=None):
         f'thumb {cal.thumb_dof} DoF, palm arc {cal.palm_arc}. Units m, rad. Root '
         f'{prefix}bh = the hand base {{BH}} (marker cluster BH0/BHx/BHy). Zero of every '
         'joint = reference posture S1; flexion positive. Joint frames '
-        f'{prefix}cor_<digit>_<joint> = the model joint frames cor2bh (x along the distal '
+        f'{prefix}<digit>_<bone> = the model joint frames cor2bh (x along the distal '
         'bone, z the flexion axis). The D-H offsets d are constant, d(0). '
         f'Bone lengths: {ANTHROPOMETRIC_CITATION} Joint limits: {AAOS_CITATION} '
         f'{HUME_CITATION} (see docs/urdf.md). Visuals: capsules, diameter proportional to '
@@ -438,8 +455,7 @@ def _add_digit(b, cal, digit, g, limits, anthro):
     row = 0
     locked = {layout.names[i] for i in cal.locked_rows(digit)}
     for k, (joint, dof) in enumerate(zip(chain.joints, chain.dofs)):
-        cor = chain.cor_names[k]
-        bone_link = f'cor_{cor}' if cor is not None else f'{digit}_{joint}'
+        bone_link = f'{digit}_{chain.bones[k]}'
         for j in range(dof):
             name, theta_off, after, poly = g['rows'][row + j]
             last = j == dof - 1

@@ -15,7 +15,8 @@ from hand_kinematics.model.names import CORS, DIGITS, JOINTS, prefixed_joint_nam
 from hand_kinematics.pipeline import model_forward
 from hand_kinematics.simulator import simulate
 from hand_kinematics.tools import cli
-from hand_kinematics.urdf import joint_limits, urdf_from_calibration, write_urdf
+from hand_kinematics.urdf import (
+    bone_link_name, joint_limits, urdf_from_calibration, write_urdf)
 from lxml import etree
 import numpy as np
 import pytest
@@ -75,7 +76,8 @@ def test_movable_joints_are_the_joint_state_names(side, prefix, identified):
     assert revolute == movable == set(prefixed_joint_names(p))
     links = {link.name for link in urdf.robot.links}
     assert {p + 'bh', p + 'bt'} <= links
-    assert {f'{p}cor_{c}' for c in CORS} <= links
+    assert {bone_link_name(c, p) for c in CORS} <= links
+    assert not [name for name in links if 'cor_' in name]  # the node's TF frames
     assert {f'{p}{d}_tip' for d in DIGITS} <= links
 
 
@@ -98,7 +100,7 @@ def test_fk_equals_model_forward(side, identified, texts):
         urdf.update_cfg({p + j: v for j, v in zip(JOINTS, q)})
         cors, tips, cor2bh, _ = model_forward(cal, q)
         for c, name in enumerate(CORS):
-            T = urdf.get_transform(f'{p}cor_{name}', p + 'bh')
+            T = urdf.get_transform(bone_link_name(name, p), p + 'bh')
             assert abs(np.linalg.det(T[:3, :3]) - 1.0) < 1e-9
             worst_p = max(worst_p, np.abs(T[:3, 3] - cor2bh[0, c, :3, 3]).max())
             worst_p = max(worst_p, np.abs(T[:3, 3] - cors[0, c]).max())
@@ -122,7 +124,7 @@ def test_default_hand_at_zero_is_the_simulated_s1(side):
     assert ok.all()
     R, o = bh2w[0, :3, :3], bh2w[0, :3, 3]
     truth = (trial.cors[0] - o) @ R
-    got = np.array([urdf.get_transform(f'{p}cor_{c}', p + 'bh')[:3, 3] for c in CORS])
+    got = np.array([urdf.get_transform(bone_link_name(c, p), p + 'bh')[:3, 3] for c in CORS])
     assert np.linalg.norm(got - truth, axis=1).max() < S1_TOL
 
 
@@ -169,7 +171,7 @@ def test_non_constant_offset_uses_d_at_zero(identified):
     urdf.update_cfg(np.zeros(len(JOINTS)))
     cors, _, _, _ = model_forward(cal, np.zeros(len(JOINTS)))
     c = CORS.index('index_dip')
-    got = urdf.get_transform('rh_cor_index_dip', 'rh_bh')[:3, 3]
+    got = urdf.get_transform('rh_index_dp', 'rh_bh')[:3, 3]
     np.testing.assert_allclose(got, cors[0, c], atol=POSITION_TOL)
 
 
@@ -222,7 +224,10 @@ def test_rviz_config_names_existing_frames_and_topics():
     tf_frames = set(displays['rviz_default_plugins/TF']['Frames']) - {'All Enabled'}
     assert {'rh_bh', 'rh_bt'} | {f'rh_cor_{c}' for c in CORS} == tf_frames
     frames = tf_frames | {v for k, v in _walk(manager) if k in ('Target Frame', 'Fixed Frame')}
-    assert frames <= links | {'mocap'}
+    # The node broadcasts mocap -> rh_bh -> rh_cor_* and rh_bh -> rh_bt (hand_kinematics.ros).
+    node_frames = {'mocap', 'rh_bh', 'rh_bt'} | {f'rh_cor_{c}' for c in CORS}
+    assert frames <= links | node_frames
+    assert {'rh_bh', 'rh_bt'} <= links
     topics = {v['Value'] for k, v in _walk(manager)
               if k in ('Topic', 'Description Topic') and isinstance(v, dict)}
     assert topics == {'/robot_description', '/hand_kinematics_node/markers_estimated'}
