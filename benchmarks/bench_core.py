@@ -137,15 +137,15 @@ def accuracy(result, trial):
 def table_accuracy(quick):
     """Table a: accuracy per condition and task; return (text, marker RMS at 0.5 mm)."""
     conditions = [
-        ('noise-free', dict(), dict(), False),
-        ('0.5 mm noise (S1 noisy too)', dict(noise=NOISE), dict(noise=NOISE), False),
-        ('0.5 mm noise, S1 noise-free', dict(noise=NOISE), dict(), False),
-        ('0.5 mm noise, BH cluster clean', dict(noise=NOISE), dict(), 'bh_clean'),
-        ('bone mismatch +5 %', dict(bone_mismatch=all_bones(1.05)), None, False),
-        ('bone mismatch -5 %', dict(bone_mismatch=all_bones(0.95)), None, False),
-        ('random +-5 % per bone', dict(bone_mismatch=0.05), None, False),
-        ('left hand, noise-free', dict(side='left'), None, False),
-        ('left hand, 0.5 mm noise', dict(side='left', noise=NOISE), None, False),
+        ('noise-free', {}, {}, False),
+        ('0.5 mm noise (S1 noisy too)', {'noise': NOISE}, {'noise': NOISE}, False),
+        ('0.5 mm noise, S1 noise-free', {'noise': NOISE}, {}, False),
+        ('0.5 mm noise, BH cluster clean', {'noise': NOISE}, {}, 'bh_clean'),
+        ('bone mismatch +5 %', {'bone_mismatch': all_bones(1.05)}, None, False),
+        ('bone mismatch -5 %', {'bone_mismatch': all_bones(0.95)}, None, False),
+        ('random +-5 % per bone', {'bone_mismatch': 0.05}, None, False),
+        ('left hand, noise-free', {'side': 'left'}, None, False),
+        ('left hand, 0.5 mm noise', {'side': 'left', 'noise': NOISE}, None, False),
     ]
     rows = []
     goal = []
