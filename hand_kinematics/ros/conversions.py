@@ -75,6 +75,7 @@ def parse_label_map(entries):
     ValueError
         If an entry has no ``=``, an empty side, a canonical label that is not one of the 25
         ``LANDMARKS``, or repeats a label.
+
     """
     if isinstance(entries, dict):
         items = list(entries.items())
@@ -108,6 +109,7 @@ class LabelResolver:
         ``'their_label=canonical'`` entries (see :func:`parse_label_map`).
     label_prefix : str
         Stripped from the start of every label that has it (e.g. ``'RHand:'``).
+
     """
 
     def __init__(self, label_map=(), label_prefix=''):
@@ -148,6 +150,7 @@ class MarkerReport:
         Source labels whose ``header.frame_id`` differs from the first marker's (dropped).
     missing : list of str
         Canonical labels absent from the frame after all of the above.
+
     """
 
     unknown: list = field(default_factory=list)
@@ -189,6 +192,7 @@ def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix=''
     markers : ndarray, shape (25, 3)
         Positions (m) in ``parsed.frame_id``, ``LANDMARKS`` order; NaN where missing.
     report : MarkerReport
+
     """
     if label_source not in ('ns', 'text'):
         raise ValueError(f"label_source must be 'ns' or 'text', got {label_source!r}")
@@ -243,11 +247,13 @@ def quaternions_from_matrices(R):
     Parameters
     ----------
     R : ndarray, shape (..., 3, 3)
+        Proper rotation matrices.
 
     Returns
     -------
     ndarray, shape (..., 4)
         ROS order (x, y, z, w).
+
     """
     R = np.asarray(R, dtype=float)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
@@ -339,6 +345,7 @@ def joint_state_from_result(result, stamp, prefix, index=0, names=None):
         None if no digit is valid. ``header.frame_id`` is empty; velocities and efforts are
         empty; positions are radians in ``prefixed_joint_names`` order (invalid digits left
         out).
+
     """
     mask = valid_joint_mask(result, index)
     if not mask.any():
@@ -373,10 +380,13 @@ def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=
     Parameters
     ----------
     result : HandResult
+        From ``HandPipeline.process``.
     stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+        The incoming marker stamp.
     frame_id : str
         The marker frame.
     prefix : str
+        TF frame prefix (``'rh_'``).
     index : int
         Frame of ``result``.
     cor_frames : sequence of str, optional
@@ -385,6 +395,7 @@ def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=
     Returns
     -------
     list of geometry_msgs.msg.TransformStamped
+
     """
     out = []
     if not result.bh_valid[index]:
@@ -439,15 +450,20 @@ def marker_array_from_result(result, markers, stamp, frame_id, index=0):
     Parameters
     ----------
     result : HandResult
+        From ``HandPipeline.process``.
     markers : ndarray, shape (25, 3)
         The measured markers of that frame (m).
     stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+        The incoming marker stamp.
     frame_id : str
+        The marker frame.
     index : int
+        Frame of ``result``.
 
     Returns
     -------
     visualization_msgs.msg.MarkerArray
+
     """
     stamp = to_time(stamp)
     msg = MarkerArray()
@@ -466,15 +482,20 @@ def marker_array_from_positions(positions, labels, stamp, frame_id, label_source
     Parameters
     ----------
     positions : ndarray, shape (K, 3)
+        Marker positions.
     labels : sequence of str
+        Label of each marker.
     stamp : builtin_interfaces.msg.Time or (sec, nanosec) or float
+        Stamp of every marker header.
     frame_id : str
+        Frame of every marker header.
     label_source : {'ns', 'text'}
         Field that carries the label.
 
     Returns
     -------
     visualization_msgs.msg.MarkerArray
+
     """
     stamp = to_time(stamp)
     out = MarkerArray()

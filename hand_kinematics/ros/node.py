@@ -204,6 +204,7 @@ class HandKinematicsNode(Node):
     ----------
     **kwargs
         Passed to ``rclpy.node.Node`` (e.g. ``context``, ``parameter_overrides``).
+
     """
 
     def __init__(self, **kwargs):
@@ -231,6 +232,7 @@ class HandKinematicsNode(Node):
         self._buf_count = 0
         self._total_received = 0
         self._total_rejected = {}
+        self._last_log = {}
         self._recording = None
         self._recording_start = None
         self._recording_truncated = False
@@ -426,7 +428,12 @@ class HandKinematicsNode(Node):
     def _reject(self, reason, log):
         self._stats.reject(reason)
         self._total_rejected[reason] = self._total_rejected.get(reason, 0) + 1
-        self.get_logger().warning(log, throttle_duration_sec=LOG_THROTTLE)
+        # Throttled per reason (rclpy's throttle is per call site: one reason would hide
+        # the others).
+        now = time.monotonic()
+        if now - self._last_log.get(reason, -math.inf) >= LOG_THROTTLE:
+            self._last_log[reason] = now
+            self.get_logger().warning(log)
 
     def on_markers(self, msg):
         """Process one MarkerArray (raw CDR bytes when ``fast_reader``)."""
@@ -574,9 +581,20 @@ class HandKinematicsNode(Node):
 
     def on_identify(self, request, response):
         """Identify the subject from the last ``reference_window`` s (hand still, S1)."""
-        response.success, response.message = self._identify()
-        log = self.get_logger().info if response.success else self.get_logger().warning
-        log(f'~/identify: {response.message}')
+        return self._answer('~/identify', self._identify, response)
+
+    def _answer(self, service, handler, response):
+        """Fill a Trigger response from ``handler()``; log it; never let it raise."""
+        try:
+            response.success, response.message = handler()
+        except Exception as exc:  # noqa: BLE001 - a service must never take the node down
+            response.success, response.message = False, f'internal error: {exc!r}'
+            self.get_logger().error(f'{service}: {response.message}')
+            return response
+        if response.success:
+            self.get_logger().info(f'{service}: {response.message}')
+        else:
+            self.get_logger().warning(f'{service}: {response.message}')
         return response
 
     def _identify(self):
@@ -643,10 +661,7 @@ class HandKinematicsNode(Node):
 
     def on_stop_recording(self, request, response):
         """Stop recording, fit d_k(q_k) (degree ``d_degree``) and save the calibration."""
-        response.success, response.message = self._stop_recording()
-        log = self.get_logger().info if response.success else self.get_logger().warning
-        log(f'~/stop_recording: {response.message}')
-        return response
+        return self._answer('~/stop_recording', self._stop_recording, response)
 
     def _stop_recording(self):
         if self._recording is None:

@@ -45,6 +45,7 @@ class StandInTransformBroadcaster:
     ----------
     node : rclpy.node.Node
     qos : QoSProfile, optional
+
     """
 
     def __init__(self, node, qos=None):
@@ -68,6 +69,7 @@ class StandInStaticTransformBroadcaster:
     ----------
     node : rclpy.node.Node
     qos : QoSProfile, optional
+
     """
 
     def __init__(self, node, qos=None):
