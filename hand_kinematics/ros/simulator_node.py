@@ -93,6 +93,12 @@ PARAMETERS = {
     'scheduler': ('thread', _descriptor(
         'thread: a dedicated thread sleeps until each deadline; timer: an rclpy timer',
         additional='thread or timer')),
+    'wait_for_subscribers': (0, _descriptor(
+        'Hold frame 0 until the markers topic has this many subscriptions (count); 0 = start '
+        'at once', integer_range=(0, 100))),
+    'wait_timeout': (30.0, _descriptor(
+        'Longest wait for wait_for_subscribers (s); then start anyway',
+        float_range=(0.0, 3600.0))),
     'loop': (False, _descriptor(
         'Restart the trial after its last frame (bool); false: stop publishing',
         read_only=False)),
@@ -190,12 +196,30 @@ class MocapSimulatorNode(Node):
             f'{self._n_frames} frames of {"+".join(values["tasks"])} '
             f'({self._time[-1]:.1f} s) at {self._rate:g} Hz on {self._pub.topic_name}, '
             f'labels {labels[0]!r}..., scheduler {values["scheduler"]}')
+        self._wait_for = int(values['wait_for_subscribers'])
+        self._wait_until = time.monotonic() + float(values['wait_timeout'])
         if values['scheduler'] == 'timer':
             self._timer = self.create_timer(1.0 / self._rate, self.on_timer)
         else:
             self._thread = threading.Thread(target=self._run, name='mocap_simulator',
                                             daemon=True)
             self._thread.start()
+
+    def _subscribers_ready(self):
+        """Return True once wait_for_subscribers is met (or its timeout has passed)."""
+        if self._wait_for <= 0:
+            return True
+        if self._pub.get_subscription_count() >= self._wait_for:
+            self.get_logger().info(f'{self._wait_for} subscription(s) matched: starting')
+            self._wait_for = 0
+            return True
+        if time.monotonic() > self._wait_until:
+            self.get_logger().warning(
+                f'only {self._pub.get_subscription_count()} of {self._wait_for} subscriptions '
+                'matched before wait_timeout: starting anyway')
+            self._wait_for = 0
+            return True
+        return False
 
     def _declare_parameters(self):
         """Declare every parameter and return the validated values (ValueError if bad)."""
@@ -269,12 +293,17 @@ class MocapSimulatorNode(Node):
 
     def on_timer(self):
         """Publish the next frame (timer scheduler)."""
+        if not self._subscribers_ready():
+            return
         if not self.publish_next():
             self._timer.cancel()
 
     def _run(self):
         """Publish frames on a deadline schedule (thread scheduler)."""
         period = 1.0 / self._rate
+        while not self._subscribers_ready():
+            if self._stop.wait(0.01):
+                return
         start = time.monotonic()
         k = 0
         while not self._stop.is_set():
