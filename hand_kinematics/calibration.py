@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""The calibration record of one subject, and its versioned YAML file (atomic writes).
+"""
+The calibration record of one subject, and its versioned YAML file (atomic writes).
 
 Everything identification produces, plus the inputs it was produced from (side, hand length,
 marker offsets ||h||, model variant), so that a file alone reproduces the model. Geometry is
@@ -32,7 +33,8 @@ class CalibrationError(ValueError):
 
 @dataclass
 class DigitCalibration:
-    """Identified model of one digit (all in right-hand-normalised {BH}, m and rad).
+    """
+    Identified model of one digit (all in right-hand-normalised {BH}, m and rad).
 
     Attributes
     ----------
@@ -55,6 +57,7 @@ class DigitCalibration:
         (NaN rows where a point carries no marker).
     bone_lengths : ndarray, shape (n,)
         Bone lengths l (m).
+
     """
 
     surface_base: np.ndarray
@@ -69,7 +72,8 @@ class DigitCalibration:
 
 @dataclass
 class Calibration:
-    """Everything identified for one subject, and the inputs.
+    """
+    Everything identified for one subject, and the inputs.
 
     Attributes
     ----------
@@ -91,6 +95,7 @@ class Calibration:
         ``{joint: {'slope', 'intercept', 'r2', 'n'}}`` of q against Q from dynamic trials.
     info : dict
         Free-form provenance (creation time, frame counts, tool version, ...).
+
     """
 
     side: str
@@ -204,12 +209,14 @@ def calibration_to_dict(cal):
 
 
 def calibration_from_dict(data, source='calibration'):
-    """Build and check a ``Calibration`` from its dict form.
+    """
+    Build and check a ``Calibration`` from its dict form.
 
     Raises
     ------
     CalibrationError
         Naming the first missing or invalid field (e.g. ``digits.index.skeletal_base``).
+
     """
     if not isinstance(data, dict):
         raise CalibrationError(f'{source}: expected a YAML mapping at the top level')
@@ -290,7 +297,8 @@ def calibration_from_dict(data, source='calibration'):
 
 
 def save_calibration(cal, path):
-    """Write ``cal`` to ``path`` atomically (temporary file in the same folder, then rename).
+    """
+    Write ``cal`` to ``path`` atomically (temporary file in the same folder, then rename).
 
     A crash while writing leaves any previous file at ``path`` intact.
     """
@@ -316,7 +324,8 @@ def save_calibration(cal, path):
 
 
 def load_calibration(path):
-    """Read and check a calibration file.
+    """
+    Read and check a calibration file.
 
     Raises
     ------
@@ -324,6 +333,7 @@ def load_calibration(path):
         If the file is not YAML or a field is missing or invalid (the message names it).
     FileNotFoundError
         If there is no file at ``path``.
+
     """
     with open(path, encoding='utf-8') as stream:
         try:

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Identification of a subject's model: reference posture S1, then optional dynamic trials.
+"""
+Identification of a subject's model: reference posture S1, then optional dynamic trials.
 
 From a static reference trial (S1, hand flat and relaxed):
 
@@ -85,7 +86,8 @@ def _mean_reference(markers, side):
 
 
 def digit_plane_normal(points, hint):
-    """Return the volar normal of a digit's flexion plane from its S1 markers.
+    """
+    Return the volar normal of a digit's flexion plane from its S1 markers.
 
     The markers of a digit (base marker, joint markers at their dorsal offsets, and the tip
     at the skeletal end point) span the digit's flexion plane even when the digit is
@@ -99,6 +101,7 @@ def digit_plane_normal(points, hint):
         The digit's marker positions (m), proximal to distal.
     hint : ndarray, shape (3,)
         Approximate volar direction.
+
     """
     axis = points[-1] - points[0]
     axis = axis / np.linalg.norm(axis)
@@ -114,7 +117,8 @@ def digit_plane_normal(points, hint):
 
 
 def _tips_dorsal(Xm):
-    """Count fingers whose tip marker lies dorsal of the line through its MCP and DIP markers.
+    """
+    Count fingers whose tip marker lies dorsal of the line through its MCP and DIP markers.
 
     Joint markers sit ||h|| dorsal of their CoRs and the tip marker on the skeletal end
     point, so in S1 every tip lies volar of that line; a tip on the dorsal side means the
@@ -181,7 +185,8 @@ def _digit_reference(digit, Xm, lengths, offsets, thumb_normal):
 
 def identify_reference(reference, hand_length, side='right', offsets=None, thumb_dof=6,
                        palm_arc='2dof'):
-    """Identify a subject from a static reference trial S1.
+    """
+    Identify a subject from a static reference trial S1.
 
     Parameters
     ----------
@@ -190,10 +195,13 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
     hand_length : float
         Hand length HL (m).
     side : {'right', 'left'}
+        The hand that wears the markers.
     offsets : dict, optional
         ``{cor_name: ||h|| (m)}``; default the packaged ``config/marker_offsets.yaml``.
     thumb_dof : {6, 5, 4}
+        Thumb model: 6 (paper, passive IP pronation), 5 (no IP pronation), 4 (no MCP ab/ad).
     palm_arc : {'2dof', 'static'}
+        Ring/little CMC joints modelled (paper) or held at the S1 posture.
 
     Returns
     -------
@@ -204,6 +212,7 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
     ValueError
         Naming the bad input: wrong shape, millimetre data, missing markers, a degenerate
         cluster, a side that does not match the markers, out-of-range parameters.
+
     """
     validate_choice(side, SIDES, 'side')
     validate_choice(thumb_dof, THUMB_DOFS, 'thumb_dof')
@@ -241,10 +250,15 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
                        digits=digits, regression={}, info=info)
 
 
+#: A joint must move through at least this range (rad) in the dynamic trials for its q-Q
+#: regression to be reported (a joint that did not move has no meaningful slope).
+MIN_REGRESSION_RANGE = np.radians(2.0)
+
+
 def _linear_fit(x, y):
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    if len(x) < 3 or np.ptp(x) < 1e-6:
+    if len(x) < 3 or np.ptp(x) < MIN_REGRESSION_RANGE or np.ptp(y) < MIN_REGRESSION_RANGE:
         return None
     slope, intercept = np.polyfit(x, y, 1)
     resid = y - (slope * x + intercept)
@@ -255,7 +269,8 @@ def _linear_fit(x, y):
 
 
 def identify_dynamic(calibration, trials, degree=2):
-    """Refine a calibration with dynamic trials: d_k(q_k) fits and the q-Q regression.
+    """
+    Refine a calibration with dynamic trials: d_k(q_k) fits and the q-Q regression.
 
     Parameters
     ----------
@@ -270,6 +285,7 @@ def identify_dynamic(calibration, trials, degree=2):
     -------
     Calibration
         A new record (the input is not changed).
+
     """
     if int(degree) != degree or not 0 <= degree <= 6:
         raise ValueError(f'degree must be an integer in [0, 6], got {degree!r}')
@@ -316,7 +332,8 @@ def identify(reference, hand_length, side='right', offsets=None, dynamic=(), deg
 
 def default_calibration(hand_length=None, side='right', offsets=None, thumb_dof=6,
                         palm_arc='2dof'):
-    """Return a calibration of a default hand, for use before a subject is identified.
+    """
+    Return a calibration of a default hand, for use before a subject is identified.
 
     The default hand is the package's simulated hand (``simulator.py``: anthropometric bone
     lengths x ``hand_length``, the marker protocol of docs/conventions.md) identified from its

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Accuracy of the whole method against the independent simulated hand's ground truth.
+"""
+Accuracy of the whole method against the independent simulated hand's ground truth.
 
 The simulator (``hand_kinematics/simulator.py``) builds the hand from anatomical axes and
 rotations and never calls the estimator's D-H code; every figure here compares the estimator
@@ -77,7 +78,8 @@ def test_all_joint_angles_match_truth_noise_free():
 
 
 def test_marker_noise_half_millimetre():
-    """0.5 mm noise per coordinate (reference also noisy): errors stay near the noise.
+    """
+    0.5 mm noise per coordinate (reference also noisy): errors stay near the noise.
 
     The noise alone is 0.87 mm RMS in 3-D per marker, and the {BH} cluster's 30-35 mm edges
     turn it into a frame jitter that moves the distal markers further; measured here: about
@@ -118,7 +120,8 @@ def test_static_palm_arc_fails_where_the_paper_says():
 
 
 def test_thumb_models_four_five_six_dof():
-    """Paper 3.2: 4 DoF errs from IP1 on, 5 DoF mostly at Tip1, 6 DoF sub-millimetre.
+    """
+    Paper 3.2: 4 DoF errs from IP1 on, 5 DoF mostly at Tip1, 6 DoF sub-millimetre.
 
     S2 has thumb MCP ab/adduction and IP pronation (the simulator's thumb-little opposition).
     """

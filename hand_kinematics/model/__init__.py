@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Model definition: names, D-H tables and anthropometric data (data only, no code paths).
+"""
+Model definition: names, D-H tables and anthropometric data (data only, no code paths).
 
 Everything that names a landmark, a joint, a centre of rotation or a digit, and every
 numeric table of the method, lives in this sub-package and nowhere else.

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Anthropometric segment lengths as fractions of hand length.
+"""
+Anthropometric segment lengths as fractions of hand length.
 
 Source
 ------
@@ -34,7 +35,8 @@ DEFAULT_HAND_LENGTH = 0.1838
 
 
 def bone_lengths_from_hand_length(hand_length):
-    """Return bone lengths (m) for a hand of the given length.
+    """
+    Return bone lengths (m) for a hand of the given length.
 
     Parameters
     ----------
@@ -51,6 +53,7 @@ def bone_lengths_from_hand_length(hand_length):
     ValueError
         If ``hand_length`` is not a finite length between 0.05 m and 0.40 m (a value above
         that is almost certainly millimetres given as metres).
+
     """
     hl = float(hand_length)
     if not 0.05 <= hl <= 0.40:

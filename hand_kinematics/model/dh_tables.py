@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Denavit-Hartenberg tables A1 (surface) and A2 (skeletal) as data.
+"""
+Denavit-Hartenberg tables A1 (surface) and A2 (skeletal) as data.
 
 Source: Ma'touq, Hu, Haddadin (2018), Appendix 1, Tables A1 and A2, as transcribed cleanly in
 the project's model notes. Classical (distal) D-H:

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Names of digits, landmarks, joints and centres of rotation, and each digit's chain.
+"""
+Names of digits, landmarks, joints and centres of rotation, and each digit's chain.
 
 The names and their order are fixed by the project's model notes (``docs/conventions.md``):
 other tools (CSV columns, JointState, URDF, TF) depend on them.
@@ -33,7 +34,8 @@ LANDMARKS = (
 
 @dataclass(frozen=True)
 class DigitChain:
-    """Structure of one digit's kinematic chain (names only, no numbers).
+    """
+    Structure of one digit's kinematic chain (names only, no numbers).
 
     Attributes
     ----------
@@ -49,6 +51,7 @@ class DigitChain:
         Bone from P(k) to P(k+1), keys of the anthropometric table.
     markers : tuple of (str or None)
         Landmark at each point P0 ... Pn; ``None`` where the point carries no marker.
+
     """
 
     name: str

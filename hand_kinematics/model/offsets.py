@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Marker-to-CoR distances ||h|| (metres): the packaged defaults, loading and validation.
+"""
+Marker-to-CoR distances ||h|| (metres): the packaged defaults, loading and validation.
 
 The defaults live in ``config/marker_offsets.yaml`` (one value per CoR name). That file is
 found in the package's share folder when installed (``colcon``/``pip``) or next to the source
@@ -21,7 +22,8 @@ OFFSET_RANGE = (0.001, 0.040)
 
 
 def config_dir():
-    """Return the folder holding the package's ``config/`` files.
+    """
+    Return the folder holding the package's ``config/`` files.
 
     Looks in the ament share folder (ROS 2 distro install), then the source checkout, then
     ``<sys.prefix>/share/hand_kinematics/config`` (pip install).
@@ -30,6 +32,7 @@ def config_dir():
     ------
     FileNotFoundError
         If none of those holds ``marker_offsets.yaml``.
+
     """
     candidates = []
     try:  # a ROS 2 distro install
@@ -49,7 +52,8 @@ def config_dir():
 
 
 def validate_offsets(offsets, source='offsets'):
-    """Check a ``{cor_name: metres}`` mapping and return it as a plain dict of floats.
+    """
+    Check a ``{cor_name: metres}`` mapping and return it as a plain dict of floats.
 
     Parameters
     ----------
@@ -62,6 +66,7 @@ def validate_offsets(offsets, source='offsets'):
     ------
     ValueError
         Naming the missing, unknown or out-of-range key.
+
     """
     if not isinstance(offsets, dict):
         raise ValueError(f'{source}: expected a mapping of CoR name -> metres, '
@@ -88,7 +93,8 @@ def validate_offsets(offsets, source='offsets'):
 
 
 def load_offsets(path=None):
-    """Load ``{cor_name: metres}`` from a YAML file (the packaged defaults if ``path`` is None).
+    """
+    Load ``{cor_name: metres}`` from a YAML file (the packaged defaults if ``path`` is None).
 
     A file may give only some CoRs; the others keep their default values.
     """
