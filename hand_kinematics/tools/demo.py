@@ -311,8 +311,8 @@ def _write_report(out, monitor, t_identified_ns, calibration_path, identify_mess
     for ax, name in zip(axes, PLOTTED_JOINTS):
         j = JOINTS.index(name)
         if len(t):
-            ax.plot(t - t0, np.degrees(tru[:, j]), 'k-', lw=2.0, alpha=0.4, label='truth')
-            ax.plot(t - t0, np.degrees(est[:, j]), 'C1-', lw=1.0, label='estimated')
+            ax.plot(t - t0, np.degrees(est[:, j]), 'C1-', lw=0.8, label='estimated')
+            ax.plot(t - t0, np.degrees(tru[:, j]), 'k-', lw=1.0, label='truth')
         ax.set_ylabel(f'{name}\n(deg)', fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].legend(loc='upper right', fontsize=8)
