@@ -23,6 +23,7 @@ thread falls more than 10 frames behind (a stalled machine) it re-anchors its sc
 of bursting.
 """
 
+import math
 import threading
 import time
 
@@ -190,6 +191,7 @@ class MocapSimulatorNode(Node):
         self._frame = 0
         self._last_phase = None
         self._published = 0
+        self._t_first = time.monotonic()
         self._lock = threading.Lock()
         self._timer = None
         self.get_logger().info(
@@ -357,9 +359,14 @@ class MocapSimulatorNode(Node):
                 self._last_phase = phase
                 self._phase_pub.publish(String(data=self._phases[phase][0]))
             self._published += 1
+            if self._published == 1:
+                self._t_first = time.monotonic()
             if k + 1 >= self._n_frames and not self._loop:
                 self._phase_pub.publish(String(data='done'))
-                self.get_logger().info(f'trial finished after {self._published} frames')
+                elapsed = time.monotonic() - self._t_first
+                rate = (self._published - 1) / elapsed if elapsed > 0 else math.nan
+                self.get_logger().info(f'trial finished after {self._published} frames in '
+                                       f'{elapsed:.3f} s (achieved rate {rate:.1f} Hz)')
             return True
 
     def destroy_node(self):
