@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Time ``HandPipeline.process``: batch throughput and single-frame latency, one core.
+"""
+Time ``HandPipeline.process``: batch throughput and single-frame latency, one core.
 
 Run with ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python3 benchmarks/bench_pipeline_profile.py``
 (add ``--profile`` for a cProfile listing of the single-frame path).

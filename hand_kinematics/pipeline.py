@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Markers -> {BH} -> surface angles Q -> CoRs x -> skeletal angles q -> validation X-hat.
+"""
+Markers -> {BH} -> surface angles Q -> CoRs x -> skeletal angles q -> validation X-hat.
 
 One object, ``HandPipeline``, maps marker frames to everything the package publishes. The
 same code serves one frame and many (batch-first arrays). Units: metres and radians.
@@ -13,16 +14,17 @@ pass's intermediate values.
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
-from hand_kinematics.kinematics.frames import bh_from_markers, SIDE_REFLECTION
-from hand_kinematics.kinematics.joint_centres import cors_from_markers
+from hand_kinematics.kinematics.frames import bh_from_markers, cross3, norm3, SIDE_REFLECTION
+from hand_kinematics.kinematics.joint_centres import cor_in_plane, cors_from_markers
+from hand_kinematics.kinematics.stacked import StackedChains
 from hand_kinematics.model.names import (
-    CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, landmark_index)
+    CORS, DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS)
+import numpy as np
 
 #: A BH cluster edge longer than this (m) means the data are not in metres.
 MAX_PLAUSIBLE_CLUSTER_EDGE = 0.5
+_BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
 
 
 @dataclass
@@ -55,16 +57,21 @@ RECONSTRUCTED = tuple(LANDMARKS[i] for d in DIGITS for i in DIGIT_INDEX[d].marke
 
 
 def check_marker_units(markers):
-    """Raise ``ValueError`` if marker data look like millimetres given as metres.
+    """
+    Raise ``ValueError`` if marker data look like millimetres given as metres.
 
     Parameters
     ----------
     markers : ndarray, shape (N, 25, 3)
+        Markers in {W}.
+
     """
     m = np.asarray(markers, dtype=float)
-    edge = np.linalg.norm(m[:, landmark_index('BHx')] - m[:, landmark_index('BH0')], axis=-1)
+    edge = norm3(m[:, _BHX] - m[:, _BH0])
     edge = edge[np.isfinite(edge)]
-    if len(edge) and np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE:
+    # The median only matters when some edge is implausible (np.median is slow on one frame).
+    if (len(edge) and edge.max() > MAX_PLAUSIBLE_CLUSTER_EDGE
+            and np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE):
         raise ValueError(
             f'markers: the BH cluster edge BH0-BHx is {np.median(edge):.1f} "m"; the data '
             'look like millimetres given as metres (scale them by 0.001)')
@@ -72,19 +79,19 @@ def check_marker_units(markers):
 
 def to_bh(markers, bh2w, side):
     """Return markers in right-hand-normalised {BH} coordinates, shape (N, 25, 3)."""
-    R = bh2w[:, :3, :3]
-    local = np.einsum('nji,nkj->nki', R, markers - bh2w[:, None, :3, 3])
-    return local @ SIDE_REFLECTION[side]
+    local = (markers - bh2w[:, None, :3, 3]) @ bh2w[:, :3, :3]
+    return local if side == 'right' else local @ SIDE_REFLECTION[side]
 
 
 def from_bh(points, bh2w, side):
     """Map right-hand-normalised {BH} points (N, K, 3) back to {W}."""
-    real = points @ SIDE_REFLECTION[side]
-    return np.einsum('nij,nkj->nki', bh2w[:, :3, :3], real) + bh2w[:, None, :3, 3]
+    real = points if side == 'right' else points @ SIDE_REFLECTION[side]
+    return real @ bh2w[:, :3, :3].swapaxes(-1, -2) + bh2w[:, None, :3, 3]
 
 
 def segment_rotations(digit, base_rotation, joint_frames):
-    """Rotation of the segment each chain point's marker rides, shape (N, n, 3, 3).
+    """
+    Rotation of the segment each chain point's marker rides, shape (N, n, 3, 3).
 
     A finger marker sits on the head of the bone proximal to its joint (point k rides the
     segment of joint k - 1, and the MCP marker of index/middle rides the metacarpal, i.e. the
@@ -101,6 +108,7 @@ def segment_rotations(digit, base_rotation, joint_frames):
 
 
 def _poly(coeffs, x):
+    """Horner evaluation; ``coeffs`` (K, ...) broadcast against ``x`` (highest power first)."""
     out = np.zeros_like(x)
     for c in coeffs:
         out = out * x + c
@@ -108,13 +116,15 @@ def _poly(coeffs, x):
 
 
 def surface_pass(X_bh, digit, dc, offsets):
-    """Surface inverse and CoRs of one digit.
+    """
+    Surface inverse and CoRs of one digit.
 
     Parameters
     ----------
     X_bh : ndarray, shape (N, 25, 3)
         Markers in right-hand-normalised {BH}.
     digit : str
+        Digit name.
     dc : DigitCalibration or similar
         Needs ``surface_base``, ``surface_theta_offset``, ``bone_lengths``.
     offsets : sequence of float, shape (n,)
@@ -124,6 +134,7 @@ def surface_pass(X_bh, digit, dc, offsets):
     -------
     dict with ``Q`` (N, ndof), ``L``, ``D`` (N, n), ``cors`` (N, n + 1, 3) in {BH},
     ``gap`` (N, n), ``points`` (N, n + 1, 3) surface points in {BH}.
+
     """
     idx = DIGIT_INDEX[digit]
     n_frames = X_bh.shape[0]
@@ -154,8 +165,32 @@ def skeletal_pass(cors_bh, digit, dc, locked=()):
             'flexion_axes': R @ flex_frames[..., :3, 2:3]}
 
 
+def refine_planes(axes, prev, nxt):
+    """
+    Flexion planes normal to given axes: rows x, y (..., 2, 3).
+
+    x is the part of ``nxt - prev`` normal to the axis z (unit), y = z x x.
+
+    Parameters
+    ----------
+    axes : ndarray, shape (..., 3)
+        Unit flexion axes.
+    prev, nxt : ndarray, shape (..., 3)
+        The joint's CoR and the next one distally (m).
+
+    """
+    x = nxt - prev
+    x = x - (x * axes).sum(axis=-1, keepdims=True) * axes
+    x /= norm3(x)[..., None]
+    out = np.empty(x.shape[:-1] + (2, 3))
+    out[..., 0, :] = x
+    out[..., 1, :] = cross3(axes, x)
+    return out
+
+
 def refine_cors(surface, skeletal, digit, dc, offsets):
-    """Recompute a digit's CoRs in flexion planes normal to the skeletal flexion axes.
+    """
+    Recompute a digit's CoRs in flexion planes normal to the skeletal flexion axes.
 
     The first pass finds each CoR in the *surface* flexion plane of its joint, whose normal
     is tilted against the bone's flexion axis wherever the marker line is not parallel to
@@ -169,29 +204,23 @@ def refine_cors(surface, skeletal, digit, dc, offsets):
     cors : ndarray, shape (N, n + 1, 3)
         Refined skeletal chain points in {BH}.
     gap : ndarray, shape (N, n)
+
     """
     idx = DIGIT_INDEX[digit]
     points = surface['points']
     axes = skeletal['flexion_axes'][..., 0]  # (N, n, 3)
-    n_frames, n = axes.shape[:2]
-    frames = np.zeros((n_frames, n, 4, 4))
-    prev = surface['cors'][:, :-1]
-    nxt = surface['cors'][:, 1:]
-    for k in range(n):
-        z = axes[:, k]
-        x = nxt[:, k] - prev[:, k]
-        x = x - np.sum(x * z, axis=-1, keepdims=True) * z
-        x /= np.linalg.norm(x, axis=-1, keepdims=True)
-        frames[:, k, :3, 0] = x
-        frames[:, k, :3, 1] = np.cross(z, x)
-        frames[:, k, :3, 2] = z
-        frames[:, k, :3, 3] = points[:, k]
-        frames[:, k, 3, 3] = 1.0
+    planes = refine_planes(axes, surface['cors'][:, :-1], surface['cors'][:, 1:])
+    frames = np.zeros(axes.shape[:2] + (4, 4))
+    frames[..., :3, :2] = planes.swapaxes(-1, -2)
+    frames[..., :3, 2] = axes
+    frames[..., :3, 3] = points[:, :-1]
+    frames[..., 3, 3] = 1.0
     return cors_from_markers(points, frames, idx.has_cor, offsets, dc.bone_lengths)
 
 
 def forward_model(q, digit, dc):
-    """Validation path of one digit: q -> x-hat -> X-hat with the calibrated model only.
+    """
+    Run the validation path of one digit: q -> x-hat -> X-hat with the calibrated model only.
 
     Returns
     -------
@@ -202,6 +231,7 @@ def forward_model(q, digit, dc):
         has no marker).
     joint_frames : ndarray, shape (N, n, 4, 4)
         Model joint frames in {BH}.
+
     """
     layout = LAYOUTS[digit]
     n = len(layout.dofs)
@@ -227,11 +257,13 @@ def forward_model(q, digit, dc):
 
 
 def model_forward(calibration, q):
-    """Skeletal forward kinematics of the calibrated model in the real {BH}.
+    """
+    Skeletal forward kinematics of the calibrated model in the real {BH}.
 
     Parameters
     ----------
     calibration : Calibration
+        The identified model.
     q : ndarray, shape (N, 26) or (26,)
         Joint angles (rad), ``JOINTS`` order.
 
@@ -244,7 +276,9 @@ def model_forward(calibration, q):
     cor2bh : ndarray, shape (N, 15, 4, 4)
         Model joint frame at each CoR in {BH} (x along the distal bone, z the flexion axis).
     markers : ndarray, shape (N, 25, 3)
+        Markers in {W}.
         Model markers X-hat (m) in {BH}; NaN for the cluster markers, which are not modelled.
+
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     if q.shape[1:] != (len(JOINTS),):
@@ -273,7 +307,8 @@ def model_forward(calibration, q):
 
 @dataclass
 class HandResult:
-    """Everything one pass of ``HandPipeline.process`` yields (N frames).
+    """
+    Everything one pass of ``HandPipeline.process`` yields (N frames).
 
     Attributes
     ----------
@@ -297,6 +332,7 @@ class HandResult:
         Largest circle-intersection gap (m) per digit (0 when the geometry is consistent).
     skeletal_d : ndarray, shape (N, 26)
         Measured skeletal out-of-plane offset of each one-DoF row (m; 0 elsewhere).
+
     """
 
     q: np.ndarray
@@ -312,8 +348,183 @@ class HandResult:
     skeletal_d: np.ndarray
 
 
+class _StackedHand:
+    """
+    Constants of the all-digit pass: the five chains padded to one (5, G) group layout.
+
+    Chains are padded at the start (``StackedChains``), so padded point P of digit c is
+    chain point ``P - pads[c]``; pad points repeat the base point. With the pads in front,
+    point 0 is a chain's marker-less base or a pad, points 1 ... G - 1 carry the markers with
+    CoRs, and point G is the tip, for every digit.
+    """
+
+    def __init__(self, cal):
+        self.chains = chains = StackedChains([LAYOUTS[d] for d in DIGITS])
+        n_c, n_g = chains.n_chains, chains.n_groups
+        pads = chains.pads
+        self.digit_rows = np.arange(n_c)
+        dcs = [cal.digits[d] for d in DIGITS]
+        # Surface points: landmark gathered per padded point (pads repeat the base point);
+        # marker-less bases (ring/little CMC) take the calibrated surface base origin.
+        self.point_landmark = np.zeros((n_c, n_g + 1), dtype=int)
+        self.has_cor = np.zeros((n_c, n_g), dtype=bool)
+        marker_less = []
+        for c, digit in enumerate(DIGITS):
+            idx = DIGIT_INDEX[digit]
+            chain_pts = [idx.marker_idx[0]] * pads[c] + list(idx.marker_idx)
+            self.point_landmark[c] = [max(i, 0) for i in chain_pts]
+            self.has_cor[c, pads[c]:] = idx.has_cor
+            if idx.marker_idx[0] < 0:
+                marker_less.append(c)
+        self.marker_less = np.array(marker_less, dtype=int)
+        self.surface_origin = np.array([dcs[c].surface_base[:3, 3] for c in marker_less])
+        # The CoR recursion needs the same CoR pattern in every chain (true for the hand).
+        cor_groups = self.has_cor.all(axis=0)
+        if not (cor_groups | ~self.has_cor.any(axis=0)).all():
+            raise RuntimeError('CoR pattern differs between digits after padding')
+        self.cor_groups = np.flatnonzero(cor_groups)[::-1]          # distal to proximal
+        self.R_surface = np.array([dc.surface_base[:3, :3] for dc in dcs])
+        self.R_skeletal = np.array([dc.skeletal_base[:3, :3] for dc in dcs])
+        self.o_skeletal = np.array([dc.skeletal_base[:3, 3] for dc in dcs])
+        # Skeletal chains start at their first CoR, ring/little at the identified CMC.
+        self.skeletal_from_cor = np.array([d not in ('ring', 'little') for d in DIGITS])
+        self.base_point = pads
+        self.surface_rules = chains.angle_rules([dc.surface_theta_offset for dc in dcs])
+        self.skeletal_rules = chains.angle_rules([dc.skeletal_theta_offset for dc in dcs],
+                                                 [cal.locked_rows(d) for d in DIGITS])
+        self.skeletal_off_a, self.skeletal_off_b = chains.group_values(
+            [dc.skeletal_theta_offset for dc in dcs])
+        self.surface_off_a, self.surface_off_b = chains.group_values(
+            [dc.surface_theta_offset for dc in dcs])
+        offsets = np.full((n_c, n_g), np.nan)
+        bones = np.zeros((n_c, n_g))
+        degree = max(len(p) for dc in dcs for p in dc.d_poly)
+        self.d_poly = np.zeros((degree, n_c, n_g))                 # leading zeros pad
+        for c, digit in enumerate(DIGITS):
+            names = DIGIT_CHAINS[digit].cor_names
+            sl = slice(pads[c], n_g)
+            offsets[c, sl] = [np.nan if x is None else cal.offsets[x] for x in names]
+            bones[c, sl] = dcs[c].bone_lengths
+            for k, dof in enumerate(LAYOUTS[digit].dofs):
+                if dof == 1:
+                    coeffs = dcs[c].d_poly[k]
+                    self.d_poly[degree - len(coeffs):, c, pads[c] + k] = coeffs
+        self.h_norm, self.bones = offsets, bones
+        # Marker offset vectors h of points 1 ... G - 1, and the group whose joint frame
+        # each rides (segment_rotations): point P rides joint P - 1, the thumb's base point
+        # (BT0) rides its own first joint; a pad's joint frame is the identity.
+        self.h_local = np.full((n_c, n_g - 1, 3), np.nan)
+        self.seg_group = np.zeros((n_c, n_g - 1), dtype=int)
+        for c, digit in enumerate(DIGITS):
+            for P in range(1, n_g):
+                k = P - pads[c]
+                if k >= 0:
+                    self.h_local[c, P - 1] = dcs[c].marker_offsets[k]
+                self.seg_group[c, P - 1] = pads[c] if (digit == 'thumb' and k == 0) else P - 1
+        self.h_valid = ~np.isnan(self.h_local).all(axis=-1)
+        self.h_filled = np.nan_to_num(self.h_local)
+        # Output scatter: joints, CoRs and reconstructed landmarks.
+        slots = chains.row_slots()
+        self.joint_slot = np.concatenate(slots)
+        size = n_c * n_g
+        flex_slot = [np.where(s >= size, s - size, s) for s in slots]
+        self.joint_d_slot = np.concatenate(flex_slot)               # d of the row's group
+        self.joint_digit = np.concatenate([[c] * len(s) for c, s in enumerate(slots)])
+        self.joint_skel_off = np.concatenate([dc.skeletal_theta_offset for dc in dcs])
+        self.joint_surf_off = np.concatenate([dc.surface_theta_offset for dc in dcs])
+        self.joint_one_dof = np.concatenate(
+            [[chains.one_dof[c, g] and not f for g, f in
+              zip(chains.row_group[c], chains.row_is_first[c])] for c in range(n_c)])
+        cor_src, cor_digit = [], []
+        for c, digit in enumerate(DIGITS):
+            for p, slot in enumerate(DIGIT_INDEX[digit].cor_slots):
+                if slot >= 0:
+                    assert slot == len(cor_src)
+                    cor_src.append(c * (n_g + 1) + pads[c] + p)
+                    cor_digit.append(c)
+        self.cor_point = np.array(cor_src)                           # into (5 * (G + 1))
+        self.cor_group = np.array([i - i // (n_g + 1) for i in cor_src])   # into (5 * G)
+        self.cor_digit = np.array(cor_digit)
+        lm_dst, lm_src, lm_digit = [], [], []
+        for c, digit in enumerate(DIGITS):
+            for p, i in enumerate(DIGIT_INDEX[digit].marker_idx):
+                if i >= 0:
+                    lm_dst.append(i)
+                    lm_src.append(c * n_g + pads[c] + p - 1)        # into (5 * G) hats
+                    lm_digit.append(c)
+        self.lm_dst, self.lm_src = np.array(lm_dst), np.array(lm_src)
+        self.lm_digit = np.array(lm_digit)
+        self.needed = np.array([DIGIT_INDEX[d].needed for d in DIGITS])
+        self.refl = SIDE_REFLECTION[cal.side]
+
+    def surface(self, X):
+        """
+        Surface inverse and CoRs of all digits from {BH} markers (N, 25, 3).
+
+        Returns the surface points and CoRs in {BH} (N, 5, G + 1, 3), raw surface angles a, b
+        (N, 5, G) and the gap (N, 5, G).
+        """
+        pts = X[:, self.point_landmark]
+        pts[:, self.marker_less, 0] = self.surface_origin
+        origin = pts[:, :, :1]                      # base point (repeated in the pads)
+        local = (pts - origin) @ self.R_surface
+        inv = self.chains.inverse(local, *self.surface_rules)
+        planes = inv['flex_R'].swapaxes(-1, -2)[..., :2, :]         # rows x, y
+        cors, gap = self._cors(local, planes, inv['origin'])
+        cors = cors @ self.R_surface.swapaxes(-1, -2) + origin
+        return pts, cors, inv['a'], inv['b'], gap
+
+    def _cors(self, points, planes, origins):
+        """Run the CoR recursion, distal to proximal, in the planes of the CoR-carrying groups."""
+        cors = points.copy()
+        gap = np.zeros(points.shape[:2] + (self.chains.n_groups,))
+        for g in self.cor_groups:
+            cors[:, :, g], gap[:, :, g] = cor_in_plane(
+                cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], self.h_norm[:, g],
+                self.bones[:, g])
+        return cors, gap
+
+    def skeletal(self, cors):
+        """Skeletal inverse of all digits from a CoR chain (N, 5, G + 1, 3) in {BH}."""
+        origin = np.where(self.skeletal_from_cor[:, None],
+                          cors[:, self.digit_rows, self.base_point], self.o_skeletal)
+        local = (cors - origin[:, :, None]) @ self.R_skeletal
+        return self.chains.inverse(local, *self.skeletal_rules)
+
+    def refine(self, pts, cors, skel):
+        """One refinement: CoRs in planes normal to the skeletal flexion axes (in {BH})."""
+        axes = (self.R_skeletal[:, None] @ skel['flex_R'][..., 2:3])[..., 0]
+        planes = np.zeros(axes.shape[:3] + (2, 3))
+        g = self.cor_groups
+        planes[:, :, g] = refine_planes(axes[:, :, g], cors[:, :, g], cors[:, :, g + 1])
+        return self._cors(pts, planes, pts)
+
+    def forward(self, q_a, q_b):
+        """
+        Run the validation path of all digits: q (N, 5, G) -> x-hat and X-hat in {BH}.
+
+        Returns the model chain points (N, 5, G + 1, 3) and the model markers of points
+        1 ... G (N, 5, G, 3), NaN where a point has no marker.
+        """
+        chains = self.chains
+        d = _poly(self.d_poly, q_b)
+        pts, joint_R = chains.forward(q_a + self.skeletal_off_a, q_b + self.skeletal_off_b,
+                                      self.bones, d)
+        cors_hat = pts @ self.R_skeletal.swapaxes(-1, -2) + self.o_skeletal[:, None]
+        seg = joint_R[:, self.digit_rows[:, None], self.seg_group]  # (N, 5, G - 1, 3, 3)
+        h = (self.R_skeletal[:, None] @ (seg @ self.h_filled[..., None]))[..., 0]
+        hats = np.empty(cors_hat.shape[:2] + (chains.n_groups, 3))
+        hats[:, :, :-1] = np.where(self.h_valid[..., None], cors_hat[:, :, 1:-1] + h, np.nan)
+        hats[:, :, -1] = cors_hat[:, :, -1]
+        return cors_hat, hats
+
+
 class HandPipeline:
-    """Map marker frames to joint angles, CoRs and the validation error with a calibration.
+    """
+    Map marker frames to joint angles, CoRs and the validation error with a calibration.
+
+    All five digits are solved in one vectorised pass (``_StackedHand``); one frame and many
+    frames run the same code.
 
     Parameters
     ----------
@@ -321,6 +532,7 @@ class HandPipeline:
         An identified subject model (``identification.identify``).
     refinements : int
         Passes of ``refine_cors`` after the paper's surface-plane pass (0 = the paper alone).
+
     """
 
     def __init__(self, calibration, refinements=1):
@@ -332,9 +544,11 @@ class HandPipeline:
             self._offsets[digit] = np.array(
                 [np.nan if c is None else calibration.offsets[c] for c in names])
         self._locked = {d: calibration.locked_rows(d) for d in DIGITS}
+        self._hand = _StackedHand(calibration)
 
     def process(self, markers):
-        """Process marker frames.
+        """
+        Process marker frames.
 
         Parameters
         ----------
@@ -350,6 +564,7 @@ class HandPipeline:
         ------
         ValueError
             If the array has the wrong shape or the data look like millimetres.
+
         """
         m = np.asarray(markers, dtype=float)
         if m.ndim == 2:
@@ -358,56 +573,54 @@ class HandPipeline:
             raise ValueError(f'markers: expected shape (N, {len(LANDMARKS)}, 3), '
                              f'got {np.shape(markers)}')
         check_marker_units(m)
-        cal = self.calibration
-        side = cal.side
-        n_frames = m.shape[0]
+        side = self.calibration.side
         bh2w, bh_valid = bh_from_markers(m)
-        X = to_bh(m, bh2w, side)
-        q = np.full((n_frames, len(JOINTS)), np.nan)
-        Q = np.full_like(q, np.nan)
-        skel_d = np.zeros_like(q)
-        cors_bh = np.full((n_frames, len(CORS), 3), np.nan)
-        cor_frames = np.full((n_frames, len(CORS), 4, 4), np.nan)
-        hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
-        digit_valid = np.zeros((n_frames, len(DIGITS)), dtype=bool)
-        gap = np.full((n_frames, len(DIGITS)), np.nan)
-        refl = SIDE_REFLECTION[side]
-        for j, digit in enumerate(DIGITS):
-            idx = DIGIT_INDEX[digit]
-            dc = cal.digits[digit]
-            ok = bh_valid & np.isfinite(m[:, list(idx.needed)]).all(axis=(1, 2))
-            digit_valid[:, j] = ok
-            if not ok.any():
-                continue
-            sel = slice(None) if ok.all() else ok
-            s = surface_pass(X[sel], digit, dc, self._offsets[digit])
-            k = skeletal_pass(s['cors'], digit, dc, self._locked[digit])
-            for _ in range(self.refinements):
-                s['cors'], s['gap'] = refine_cors(s, k, digit, dc, self._offsets[digit])
-                k = skeletal_pass(s['cors'], digit, dc, self._locked[digit])
-            x_hat, X_hat, frames_hat = forward_model(k['q'], digit, dc)
-            q[sel, idx.joint_slice] = k['q']
-            Q[sel, idx.joint_slice] = s['Q']
-            gap[sel, j] = s['gap'].max(axis=1)
-            row = 0
-            for b, dof in enumerate(LAYOUTS[digit].dofs):
-                row += dof
-                if dof == 1:
-                    skel_d[sel, idx.joint_slice.start + row - 1] = k['d'][:, b]
-            R = dc.skeletal_base[:3, :3]
-            for p, slot in enumerate(idx.cor_slots):
-                if slot < 0:
-                    continue
-                cors_bh[sel, slot] = s['cors'][:, p]
-                F = k['joint_frames'][:, p]
-                cor_frames[sel, slot, :3, :3] = refl @ R @ F[:, :3, :3] @ refl
-                cor_frames[sel, slot, :3, 3] = s['cors'][:, p] @ refl
-                cor_frames[sel, slot, 3] = (0.0, 0.0, 0.0, 1.0)
-            for p, i in enumerate(idx.marker_idx):
-                if i >= 0:
-                    hat_bh[sel, i] = X_hat[:, p]
-        errors = np.linalg.norm(hat_bh - X, axis=-1)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            X = to_bh(m, bh2w, side)
+            out = self._solve(m, X, bh_valid)
+        q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap = out
+        errors = norm3(hat_bh - X)
         return HandResult(q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
                           markers_hat=from_bh(hat_bh, bh2w, side), errors=errors, bh2w=bh2w,
                           bh_valid=bh_valid, digit_valid=digit_valid, gap=gap,
                           skeletal_d=skel_d)
+
+    def _solve(self, m, X, bh_valid):
+        """All digits of all frames at once; invalid digits are computed, then masked."""
+        hand = self._hand
+        n_frames = m.shape[0]
+        digit_valid = bh_valid[:, None] & np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
+        pts, cors, Q_a, Q_b, gap = hand.surface(X)
+        skel = hand.skeletal(cors)
+        for _ in range(self.refinements):
+            cors, gap = hand.refine(pts, cors, skel)
+            skel = hand.skeletal(cors)
+        q_a = skel['a'] - hand.skeletal_off_a
+        q_b = skel['b'] - hand.skeletal_off_b
+        _, hats = hand.forward(q_a, q_b)
+        # Joint-space outputs, scattered from the padded groups to the 26 JOINTS columns.
+        joint_ok = digit_valid[:, hand.joint_digit]
+        raw = np.concatenate([skel['a'].reshape(n_frames, -1),
+                              skel['b'].reshape(n_frames, -1)], axis=1)
+        q = np.where(joint_ok, raw[:, hand.joint_slot] - hand.joint_skel_off, np.nan)
+        raw = np.concatenate([Q_a.reshape(n_frames, -1), Q_b.reshape(n_frames, -1)], axis=1)
+        Q = np.where(joint_ok, raw[:, hand.joint_slot] - hand.joint_surf_off, np.nan)
+        skel_d = np.where(joint_ok & hand.joint_one_dof,
+                          skel['d'].reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
+        # CoRs and their joint frames in the real {BH}.
+        cor_ok = digit_valid[:, hand.cor_digit]
+        cors15 = cors.reshape(n_frames, -1, 3)[:, hand.cor_point]
+        rot = skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
+        rot = (hand.refl @ hand.R_skeletal[hand.cor_digit]) @ rot @ hand.refl
+        cor_frames = np.empty((n_frames, len(CORS), 4, 4))
+        cor_frames[..., :3, :3] = rot
+        cor_frames[..., :3, 3] = cors15 @ hand.refl
+        cor_frames[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        cor_frames[~cor_ok] = np.nan
+        cors15[~cor_ok] = np.nan
+        hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
+        hat_bh[:, hand.lm_dst] = np.where(digit_valid[:, hand.lm_digit, None],
+                                          hats.reshape(n_frames, -1, 3)[:, hand.lm_src],
+                                          np.nan)
+        gap = np.where(digit_valid, gap[:, :, hand.cor_groups].max(axis=2), np.nan)
+        return q, Q, skel_d, cors15, cor_frames, hat_bh, digit_valid, gap

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Refactoring consistency of the kinematics core against frozen outputs.
+"""
+Refactoring consistency of the kinematics core against frozen outputs.
 
 ``test/data/fast_path_reference.npz`` holds seeded simulator inputs and the outputs of
 ``identify``, ``HandPipeline.process`` and ``model_forward`` as computed by the original
@@ -97,9 +98,12 @@ def test_identify_unchanged(reference):
                        side=side, offsets=json.loads(str(reference['offsets'])), **kwargs)
         frozen = _calibration(reference, key)
         _assert_close(_digits_arrays(cal), _digits_arrays(frozen), f'identify {key}')
-        for joint, fit in frozen.regression.items():
+        # identify now reports the q-Q regression only for joints that move (a rule added
+        # after the reference was frozen): compare the joints it reports.
+        assert set(cal.regression) <= set(frozen.regression)
+        for joint, fit in cal.regression.items():
             for name, value in fit.items():
-                _assert_close(cal.regression[joint][name], value,
+                _assert_close(value, frozen.regression[joint][name],
                               f'identify {key} regression {joint}.{name}')
 
 

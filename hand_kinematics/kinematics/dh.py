@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Classical (distal) Denavit-Hartenberg links and serial chains, batch-first.
+"""
+Classical (distal) Denavit-Hartenberg links and serial chains, batch-first.
 
 Units: metres and radians throughout this module.
 
@@ -12,18 +13,20 @@ skeletal level (CoRs, angles q, bone lengths l, offsets d).
 """
 
 from dataclasses import dataclass
+import functools
 
-import numpy as np
-
+from hand_kinematics.kinematics.stacked import StackedChains
 from hand_kinematics.model.dh_tables import DH_TABLE
 from hand_kinematics.model.names import DIGIT_CHAINS
+import numpy as np
 
 HALF_PI = np.pi / 2
 
 
 @dataclass(frozen=True)
 class DHLink:
-    """One classical D-H link; ``theta = q + theta_offset``.
+    """
+    One classical D-H link; ``theta = q + theta_offset``.
 
     Attributes
     ----------
@@ -37,6 +40,7 @@ class DHLink:
         Length along the new x axis (m).
     alpha : float
         Twist about the new x axis (rad).
+
     """
 
     name: str
@@ -69,24 +73,23 @@ def dh_transform(theta, d, a, alpha):
 
 def invert_transform(A2B):
     """Return ``B2A`` for rigid transforms of shape (..., 4, 4)."""
-    R = A2B[..., :3, :3]
-    p = A2B[..., :3, 3]
+    Rt = np.swapaxes(A2B[..., :3, :3], -1, -2)
     out = np.zeros_like(A2B)
-    Rt = np.swapaxes(R, -1, -2)
     out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum('...ij,...j->...i', Rt, p)
+    out[..., :3, 3] = -(Rt @ A2B[..., :3, 3, None])[..., 0]
     out[..., 3, 3] = 1.0
     return out
 
 
 def transform_points(A2B, points):
     """Map points (..., 3) in A to B with ``A2B`` (..., 4, 4) (broadcast)."""
-    return np.einsum('...ij,...j->...i', A2B[..., :3, :3], points) + A2B[..., :3, 3]
+    return (A2B[..., :3, :3] @ np.asarray(points)[..., None])[..., 0] + A2B[..., :3, 3]
 
 
 @dataclass(frozen=True)
 class ChainLayout:
-    """Row structure of one digit's D-H table (from ``DH_TABLE``), grouped by joint.
+    """
+    Row structure of one digit's D-H table (from ``DH_TABLE``), grouped by joint.
 
     Attributes
     ----------
@@ -102,6 +105,7 @@ class ChainLayout:
         Row index carrying each bone's length ``a`` (the flexion row of each group).
     offset_rows : tuple of int
         Rows with a measured/fitted ``d`` (the one-DoF groups).
+
     """
 
     digit: str
@@ -128,30 +132,30 @@ def chain_layout(digit):
 LAYOUTS = {d: chain_layout(d) for d in DIGIT_CHAINS}
 
 
-def _rz(theta):
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.zeros(np.shape(theta) + (4, 4))
-    out[..., 0, 0] = c
-    out[..., 0, 1] = -s
-    out[..., 1, 0] = s
-    out[..., 1, 1] = c
-    out[..., 2, 2] = 1.0
+@functools.lru_cache(maxsize=None)
+def _stacked(layout):
+    return StackedChains([layout])
+
+
+def homogeneous(R, origin):
+    """Return 4x4 transforms (..., 4, 4) from rotations (..., 3, 3) and origins (..., 3)."""
+    out = np.zeros(R.shape[:-2] + (4, 4))
+    out[..., :3, :3] = R
+    out[..., :3, 3] = origin
     out[..., 3, 3] = 1.0
     return out
 
 
-def _twist(alpha, n):
-    return np.broadcast_to(dh_transform(0.0, 0.0, 0.0, alpha), (n, 4, 4))
-
-
 def chain_inverse(points, layout, theta_offset=None, locked=()):
-    """Closed-form inverse of one digit chain (Appendix 2), for either level.
+    """
+    Closed-form inverse of one digit chain (Appendix 2), for either level.
 
     The chain's base frame {0} is the identity: ``points`` must be expressed in it, with
     ``points[:, 0]`` at its origin. Each two-DoF group gives ``first = atan2(y, x)`` and
     ``flex = atan2(z, hypot(x, y))`` of the next point in the current frame (the paper's
     ``atan2(z, x / cos first)``, written without the division that fails near 90 deg); each
     one-DoF group gives ``flex = atan2(y, x)`` and the out-of-plane offset ``d = z``.
+    The math is ``StackedChains.inverse`` (one chain).
 
     Parameters
     ----------
@@ -178,57 +182,27 @@ def chain_inverse(points, layout, theta_offset=None, locked=()):
     joint_frames : ndarray, shape (N, n, 4, 4)
         For each joint, the frame at its point after all its rotations (x along the distal
         bone, z the flexion axis), in the base frame.
+
     """
     points = np.asarray(points, dtype=float)
-    n_frames, n_points = points.shape[:2]
+    chains = _stacked(layout)
     ndof = len(layout.names)
     off = np.zeros(ndof) if theta_offset is None else np.asarray(theta_offset, dtype=float)
-    locked = set(locked)
-    q = np.zeros((n_frames, ndof))
-    lengths = np.zeros((n_frames, n_points - 1))
-    doffs = np.zeros((n_frames, n_points - 1))
-    flex_frames = np.zeros((n_frames, n_points - 1, 4, 4))
-    joint_frames = np.zeros((n_frames, n_points - 1, 4, 4))
-    T = np.broadcast_to(np.eye(4), (n_frames, 4, 4)).copy()
-    row = 0
-    for k, dof in enumerate(layout.dofs):
-        p = transform_points(invert_transform(T), points[:, k + 1])
-        if dof == 2:
-            if row in locked:
-                first = np.full(n_frames, off[row])
-            else:
-                first = np.arctan2(p[:, 1], p[:, 0])
-            F = T @ _rz(first) @ _twist(HALF_PI, n_frames)
-            pp = transform_points(invert_transform(F), points[:, k + 1])
-            if row + 1 in locked:
-                flex = np.full(n_frames, off[row + 1])
-            else:
-                flex = np.arctan2(pp[:, 1], pp[:, 0])
-            q[:, row] = first - off[row]
-            q[:, row + 1] = flex - off[row + 1]
-            C = F @ _rz(flex)
-            length = transform_points(invert_transform(C), points[:, k + 1])[:, 0]
-            T = C @ dh_transform(0.0, 0.0, length, layout.alphas[row + 1])
-            row += 2
-        else:
-            F = T
-            flex = np.arctan2(p[:, 1], p[:, 0]) if row not in locked else np.full(
-                n_frames, off[row])
-            q[:, row] = flex - off[row]
-            C = F @ _rz(flex)
-            local = transform_points(invert_transform(C), points[:, k + 1])
-            length = local[:, 0]
-            doffs[:, k] = local[:, 2]
-            T = C @ dh_transform(0.0, local[:, 2], length, layout.alphas[row])
-            row += 1
-        lengths[:, k] = length
-        flex_frames[:, k] = F
-        joint_frames[:, k] = C
-    return q, lengths, doffs, flex_frames, joint_frames
+    out = chains.inverse(points[:, None], *chains.angle_rules([off], [tuple(locked)]))
+    n_frames = points.shape[0]
+    raw = np.concatenate([out['a'].reshape(n_frames, -1), out['b'].reshape(n_frames, -1)],
+                         axis=1)
+    q = raw[:, chains.row_slots()[0]] - off
+    origin = out['origin'][:, 0]
+    return (q, out['L'][:, 0], out['d'][:, 0], homogeneous(out['flex_R'][:, 0], origin),
+            homogeneous(out['joint_R'][:, 0], origin))
 
 
 def chain_forward(q, lengths, offsets, layout, theta_offset=None):
-    """Forward kinematics of one digit chain (either level), base frame = identity.
+    """
+    Forward kinematics of one digit chain (either level), base frame = identity.
+
+    The math is ``StackedChains.forward`` (one chain).
 
     Parameters
     ----------
@@ -249,42 +223,39 @@ def chain_forward(q, lengths, offsets, layout, theta_offset=None):
         Chain points P0 ... Pn (m).
     joint_frames : ndarray, shape (N, n, 4, 4)
         Frame at each joint after its rotations (see ``chain_inverse``).
+
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n_frames = q.shape[0]
     n_bones = len(layout.dofs)
+    chains = _stacked(layout)
     off = np.zeros(q.shape[1]) if theta_offset is None else np.asarray(theta_offset, float)
     theta = q + off
+    first = chains.row_is_first[0]
+    groups = chains.row_group[0]
+    a = np.zeros((n_frames, 1, n_bones))
+    b = np.zeros((n_frames, 1, n_bones))
+    a[:, 0, groups[first]] = theta[:, first]
+    b[:, 0, groups[~first]] = theta[:, ~first]
     lengths = np.broadcast_to(np.asarray(lengths, dtype=float), (n_frames, n_bones))
     offsets = np.broadcast_to(np.asarray(offsets, dtype=float), (n_frames, n_bones))
-    points = np.zeros((n_frames, n_bones + 1, 3))
-    joint_frames = np.zeros((n_frames, n_bones, 4, 4))
-    T = np.broadcast_to(np.eye(4), (n_frames, 4, 4)).copy()
-    row = 0
-    for k, dof in enumerate(layout.dofs):
-        if dof == 2:
-            C = T @ dh_transform(theta[:, row], 0.0, 0.0, HALF_PI) @ _rz(theta[:, row + 1])
-            T = C @ dh_transform(0.0, 0.0, lengths[:, k], layout.alphas[row + 1])
-            row += 2
-        else:
-            C = T @ _rz(theta[:, row])
-            T = C @ dh_transform(0.0, offsets[:, k], lengths[:, k], layout.alphas[row])
-            row += 1
-        joint_frames[:, k] = C
-        points[:, k + 1] = T[:, :3, 3]
-    return points, joint_frames
+    points, joint_R = chains.forward(a, b, lengths[:, None], offsets[:, None])
+    return points[:, 0], homogeneous(joint_R[:, 0], points[:, 0, :-1])
 
 
 def chain_links(layout, lengths, offsets, theta_offset):
-    """Return the chain as explicit ``DHLink`` rows (for reports and URDF generation).
+    """
+    Return the chain as explicit ``DHLink`` rows (for reports and URDF generation).
 
     Parameters
     ----------
     layout : ChainLayout
+        The digit's row structure.
     lengths, offsets : sequence of float, shape (n,)
         Bone length ``a`` and offset ``d`` (m) per bone.
     theta_offset : sequence of float, shape (ndof,)
         D-H angle offsets (rad).
+
     """
     links = []
     row = 0

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Marker-cluster frames: the hand base {BH} and the thumb base {BT}, batch-first.
+"""
+Marker-cluster frames: the hand base {BH} and the thumb base {BT}, batch-first.
 
 Units: metres. Convention (docs/conventions.md): a cluster (P0, Px, Py) defines
 ``x = unit(Px - P0)``, ``z = unit(x cross (Py - P0))``, ``y = z cross x`` with origin P0: an
@@ -13,9 +14,8 @@ exists once. Positions map back with the same reflection; a rotation R maps as `
 which stays a proper rotation.
 """
 
-import numpy as np
-
 from hand_kinematics.model.names import landmark_index
+import numpy as np
 
 #: Smallest cluster edge (m) and smallest sine of the angle between the cluster's two edges
 #: for which a frame is accepted; below them the cluster is degenerate.
@@ -28,8 +28,25 @@ _BH = tuple(landmark_index(n) for n in ('BH0', 'BHx', 'BHy'))
 _BT = tuple(landmark_index(n) for n in ('BT0', 'BTx', 'BTy'))
 
 
+def cross3(a, b):
+    """Return ``a x b`` for (..., 3) arrays (``np.cross`` without its per-call set-up cost)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def norm3(v):
+    """Return the Euclidean norm over the last axis (as ``np.linalg.norm(v, axis=-1)``)."""
+    return np.sqrt((v * v).sum(axis=-1))
+
+
 def frame_from_cluster(origin, x_point, y_point):
-    """Return the frame of a three-marker cluster and whether it is well defined.
+    """
+    Return the frame of a three-marker cluster and whether it is well defined.
 
     Parameters
     ----------
@@ -43,20 +60,21 @@ def frame_from_cluster(origin, x_point, y_point):
     valid : ndarray of bool, shape (N,)
         False where a marker is missing, an edge is shorter than ``MIN_CLUSTER_EDGE`` or the
         edges are closer to collinear than ``MIN_CLUSTER_SINE``.
+
     """
     origin = np.asarray(origin, dtype=float)
     ex = np.asarray(x_point, dtype=float) - origin
     ey = np.asarray(y_point, dtype=float) - origin
-    nx = np.linalg.norm(ex, axis=-1)
-    ny = np.linalg.norm(ey, axis=-1)
+    nx = norm3(ex)
+    ny = norm3(ey)
     with np.errstate(invalid='ignore', divide='ignore'):
         x = ex / nx[..., None]
-        z = np.cross(x, ey)
-        nz = np.linalg.norm(z, axis=-1)
+        z = cross3(x, ey)
+        nz = norm3(z)
         valid = ((nx > MIN_CLUSTER_EDGE) & (ny > MIN_CLUSTER_EDGE)
                  & (nz > MIN_CLUSTER_SINE * ny))
         z = z / nz[..., None]
-    y = np.cross(z, x)
+        y = cross3(z, x)
     out = np.zeros(origin.shape[:-1] + (4, 4))
     out[..., :3, 0] = x
     out[..., :3, 1] = y
@@ -68,12 +86,14 @@ def frame_from_cluster(origin, x_point, y_point):
 
 
 def bh_from_markers(markers):
-    """Return the hand base {BH} in the marker frame {W}: ``BH2W`` (N, 4, 4) and validity.
+    """
+    Return the hand base {BH} in the marker frame {W}: ``BH2W`` (N, 4, 4) and validity.
 
     Parameters
     ----------
     markers : ndarray, shape (N, 25, 3)
         Markers (m) in {W}, canonical ``LANDMARKS`` order.
+
     """
     m = np.asarray(markers, dtype=float)
     return frame_from_cluster(m[:, _BH[0]], m[:, _BH[1]], m[:, _BH[2]])
@@ -97,12 +117,14 @@ def mean_rotation(rotations):
 
 
 def frame_from_axes(x_dir, z_hint):
-    """Return a rotation (3, 3) with x along ``x_dir`` and z the part of ``z_hint`` normal to x.
+    """
+    Return a rotation (3, 3) with x along ``x_dir`` and z the part of ``z_hint`` normal to x.
 
     Raises
     ------
     ValueError
         If ``x_dir`` is zero or parallel to ``z_hint``.
+
     """
     x = np.asarray(x_dir, dtype=float)
     nx = np.linalg.norm(x)

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Inter-level mapping: centres of rotation from markers (paper section 2.2.2, Appendix 3).
+"""
+Inter-level mapping: centres of rotation from markers (paper section 2.2.2, Appendix 3).
 
 Units: metres. Each CoR ``x_i = X_i - h_i`` is found in its joint's 2-D flexion plane,
 distal to proximal: it is the point at distance ``||h_i||`` from its marker X_i and at
@@ -13,11 +14,29 @@ value that noise can push past 1.
 
 import numpy as np
 
-from hand_kinematics.kinematics.dh import invert_transform, transform_points
+
+def _volar_intersection(centre, radius_a, radius_b):
+    """
+    Circle intersection on complex plane coordinates (the one implementation).
+
+    ``centre`` (complex, any shape) is the second circle's centre; the first is about 0.
+    Returns the volar intersection (complex, counter-clockwise of the centre's direction) and
+    the gap (m) where the circles miss (the point is then the nearest tangency). Written with
+    complex numbers so that the rotation onto the centre's direction, ``u * (along + i
+    across)``, is one product.
+    """
+    dist = np.abs(centre)
+    along = (radius_a * radius_a - radius_b * radius_b + dist * dist) / (2.0 * dist)
+    across2 = radius_a * radius_a - along * along
+    # fmax ignores NaN, as the original where/clip pair did for the gap.
+    gap = np.sqrt(np.fmax(-across2, 0.0))
+    across = np.sqrt(np.fmax(across2, 0.0))
+    return centre / dist * (along + 1j * across), gap
 
 
 def circle_intersection_volar(centre_b, radius_a, radius_b):
-    """Intersect a circle about the origin with a circle about ``centre_b``, volar side.
+    """
+    Intersect a circle about the origin with a circle about ``centre_b``, volar side.
 
     Works in a flexion plane whose +y axis points volar: of the two intersections, the one
     counter-clockwise of the direction origin -> ``centre_b`` is returned.
@@ -36,21 +55,46 @@ def circle_intersection_volar(centre_b, radius_a, radius_b):
     gap : ndarray, shape (N,)
         How far (m) the circles are from touching where they do not intersect (0 where they
         do). The point returned there is the nearest point of tangency.
+
     """
     b = np.asarray(centre_b, dtype=float)
-    dist = np.hypot(b[:, 0], b[:, 1])
     with np.errstate(invalid='ignore', divide='ignore'):
-        u = b / dist[:, None]
-        along = (radius_a ** 2 - radius_b ** 2 + dist ** 2) / (2.0 * dist)
-        across2 = radius_a ** 2 - along ** 2
-    gap = np.where(across2 < 0, np.sqrt(np.abs(across2)), 0.0)
-    across = np.sqrt(np.clip(across2, 0.0, None))
-    perp = np.stack([-u[:, 1], u[:, 0]], axis=-1)
-    return along[:, None] * u + across[:, None] * perp, gap
+        w, gap = _volar_intersection(b[:, 0] + 1j * b[:, 1], radius_a, radius_b)
+    return np.stack([w.real, w.imag], axis=-1), gap
+
+
+def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
+    """
+    Return one CoR per row: a circle intersection in a given plane.
+
+    The CoR is the volar point at ``radius_marker`` from ``origin`` and ``radius_bone`` from
+    ``next_point``, in the plane through ``origin`` spanned by the rows of ``plane``.
+
+    Parameters
+    ----------
+    next_point, origin : ndarray, shape (..., 3)
+        The next CoR distally (m) and the marker (m).
+    plane : ndarray, shape (..., 2, 3)
+        Unit in-plane axes x and y (+y volar), orthonormal.
+    radius_marker, radius_bone : float or ndarray broadcastable to (...)
+        ``||h||`` and the bone length l (m).
+
+    Returns
+    -------
+    cor : ndarray, shape (..., 3)
+    gap : ndarray, shape (...)
+
+    """
+    # Plane coordinates (x, y) as one complex number: a contiguous (..., 2) float view.
+    b = (plane @ (next_point - origin)[..., None])[..., 0]
+    w, gap = _volar_intersection(b.view(np.complex128)[..., 0], radius_marker, radius_bone)
+    xy = w[..., None].view(np.float64)
+    return origin + (xy[..., None, :] @ plane)[..., 0, :], gap
 
 
 def cors_from_markers(points, flexion_frames, has_cor, offsets, bone_lengths):
-    """Return the skeletal chain points (CoRs) of one digit from its surface chain.
+    """
+    Return the skeletal chain points (CoRs) of one digit from its surface chain.
 
     Parameters
     ----------
@@ -75,16 +119,16 @@ def cors_from_markers(points, flexion_frames, has_cor, offsets, bone_lengths):
     gap : ndarray, shape (N, n)
         Per joint, how far (m) the two circles miss each other (0 when they intersect; a
         large gap means wrong offsets, bone lengths or labels).
+
     """
     cors = np.array(points, dtype=float, copy=True)
     n = cors.shape[1] - 1
     gap = np.zeros((cors.shape[0], n))
-    for k in range(n - 1, -1, -1):
-        if not has_cor[k]:
-            continue
-        F = flexion_frames[:, k]
-        b = transform_points(invert_transform(F), cors[:, k + 1])
-        p2, gap[:, k] = circle_intersection_volar(b[:, :2], offsets[k], bone_lengths[k])
-        local = np.concatenate([p2, np.zeros((len(p2), 1))], axis=-1)
-        cors[:, k] = transform_points(F, local)
+    planes = np.swapaxes(flexion_frames[..., :3, :2], -1, -2)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        for k in range(n - 1, -1, -1):
+            if has_cor[k]:
+                cors[:, k], gap[:, k] = cor_in_plane(
+                    cors[:, k + 1], np.ascontiguousarray(planes[:, k]),
+                    flexion_frames[:, k, :3, 3], offsets[k], bone_lengths[k])
     return cors, gap

@@ -1,0 +1,268 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+Several D-H chains solved in one vectorised pass: the one implementation of the chain math.
+
+Units: metres and radians. ``dh.chain_inverse`` / ``dh.chain_forward`` (one chain) and the
+pipeline's all-digit pass both run through ``StackedChains``.
+
+Every joint group of Tables A1/A2 is written as the same generic step
+
+    G = Rz(a) . W . Rz(b) . Tz(d) . Tx(L) . Rx(alpha)
+
+where a two-DoF group has ``W = Rx(alpha_first)`` (pi/2) and ``d = 0``, and a one-DoF group has
+``a = 0`` and ``W = I``. Chains with fewer groups are padded at the *start* with identity
+groups (a = b = L = d = 0, all twists 0): their chain points are duplicates of the base point,
+so the pad's local point is exactly zero and its step is exactly the identity. With the pads
+in front every chain ends on the same point index (the tip), which keeps the distal-to-proximal
+CoR recursion free of per-chain masks.
+
+Rotations are 3x3 (columns = frame axes in the chain's base frame) plus an origin row vector,
+not 4x4: a point v in the base frame has local coordinates ``(v - o) @ R`` (a transpose, not an
+inverse). Arrays are batch-first with a chain axis: ``(N, C, ...)``.
+"""
+
+import numpy as np
+
+#: Rz(theta) = cos(theta) * _EC + sin(theta) * _ES + _EI.
+_EC = np.diag([1.0, 1.0, 0.0])
+_ES = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+_EI = np.diag([0.0, 0.0, 1.0])
+
+
+def rx(alpha):
+    """Return the rotation Rx(alpha), shape (3, 3) (same entries as ``dh_transform``)."""
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+
+
+def _cs(theta):
+    """Return cos and sin of ``theta`` (N, C) shaped (N, C, 1, 1), to scale 3x3 templates."""
+    return np.cos(theta)[..., None, None], np.sin(theta)[..., None, None]
+
+
+class StackedChains:
+    """
+    A fixed set of chain layouts, padded to a common number of joint groups.
+
+    Parameters
+    ----------
+    layouts : sequence of ChainLayout
+        One per chain (C chains); chain c has ``len(layouts[c].dofs)`` groups.
+
+    Attributes
+    ----------
+    n_chains, n_groups : int
+        C and G (the longest chain's group count).
+    pads : ndarray of int, shape (C,)
+        Identity groups in front of each chain.
+    two_dof, one_dof : ndarray of bool, shape (C, G)
+        Kind of each padded group (a pad is neither).
+    row_group : list of ndarray of int
+        Per chain, the padded group of each D-H row.
+    row_is_first : list of ndarray of bool
+        Per chain, whether the row is a two-DoF group's first angle (``a``) or a flexion
+        (``b``).
+
+    """
+
+    def __init__(self, layouts):
+        self.layouts = tuple(layouts)
+        n_chains = len(self.layouts)
+        n_groups = max(len(lay.dofs) for lay in self.layouts)
+        self.n_chains, self.n_groups = n_chains, n_groups
+        self.pads = np.array([n_groups - len(lay.dofs) for lay in self.layouts])
+        self.two_dof = np.zeros((n_chains, n_groups), dtype=bool)
+        self.one_dof = np.zeros((n_chains, n_groups), dtype=bool)
+        first_twist = np.broadcast_to(np.eye(3), (n_chains, n_groups, 3, 3)).copy()
+        self._after = first_twist.copy()   # Rx(alpha) closing each group
+        self.row_group, self.row_is_first = [], []
+        for c, lay in enumerate(self.layouts):
+            groups, firsts = [], []
+            row = 0
+            for k, dof in enumerate(lay.dofs):
+                g = self.pads[c] + k
+                if dof == 2:
+                    self.two_dof[c, g] = True
+                    first_twist[c, g] = rx(lay.alphas[row])
+                    groups += [g, g]
+                    firsts += [True, False]
+                else:
+                    self.one_dof[c, g] = True
+                    groups.append(g)
+                    firsts.append(False)
+                self._after[c, g] = rx(lay.alphas[row + dof - 1])
+                row += dof
+            self.row_group.append(np.array(groups, dtype=int))
+            self.row_is_first.append(np.array(firsts, dtype=bool))
+        # Rz(a) . W = cos(a) * _ka_c + sin(a) * _ka_s + _ka_1 (per chain and group).
+        self._ka_c = _EC @ first_twist
+        self._ka_s = _ES @ first_twist
+        self._ka_1 = _EI @ first_twist
+        # The bone's translation in the joint frame is (L, 0, d); d only for one-DoF groups.
+        self._tmask = np.zeros((n_chains, n_groups, 1, 3))
+        self._tmask[..., 0, 0] = 1.0
+        self._tmask[..., 0, 2] = self.one_dof
+        self._one = self.one_dof.astype(float)
+
+    # ---------------------------------------------------------------- row bookkeeping
+
+    def group_values(self, per_chain, fill=0.0):
+        """
+        Scatter per-row values into padded (C, G) arrays for ``a`` and for ``b``.
+
+        Parameters
+        ----------
+        per_chain : sequence of array_like, chain c of shape (ndof_c,)
+            One value per D-H row of each chain.
+        fill : float
+            Value where a group has no such row.
+
+        Returns
+        -------
+        a, b : ndarray, shape (C, G)
+            The value of each group's first (two-DoF) row and of its flexion row; ``fill``
+            where a group has no such row.
+
+        """
+        a = np.full((self.n_chains, self.n_groups), fill, dtype=float)
+        b = a.copy()
+        for c, values in enumerate(per_chain):
+            values = np.asarray(values, dtype=float)
+            first = self.row_is_first[c]
+            a[c, self.row_group[c][first]] = values[first]
+            b[c, self.row_group[c][~first]] = values[~first]
+        return a, b
+
+    def angle_rules(self, theta_offsets, locked=None):
+        """
+        Return ``(free_a, fixed_a, free_b, fixed_b)`` (C, G) for ``inverse``.
+
+        A raw angle is ``atan2(...) * free + fixed``: free = 1 and fixed = 0 for a solved
+        row, free = 0 and fixed = theta offset for a locked row (q = 0), both 0 where the
+        group has no such angle (one-DoF ``a``, pads).
+
+        Parameters
+        ----------
+        theta_offsets : sequence of array_like, chain c of shape (ndof_c,)
+            D-H angle offsets (rad) per chain.
+        locked : sequence of iterable of int, optional
+            Locked rows per chain.
+
+        """
+        locked = [()] * self.n_chains if locked is None else locked
+        lock = [np.isin(np.arange(len(self.row_group[c])), list(locked[c]))
+                for c in range(self.n_chains)]
+        lock_a, lock_b = self.group_values(lock)
+        off_a, off_b = self.group_values(theta_offsets)
+        lock_a, lock_b = lock_a > 0, lock_b > 0
+        real_b = self.two_dof | self.one_dof
+        free_a = (self.two_dof & ~lock_a).astype(float)
+        free_b = (real_b & ~lock_b).astype(float)
+        return free_a, np.where(lock_a, off_a, 0.0), free_b, np.where(lock_b, off_b, 0.0)
+
+    def row_slots(self):
+        """Per chain, each row's index into ``concatenate([a.ravel(), b.ravel()])`` of (C, G)."""
+        size = self.n_chains * self.n_groups
+        return [np.where(self.row_is_first[c], 0, size) + c * self.n_groups
+                + self.row_group[c] for c in range(self.n_chains)]
+
+    # ------------------------------------------------------------------------ inverse
+
+    def inverse(self, points, free_a, fixed_a, free_b, fixed_b):
+        """
+        Closed-form inverse of all chains (Appendix 2), either level.
+
+        Each two-DoF group gives ``a = atan2(y, x)`` and ``b = atan2(z, hypot(x, y))`` of the
+        next point in the current frame (computed as the atan2 in the frame rotated by a and
+        W); each one-DoF group gives ``b = atan2(y, x)`` and the offset ``d = z``.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N, C, G + 1, 3)
+            Chain points (m) in each chain's base frame, ``points[:, c, pads[c]]`` at the
+            origin and the pad points equal to it.
+        free_a, fixed_a, free_b, fixed_b : ndarray, shape (C, G)
+            From ``angle_rules``.
+
+        Returns
+        -------
+        dict
+            ``a``, ``b`` (N, C, G) raw D-H angles (rad); ``L`` in-plane bone lengths and
+            ``d`` out-of-plane offsets (0 for two-DoF groups) (N, C, G) (m); ``flex_R``
+            (N, C, G, 3, 3) and ``origin`` (N, C, G, 3) (m): the flexion frame of each group
+            (its z is the flexion axis, x-y the flexion plane, +y volar); ``joint_R``
+            (N, C, G, 3, 3): the frame after all the group's rotations (same origin).
+
+        """
+        n, c, g_count = points.shape[0], self.n_chains, self.n_groups
+        out = {'a': np.empty((n, c, g_count)), 'b': np.empty((n, c, g_count)),
+               'L': np.empty((n, c, g_count)), 'd': np.empty((n, c, g_count)),
+               'flex_R': np.empty((n, c, g_count, 3, 3)),
+               'joint_R': np.empty((n, c, g_count, 3, 3)),
+               'origin': np.empty((n, c, g_count, 3))}
+        R = np.broadcast_to(np.eye(3), (n, c, 3, 3))
+        o = np.zeros((n, c, 1, 3))
+        for g in range(g_count):
+            out['origin'][:, :, g] = o[:, :, 0]
+            p = (points[:, :, g + 1, None, :] - o) @ R           # next point in T_g, row
+            a = np.arctan2(p[..., 0, 1], p[..., 0, 0]) * free_a[:, g] + fixed_a[:, g]
+            ca, sa = _cs(a)
+            Ka = ca * self._ka_c[:, g] + sa * self._ka_s[:, g] + self._ka_1[:, g]
+            RF = R @ Ka                                           # flexion frame
+            pp = p @ Ka
+            b = np.arctan2(pp[..., 0, 1], pp[..., 0, 0]) * free_b[:, g] + fixed_b[:, g]
+            cb, sb = _cs(b)
+            Kb = cb * _EC + sb * _ES + _EI
+            RC = RF @ Kb                                          # joint frame
+            local = pp @ Kb                                       # (L, ~0, d) in it
+            o = o + (local * self._tmask[:, g]) @ RC.swapaxes(-1, -2)
+            R = RC @ self._after[:, g]
+            out['a'][:, :, g] = a
+            out['b'][:, :, g] = b
+            out['L'][:, :, g] = local[..., 0, 0]
+            out['d'][:, :, g] = local[..., 0, 2] * self._one[:, g]
+            out['flex_R'][:, :, g] = RF
+            out['joint_R'][:, :, g] = RC
+        return out
+
+    # ------------------------------------------------------------------------ forward
+
+    def forward(self, a, b, lengths, offsets):
+        """
+        Forward kinematics of all chains, base frames = identity.
+
+        Parameters
+        ----------
+        a, b : ndarray, shape (N, C, G)
+            Raw D-H angles (rad): first angle of two-DoF groups (0 elsewhere) and flexion.
+        lengths, offsets : ndarray, shape (N, C, G) or (C, G)
+            Bone length L and offset d (m; d is ignored for two-DoF groups); 0 in pads.
+
+        Returns
+        -------
+        points : ndarray, shape (N, C, G + 1, 3)
+            Chain points (m); ``points[:, :, 0]`` is the origin.
+        joint_R : ndarray, shape (N, C, G, 3, 3)
+            Joint frame rotations (its origin is ``points[:, :, g]``).
+
+        """
+        n, c, g_count = a.shape
+        ca, sa = _cs(a)
+        cb, sb = _cs(b)
+        Ka = ca * self._ka_c + sa * self._ka_s + self._ka_1
+        M = Ka @ (cb * _EC + sb * _ES + _EI)                      # all groups at once
+        t = np.zeros((n, c, g_count, 1, 3))
+        t[..., 0, 0] = lengths
+        t[..., 0, 2] = offsets * self._one
+        points = np.zeros((n, c, g_count + 1, 3))
+        joint_R = np.empty((n, c, g_count, 3, 3))
+        R = np.broadcast_to(np.eye(3), (n, c, 3, 3))
+        o = np.zeros((n, c, 1, 3))
+        for g in range(g_count):
+            RC = R @ M[:, :, g]
+            o = o + t[:, :, g] @ RC.swapaxes(-1, -2)
+            R = RC @ self._after[:, g]
+            joint_R[:, :, g] = RC
+            points[:, :, g + 1] = o[:, :, 0]
+        return points, joint_R
