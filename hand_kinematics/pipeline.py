@@ -12,6 +12,7 @@ calibrated constant-parameter model only (constant base frames and bone lengths,
 pass's intermediate values.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
@@ -535,6 +536,9 @@ class HandPipeline:
 
     """
 
+    #: Frames per chunk of a long batch (results do not depend on it).
+    CHUNK = 1024
+
     def __init__(self, calibration, refinements=1):
         self.calibration = calibration
         self.refinements = int(refinements)
@@ -573,6 +577,15 @@ class HandPipeline:
             raise ValueError(f'markers: expected shape (N, {len(LANDMARKS)}, 3), '
                              f'got {np.shape(markers)}')
         check_marker_units(m)
+        if len(m) <= self.CHUNK:
+            return self._process(m)
+        # Long batches run in chunks: the arrays of one chunk stay in the CPU cache.
+        parts = [self._process(m[i:i + self.CHUNK]) for i in range(0, len(m), self.CHUNK)]
+        return HandResult(**{f.name: np.concatenate([getattr(r, f.name) for r in parts])
+                             for f in dataclasses.fields(HandResult)})
+
+    def _process(self, m):
+        """Process validated marker frames (N, 25, 3); see ``process``."""
         side = self.calibration.side
         bh2w, bh_valid = bh_from_markers(m)
         with np.errstate(invalid='ignore', divide='ignore'):

@@ -118,6 +118,18 @@ def test_process_batch_unchanged(reference):
                           f'{name} {field}')
 
 
+def test_process_chunked_unchanged(reference):
+    """A long batch runs in chunks; chunking must not change any number."""
+    for name in _case_names(reference)[1::4]:
+        cal = _calibration(reference, str(reference[f'{name}/calibration']))
+        pipe = HandPipeline(cal)
+        pipe.CHUNK = 3
+        result = pipe.process(reference[f'{name}/markers'])
+        for field in RESULT_FIELDS:
+            _assert_close(getattr(result, field), reference[f'{name}/{field}'],
+                          f'{name} chunked {field}')
+
+
 def test_process_single_frames_unchanged(reference):
     for name in _case_names(reference)[::3]:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
