@@ -273,12 +273,12 @@ class MocapSimulatorNode(Node):
 
     @property
     def n_frames(self):
-        """Number of frames of the precomputed trial."""
+        """Return the number of frames of the precomputed trial."""
         return self._n_frames
 
     @property
     def labels(self):
-        """The 25 published marker labels, formatted, in LANDMARKS order."""
+        """Return the 25 published marker labels, formatted, in LANDMARKS order."""
         return list(self._labels)
 
     def on_set_parameters(self, params):
