@@ -1,0 +1,245 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+Task-space retargeting: robot joints that reproduce the human's fingertip vectors.
+
+The method family of dex-retargeting's vector and DexPilot optimisers, solved with the
+project's own FK (:mod:`robot_model`) by a damped Gauss-Newton (Levenberg-Marquardt) loop with
+box limits, warm-started from the previous frame. The objective (docs/retargeting.md)::
+
+    E(q) = sum_f  w_tip  || p_f(q) - (s R h_f + t) ||^2                    (wrist -> tip)
+         + sum_f  w_f(d_f) || p_f(q) - p_thumb(q) - v_f(d_f) ||^2          (thumb -> tip)
+         + w_smooth || q - q_prev ||^2 + w_rest || q - q_rest ||^2,   lower <= q <= upper
+
+with p_f the robot fingertips in the palm (base) frame, h_f the human tips in {BH}, (s, R, t)
+the human -> robot similarity (scale, rotation, translation) identified from the robot at its
+rest pose and the human S1 hand (:func:`align_hands`; ``scale`` may be configured), and, for
+each finger f, d_f the human thumb-to-tip distance. DexPilot-style pinch weighting: a blend
+``b = smoothstep((release - d_f) / (release - pinch))`` raises the weight from
+``thumb_vector_weight`` to ``pinch_weight`` and shrinks the target thumb-to-tip vector from
+the scaled human one ``s R (h_f - h_thumb)`` to length ``pinch_target``, so that a human pinch
+closes the robot's tips even when the hands' proportions differ.
+"""
+
+from hand_kinematics.model.names import DIGITS
+from hand_kinematics.retargeting.base import Retargeter
+import numpy as np
+
+
+#: Largest joint change (rad) of one solver iteration.
+MAX_STEP = 0.25
+
+
+def umeyama(src, dst, scale=None):
+    """
+    Fit the least-squares similarity ``dst ~ s R src + t`` (Umeyama 1991).
+
+    Parameters
+    ----------
+    src, dst : ndarray, shape (k, 3)
+        Corresponding points (m).
+    scale : float or None
+        Fixed scale; None = fitted.
+
+    Returns
+    -------
+    s : float
+    R : ndarray, shape (3, 3)
+        Proper rotation.
+    t : ndarray, shape (3,)
+        m.
+
+    """
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - mu_s, dst - mu_d
+    U, sig, Vt = np.linalg.svd(b.T @ a / len(src))
+    d = np.ones(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        d[2] = -1.0
+    R = U @ np.diag(d) @ Vt
+    if scale is None:
+        var = (a ** 2).sum() / len(src)
+        scale = float((sig * d).sum() / var)
+    t = mu_d - scale * R @ mu_s
+    return scale, R, t
+
+
+def align_hands(robot, reference):
+    """
+    Human {BH} -> robot base similarity from the two hands' reference postures.
+
+    The correspondences are, for every robot finger but the thumb (whose rest posture differs
+    most between hands), its root point (first own joint) with the human digit's first CoR of
+    the finger proper (MCP), and its tip with the human tip: robot at its rest posture, human
+    in S1 (q = 0).
+
+    Parameters
+    ----------
+    robot : RobotHand
+        The robot model and its configuration.
+    reference : HumanHand
+        The human hand in S1 (one frame).
+
+    Returns
+    -------
+    s, R, t
+        See :func:`umeyama`; ``s`` is the configured scale when there is one.
+
+    """
+    from hand_kinematics.model.names import CORS
+    pos, _ = robot.points.evaluate(robot.rest)
+    nf = len(robot.fingers)
+    src, dst = [], []
+    for i, f in enumerate(robot.fingers):
+        if f.name == 'thumb':
+            continue
+        mcp = CORS.index(f'{f.human}_mcp')
+        src += [reference.cors[0, mcp], reference.tips[0, DIGITS.index(f.human)]]
+        dst += [pos[nf + i], pos[i]]
+    if len(src) < 4:
+        raise ValueError(f'{robot.config.name}: aligning the hands needs two fingers besides '
+                         'the thumb, or a configured scale and more fingers')
+    return umeyama(np.array(src), np.array(dst), robot.config.scale)
+
+
+def smoothstep(x):
+    """Return 3x^2 - 2x^3 of x clipped to [0, 1] (0 below, 1 above)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class TaskSpaceRetargeter(Retargeter):
+    """
+    Fingertip-vector retargeting (see the module docstring).
+
+    Parameters
+    ----------
+    robot : RobotHand
+    reference : HumanHand
+        The subject's S1 hand (``human_from_q(calibration, zeros)``), for the alignment.
+
+    Attributes
+    ----------
+    scale : float
+        Robot / human size (the s of the alignment).
+    rotation : ndarray, shape (3, 3)
+        {BH} -> robot base rotation.
+    translation : ndarray, shape (3,)
+        m.
+    iterations : int
+        Solver iterations of the last frame.
+
+    """
+
+    method = 'task_space'
+
+    def __init__(self, robot, reference):
+        super().__init__(robot)
+        self.scale, self.rotation, self.translation = align_hands(robot, reference)
+        ts = robot.config.task_space
+        self._w = ts
+        names = [f.name for f in robot.fingers]
+        self._thumb = names.index('thumb') if 'thumb' in names else None
+        self._human_idx = np.array([DIGITS.index(f.human) for f in robot.fingers])
+        self._others = [i for i in range(len(names)) if i != self._thumb]
+        self.iterations = 0
+
+    def targets(self, tips):
+        """Return robot-frame targets, shape (F, 3) (m), of human fingertips (F, 3) in {BH}."""
+        return self.scale * tips @ self.rotation.T + self.translation
+
+    def _step(self, frame):
+        robot, w = self.robot, self._w
+        model = robot.model
+        valid_f = self.valid_fingers(frame.valid[0])
+        held = robot.held_joints(valid_f)
+        if held.all():
+            return self.q.copy()
+        free = ~held
+        nf = len(robot.fingers)
+        ok = np.array([valid_f[f.name] for f in robot.fingers])
+        h = frame.tips[0, self._human_idx]                        # human tips (F, 3)
+        target = self.targets(np.nan_to_num(h))
+        # Residual rows: tips of valid fingers; thumb -> finger vectors where both are valid.
+        tip_rows = np.nonzero(ok)[0]
+        w_tip = np.full(len(tip_rows), w['tip_weight'])
+        vec_rows, vec_t, w_vec = [], [], []
+        th = self._thumb
+        if th is not None and ok[th]:
+            for i in self._others:
+                if not ok[i]:
+                    continue
+                hv = h[i] - h[th]
+                d = float(np.linalg.norm(hv))
+                b = float(smoothstep((w['release_distance'] - d)
+                                     / (w['release_distance'] - w['pinch_distance'])))
+                v = self.scale * self.rotation @ hv
+                nv = np.linalg.norm(v)
+                unit = v / nv if nv > 1e-9 else np.zeros(3)
+                vec_rows.append(i)
+                vec_t.append((1.0 - b) * v + b * w['pinch_target'] * unit)
+                w_vec.append((1.0 - b) * w['thumb_vector_weight'] + b * w['pinch_weight'])
+        vec_rows = np.array(vec_rows, dtype=np.int64)
+        vec_t = np.array(vec_t).reshape(-1, 3)
+        sw = np.sqrt(np.concatenate([w_tip, np.array(w_vec)]))[:, None]
+        q_prev = self.q
+        q = q_prev.copy()
+        lam = 1e-6
+        ws, wr = w['smooth_weight'], w['rest_weight']
+        rest = robot.rest
+
+        def residual(qq):
+            pos, jac = robot.points.evaluate(qq)
+            p, J = pos[:nf], jac[:nf]
+            r = np.concatenate([p[tip_rows] - target[tip_rows],
+                                p[vec_rows] - p[th if th is not None else 0] - vec_t]) * sw
+            if len(vec_rows):
+                Jv = J[vec_rows] - J[th][None]
+            else:
+                Jv = np.zeros((0, 3, model.n))
+            Jr = np.concatenate([J[tip_rows], Jv]) * sw[:, :, None]
+            return r.ravel(), Jr.reshape(-1, model.n)
+
+        def cost(r, qq):
+            return float(r @ r + ws * np.sum((qq - q_prev) ** 2) + wr * np.sum((qq - rest) ** 2))
+
+        r, J = residual(q)
+        c = cost(r, q)
+        it = 0
+        for it in range(1, int(w['max_iterations']) + 1):
+            g = J.T @ r + ws * (q - q_prev) + wr * (q - rest)
+            # Active set: joints at a bound whose gradient pushes outward stay put.
+            at_lo = (q <= model.lower + 1e-12) & (g > 0)
+            at_hi = (q >= model.upper - 1e-12) & (g < 0)
+            act = free & ~at_lo & ~at_hi
+            if not act.any():
+                break
+            Ja = J[:, act]
+            H = Ja.T @ Ja
+            H[np.diag_indices_from(H)] += ws + wr + lam
+            step = np.zeros(model.n)
+            step[act] = -np.linalg.solve(H, g[act])
+            biggest = np.abs(step).max()
+            if biggest > MAX_STEP:     # a trust region: no jumps into another basin
+                step *= MAX_STEP / biggest
+            q_new = model.clip(q + step)
+            r_new, J_new = residual(q_new)
+            c_new = cost(r_new, q_new)
+            if c_new <= c:
+                moved = np.abs(q_new - q).max()
+                gain = c - c_new
+                q, r, J, c = q_new, r_new, J_new, c_new
+                lam = max(lam * 0.3, 1e-9)
+                if moved < w['tolerance'] or gain <= 1e-3 * c:
+                    break
+            else:
+                lam *= 10.0
+                if lam > 1e3:
+                    break
+        self.iterations = it
+        q = np.where(np.isfinite(q), q, q_prev)
+        self.q = model.clip(np.where(held, q_prev, q))
+        return self.q.copy()
+
+
+__all__ = ['align_hands', 'smoothstep', 'TaskSpaceRetargeter', 'umeyama']

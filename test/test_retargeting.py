@@ -1,0 +1,288 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""Retargeting core: robot FK against yourdfpy, joint mapping, task space, pinches, errors."""
+
+import copy
+from pathlib import Path
+
+from hand_kinematics.identification import default_calibration
+from hand_kinematics.model.names import DIGITS, JOINTS
+from hand_kinematics.retargeting import (
+    ConfigError, load_config, load_robot_hand, make_retargeter, METHODS, RobotHand,
+    RobotModel, shipped_configs)
+from hand_kinematics.retargeting.config import config_from_dict
+from hand_kinematics.retargeting.keypoints import human_from_q, mano21, synthetic_pinch
+from hand_kinematics.retargeting.task_space import MAX_STEP
+from hand_kinematics.simulator import simulate
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+#: The robot URDFs: shared/robot_hands beside the repository (CI lays a copy there).
+ROBOT_DIR = REPO.parent / 'shared' / 'robot_hands'
+URDFS = {
+    'allegro': 'allegro_hand/allegro_hand_{side}.urdf',
+    'leap': 'leap_hand/leap_hand_{side}.urdf',
+    'svh': 'schunk_svh_hand/schunk_svh_hand_{side}.urdf',
+}
+SIDES = ('right', 'left')
+ROBOTS = [f'{r}_{s}' for r in URDFS for s in SIDES]
+
+needs_robots = pytest.mark.skipif(
+    not ROBOT_DIR.is_dir(), reason=f'robot hand URDFs not found at {ROBOT_DIR} (shared/ '
+    'must sit beside the repository)')
+
+#: Fingertip error thresholds on simulated D2/D3 motion (measured: mean 10-20 mm per
+#: finger, max 45 mm (LEAP index, D3)); robot hands are not human-shaped, so the floor is the
+#: morphology mismatch, not the solver.
+TIP_MEAN_TOL = 0.025    # m, mean over fingers and frames
+TIP_MAX_TOL = 0.080     # m, any finger, any frame
+#: Pinch preservation: human tips < 10 mm apart -> robot tips < 15 mm apart.
+HUMAN_PINCH = 0.010
+ROBOT_PINCH = 0.015
+
+
+def urdf_path(robot):
+    """Return the URDF path of a shipped configuration name (``allegro_right`` ...)."""
+    kind, side = robot.rsplit('_', 1)
+    return ROBOT_DIR / URDFS[kind].format(side=side)
+
+
+@pytest.fixture(scope='module')
+def calibrations():
+    return {side: default_calibration(side=side) for side in SIDES}
+
+
+@pytest.fixture(scope='module')
+def hands():
+    return {robot: load_robot_hand(robot, urdf_path(robot)) for robot in ROBOTS} \
+        if ROBOT_DIR.is_dir() else {}
+
+
+def test_shipped_configs():
+    assert set(ROBOTS) <= set(shipped_configs())
+
+
+# ------------------------------------------------------------------------ robot model
+
+@needs_robots
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_fk_equals_yourdfpy(robot):
+    yourdfpy = pytest.importorskip('yourdfpy')
+    path = urdf_path(robot)
+    model = RobotModel(path)
+    ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False,
+                             load_collision_meshes=False)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.uniform(model.lower, model.upper)
+        values = model.all_joint_values(q)
+        ref.update_cfg({j: values[j] for j in ref.actuated_joint_names})
+        ours = model.link_transforms(q)
+        for link in model.links:
+            np.testing.assert_allclose(ours[link], ref.get_transform(link, ref.base_link),
+                                       atol=1e-9, err_msg=f'{robot} {link}')
+
+
+@needs_robots
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_jacobian_matches_finite_differences(robot, hands):
+    rh = hands[robot]
+    rng = np.random.default_rng(3)
+    q = rng.uniform(rh.model.lower, rh.model.upper)
+    pos, jac = rh.points.evaluate(q)
+    eps = 1e-6
+    num = np.stack([(rh.points.evaluate(q + e * eps)[0] - rh.points.evaluate(q - e * eps)[0])
+                    / (2 * eps) for e in np.eye(rh.model.n)], axis=-1)
+    np.testing.assert_allclose(jac, num, atol=1e-8)
+
+
+@needs_robots
+def test_svh_mimic_joints_are_not_commanded(hands):
+    rh = hands['svh_right']
+    assert len(rh.model.mimic_joints) == 11
+    assert not set(rh.joint_names) & set(rh.model.mimic_joints)
+    assert len(rh.joint_names) == 9
+    values = rh.model.all_joint_values(np.full(9, 0.3))
+    master, mult, off = rh.model.mimic_joints['right_hand_j3']
+    assert master == 'right_hand_Thumb_Flexion'
+    assert values['right_hand_j3'] == pytest.approx(0.3 * mult + off)
+
+
+# ------------------------------------------------------------------------ joint mapping
+
+MINI_URDF = """<robot name="mini">
+  <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0.05 0 0"/><axis xyz="0 1 0"/><limit lower="0" upper="1.5" velocity="2"/>
+  </joint>
+  <joint name="j3" type="revolute"><parent link="b"/><child link="c"/>
+    <origin xyz="0.04 0 0"/><axis xyz="0 1 0"/><limit lower="0" upper="2" velocity="2"/>
+    <mimic joint="j2" multiplier="0.5" offset="0.1"/></joint>
+  <joint name="t" type="fixed"><parent link="c"/><child link="tip"/>
+    <origin xyz="0.03 0 0"/></joint>
+</robot>"""
+
+
+def mini_config(**overrides):
+    data = {
+        'name': 'mini', 'side': 'right', 'base_link': 'base',
+        'fingers': {'index': {'human': 'index', 'tip_link': 'tip'}},
+        'joint_mapping': {
+            'j1': {'offset': 0.1, 'gains': {'index_mcp_abd': -2.0}},
+            'j2': {'gains': {'index_pip_flex': 0.5, 'index_dip_flex': 0.5}},
+        },
+    }
+    data.update(overrides)
+    return config_from_dict(data, 'mini.yaml')
+
+
+def human_q(**values):
+    q = np.zeros(len(JOINTS))
+    for k, v in values.items():
+        q[JOINTS.index(k)] = v
+    return q
+
+
+def test_joint_mapping_gain_offset_coupling_mimic(calibrations):
+    rh = RobotHand(mini_config(), MINI_URDF)
+    assert rh.joint_names == ('j1', 'j2')             # j3 (mimic) is not commanded
+    rt = make_retargeter(rh, 'joint_mapping', calibrations['right'])
+    q = rt.retarget(human_from_q(calibrations['right'],
+                                 human_q(index_mcp_abd=0.2, index_pip_flex=0.6,
+                                         index_dip_flex=0.4)))
+    np.testing.assert_allclose(q, [0.1 - 2.0 * 0.2, 0.5 * 0.6 + 0.5 * 0.4])
+    assert rh.model.all_joint_values(q)['j3'] == pytest.approx(0.5 * q[1] + 0.1)
+    # Clamped to the URDF limits.
+    q = rt.retarget(human_from_q(calibrations['right'], human_q(index_mcp_abd=-3.0,
+                                                                index_pip_flex=9.0)))
+    np.testing.assert_allclose(q, [1.0, 1.5])
+
+
+def test_config_naming_a_mimic_joint_is_rejected():
+    cfg = mini_config(joint_mapping={'j3': {'gains': {'index_pip_flex': 1.0}}})
+    with pytest.raises(ConfigError, match=r"mimic.*\['j3'\]"):
+        RobotHand(cfg, MINI_URDF)
+
+
+def test_missing_links_and_joints_are_named():
+    cfg = mini_config(fingers={'index': {'human': 'index', 'tip_link': 'nail'}},
+                      joint_mapping={'j9': {'gains': {}}})
+    with pytest.raises(ValueError, match=r"links \['nail'\].*joints \['j9'\]"):
+        RobotHand(cfg, MINI_URDF)
+
+
+def test_unknown_robot_name_lists_the_shipped_ones():
+    with pytest.raises(ValueError, match=r"unknown robot 'shadow_right'.*allegro_right"):
+        load_config('shadow_right')
+
+
+@needs_robots
+def test_wrong_urdf_for_config_names_what_is_missing():
+    with pytest.raises(ValueError, match=r"lacks the configured links \[.*'link_15.0_tip'"):
+        load_robot_hand('allegro_right', urdf_path('leap_right'))
+
+
+def test_bad_config_values():
+    with pytest.raises(ConfigError, match='side'):
+        mini_config(side='middle')
+    with pytest.raises(ConfigError, match='not a human joint'):
+        mini_config(joint_mapping={'j1': {'gains': {'index_mcp_twist': 1.0}}})
+    with pytest.raises(ConfigError, match='task_space.pinch_weight'):
+        mini_config(task_space={'pinch_weight': -1})
+
+
+# ------------------------------------------------------------------------ task space
+
+@pytest.fixture(scope='module')
+def motions(calibrations):
+    """Human keypoints of seeded simulated D2 and D3 motion (right hand, truth q)."""
+    out = {}
+    for task in ('D2', 'D3'):
+        trial = simulate(task, side='right', duration=4.0, rate=50.0, seed=5)
+        out[task] = human_from_q(calibrations['right'], trial.q)
+    return out
+
+
+@needs_robots
+@pytest.mark.parametrize('robot', [r for r in ROBOTS if r.endswith('_right')])
+@pytest.mark.parametrize('task', ['D2', 'D3'])
+def test_task_space_on_simulated_grasps(robot, task, hands, motions, calibrations):
+    rh = hands[robot]
+    rt = make_retargeter(rh, 'task_space', calibrations['right'])
+    human = motions[task]
+    q = rt.retarget(human)
+    assert np.isfinite(q).all()
+    assert (q >= rh.model.lower - 1e-12).all() and (q <= rh.model.upper + 1e-12).all()
+    idx = [DIGITS.index(f.human) for f in rh.fingers]
+    err = np.linalg.norm(np.array([rh.tips(x) for x in q]) - rt.targets(human.tips[:, idx]),
+                         axis=2)
+    assert err.mean() < TIP_MEAN_TOL, f'mean tip error {err.mean() * 1e3:.1f} mm'
+    assert err.max() < TIP_MAX_TOL, f'max tip error {err.max() * 1e3:.1f} mm'
+    # Once settled from the rest posture (0.2 s), no joint moves more than the solver's trust
+    # region per frame (50 Hz; measured up to 0.25 rad where a pinch engages in D3).
+    assert np.abs(np.diff(q[10:], axis=0)).max() <= MAX_STEP + 1e-9
+
+
+@needs_robots
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_pinch_is_preserved(robot, hands, calibrations):
+    rh = hands[robot]
+    cal = calibrations[rh.config.side]
+    human = human_from_q(cal, synthetic_pinch(cal, rate=50.0))
+    d_h = np.linalg.norm(human.tips[:, 1] - human.tips[:, 0], axis=1)
+    pinched = d_h < HUMAN_PINCH
+    assert pinched.mean() > 0.2
+    rt = make_retargeter(rh, 'task_space', cal)
+    q = rt.retarget(human)
+    tips = np.array([rh.tips(x) for x in q])
+    names = [f.name for f in rh.fingers]
+    d_r = np.linalg.norm(tips[:, names.index('index')] - tips[:, names.index('thumb')], axis=1)
+    ok = (d_r[pinched] < ROBOT_PINCH).mean()
+    assert ok >= 0.95, f'{robot}: pinch kept in {ok:.1%} of the pinch frames'
+
+
+@needs_robots
+@pytest.mark.parametrize('method', METHODS)
+def test_missing_digits_hold(method, hands, calibrations, motions):
+    rh = hands['allegro_right']
+    rt = make_retargeter(rh, method, calibrations['right'])
+    human = motions['D3']
+    first = rt.retarget(human.frame(40))
+    q = human.q[120].copy()
+    q[[JOINTS.index(n) for n in JOINTS if n.startswith('index_')]] = np.nan
+    second = rt.retarget(human_from_q(calibrations['right'], q))
+    index_joints = rh.finger_joints['index']
+    np.testing.assert_array_equal(second[index_joints], first[index_joints])
+    assert np.abs(second[~index_joints] - first[~index_joints]).max() > 0.01
+    # All digits missing: everything holds; reset returns to rest.
+    third = rt.retarget(human_from_q(calibrations['right'], np.full(26, np.nan)))
+    np.testing.assert_array_equal(third, second)
+    rt.reset()
+    np.testing.assert_array_equal(rt.q, rh.rest)
+
+
+@needs_robots
+def test_side_mismatch_is_refused(hands, calibrations):
+    with pytest.raises(ValueError, match='left hand'):
+        make_retargeter(hands['allegro_right'], 'task_space', calibrations['left'])
+
+
+def test_mano21_layout(calibrations):
+    cal = calibrations['right']
+    h = human_from_q(cal, np.zeros(26))
+    k = mano21(h)
+    assert k.shape == (1, 21, 3)
+    np.testing.assert_allclose(k[0, 4], h.tips[0, 0])
+    np.testing.assert_allclose(k[0, 20], h.tips[0, 4])
+    # The wrist is proximal of every MCP along {BH} x.
+    assert (k[0, 0, 0] < k[0, [5, 9, 13, 17], 0]).all()
+
+
+def test_config_is_not_mutated_between_robots():
+    a = load_config('allegro_right')
+    b = copy.deepcopy(a)
+    a.task_space['pinch_weight'] = 0.0
+    assert load_config('allegro_right').task_space == b.task_space
