@@ -41,6 +41,7 @@ setup(
         'console_scripts': [
             'hand_kinematics_tool = hand_kinematics.tools.cli:main',
             'mocap_simulator = hand_kinematics.ros.simulator_node:main',
+            'hand_retargeting_node = hand_kinematics.ros.retargeting_node:main',
             'hand_kinematics_node = hand_kinematics.ros.node:main',
         ],
     },
