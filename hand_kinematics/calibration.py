@@ -25,6 +25,11 @@ SCHEMA_VERSION = 1
 SIDES = ('right', 'left')
 THUMB_DOFS = (4, 5, 6)
 PALM_ARC_MODELS = ('2dof', 'static')
+#: Order of the CoR passes after the paper's first pass (see ``pipeline.HandPipeline``).
+COR_ORDERS = ('proximal', 'distal')
+#: How {BH} is found each frame: the three-marker cluster construction, or a rigid fit of the
+#: palm markers to their S1 template (``kinematics.frames.bh_from_palm``).
+BH_FITS = ('palm', 'cluster')
 
 
 class CalibrationError(ValueError):
@@ -87,6 +92,13 @@ class Calibration:
         Thumb model: 6 (paper, with the passive IP pronation), 5 or 4.
     palm_arc : str
         ``'2dof'`` (paper) or ``'static'`` (ring/little CMC locked at S1).
+    cor_order : str
+        ``'proximal'`` (default, better conditioned) or ``'distal'`` (the paper's order) for
+        the CoR passes after the first; identification and processing use the same.
+    bh_fit : str
+        ``'palm'`` (default) or ``'cluster'``: how {BH} is found in each frame.
+    palm_template : ndarray, shape (5, 3)
+        ``PALM_LANDMARKS`` in the real {BH} in S1 (m), for ``bh_fit='palm'``.
     bt2bh : ndarray, shape (4, 4)
         {BT} in the real {BH}: rotation BH_R_BT (Algorithm 1) and the S1 origin of BT0.
     digits : dict
@@ -107,6 +119,9 @@ class Calibration:
     digits: dict
     regression: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    cor_order: str = 'proximal'
+    bh_fit: str = 'palm'
+    palm_template: np.ndarray = None
 
     def locked_rows(self, digit):
         """Return the row indices of ``digit`` held at q = 0 by the model variant."""
@@ -200,7 +215,9 @@ def calibration_to_dict(cal):
         'side': cal.side,
         'hand_length': float(cal.hand_length),
         'offsets': {k: float(v) for k, v in cal.offsets.items()},
-        'model': {'thumb_dof': int(cal.thumb_dof), 'palm_arc': cal.palm_arc},
+        'model': {'thumb_dof': int(cal.thumb_dof), 'palm_arc': cal.palm_arc,
+                  'cor_order': cal.cor_order, 'bh_fit': cal.bh_fit},
+        'palm_template': np.asarray(cal.palm_template).tolist(),
         'bt2bh': np.asarray(cal.bt2bh).tolist(),
         'digits': digits,
         'regression': {j: {k: float(v) for k, v in r.items()} for j, r in cal.regression.items()},
@@ -244,6 +261,14 @@ def calibration_from_dict(data, source='calibration'):
     palm_arc = _require(model, 'palm_arc', f'{source}.model')
     if palm_arc not in PALM_ARC_MODELS:
         raise CalibrationError(f'{source}.model.palm_arc: must be one of {PALM_ARC_MODELS}')
+    cor_order = model.get('cor_order', 'proximal')
+    if cor_order not in COR_ORDERS:
+        raise CalibrationError(f'{source}.model.cor_order: must be one of {COR_ORDERS}')
+    bh_fit = model.get('bh_fit', 'palm')
+    if bh_fit not in BH_FITS:
+        raise CalibrationError(f'{source}.model.bh_fit: must be one of {BH_FITS}')
+    palm_template = _finite(_array(_require(data, 'palm_template', source), (5, 3),
+                                   f'{source}.palm_template'), f'{source}.palm_template')
     bt2bh = _transform(_require(data, 'bt2bh', source), f'{source}.bt2bh')
     raw_digits = _require(data, 'digits', source)
     digits = {}
@@ -293,7 +318,7 @@ def calibration_from_dict(data, source='calibration'):
     if not isinstance(info, dict):
         raise CalibrationError(f'{source}.info: expected a mapping')
     return Calibration(side, hand_length, offsets, int(thumb_dof), palm_arc, bt2bh, digits,
-                       regression, info)
+                       regression, info, cor_order, bh_fit, palm_template)
 
 
 def save_calibration(cal, path):

@@ -28,10 +28,11 @@ import datetime
 
 from hand_kinematics import __version__
 from hand_kinematics.calibration import (
-    Calibration, DigitCalibration, PALM_ARC_MODELS, SIDES, THUMB_DOFS, validate_choice)
+    BH_FITS, Calibration, COR_ORDERS, DigitCalibration, PALM_ARC_MODELS, SIDES, THUMB_DOFS,
+    validate_choice)
 from hand_kinematics.kinematics.dh import chain_inverse, ChainLayout, LAYOUTS
 from hand_kinematics.kinematics.frames import (
-    bh_from_markers, frame_from_axes, frame_from_cluster, SIDE_REFLECTION)
+    bh_from_markers, frame_from_axes, frame_from_cluster, PALM_LANDMARKS, SIDE_REFLECTION)
 from hand_kinematics.kinematics.joint_centres import cors_from_markers
 from hand_kinematics.model.anthropometry import bone_lengths_from_hand_length
 from hand_kinematics.model.names import (
@@ -184,7 +185,7 @@ def _digit_reference(digit, Xm, lengths, offsets, thumb_normal):
 
 
 def identify_reference(reference, hand_length, side='right', offsets=None, thumb_dof=6,
-                       palm_arc='2dof'):
+                       palm_arc='2dof', cor_order='proximal', bh_fit='palm'):
     """
     Identify a subject from a static reference trial S1.
 
@@ -202,6 +203,10 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
         Thumb model: 6 (paper, passive IP pronation), 5 (no IP pronation), 4 (no MCP ab/ad).
     palm_arc : {'2dof', 'static'}
         Ring/little CMC joints modelled (paper) or held at the S1 posture.
+    cor_order : {'proximal', 'distal'}
+        Order of the CoR passes after the paper's first pass (``pipeline.HandPipeline``).
+    bh_fit : {'palm', 'cluster'}
+        How {BH} is found each frame (``kinematics.frames.bh_from_palm``).
 
     Returns
     -------
@@ -217,6 +222,8 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
     validate_choice(side, SIDES, 'side')
     validate_choice(thumb_dof, THUMB_DOFS, 'thumb_dof')
     validate_choice(palm_arc, PALM_ARC_MODELS, 'palm_arc')
+    validate_choice(cor_order, COR_ORDERS, 'cor_order')
+    validate_choice(bh_fit, BH_FITS, 'bh_fit')
     lengths = bone_lengths_from_hand_length(hand_length)
     if offsets is None:
         from hand_kinematics.model.offsets import default_offsets
@@ -247,7 +254,9 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
             'reference_frames': n_frames, 'dynamic_frames': 0}
     return Calibration(side=side, hand_length=float(hand_length), offsets=offsets,
                        thumb_dof=int(thumb_dof), palm_arc=palm_arc, bt2bh=bt2bh,
-                       digits=digits, regression={}, info=info)
+                       digits=digits, regression={}, info=info, cor_order=cor_order,
+                       bh_fit=bh_fit,
+                       palm_template=real[[landmark_index(n) for n in PALM_LANDMARKS]])
 
 
 #: A joint must move through at least this range (rad) in the dynamic trials for its q-Q
@@ -324,9 +333,10 @@ def identify_dynamic(calibration, trials, degree=2):
 
 
 def identify(reference, hand_length, side='right', offsets=None, dynamic=(), degree=2,
-             thumb_dof=6, palm_arc='2dof'):
+             thumb_dof=6, palm_arc='2dof', cor_order='proximal', bh_fit='palm'):
     """Identify a subject: ``identify_reference`` then, if given, ``identify_dynamic``."""
-    cal = identify_reference(reference, hand_length, side, offsets, thumb_dof, palm_arc)
+    cal = identify_reference(reference, hand_length, side, offsets, thumb_dof, palm_arc,
+                             cor_order, bh_fit)
     return identify_dynamic(cal, dynamic, degree) if len(dynamic) else cal
 
 

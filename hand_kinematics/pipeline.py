@@ -15,8 +15,10 @@ pass's intermediate values.
 import dataclasses
 from dataclasses import dataclass
 
+from hand_kinematics.calibration import COR_ORDERS
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
-from hand_kinematics.kinematics.frames import bh_from_markers, cross3, norm3, SIDE_REFLECTION
+from hand_kinematics.kinematics.frames import (
+    bh_from_markers, bh_from_palm, norm3, SIDE_REFLECTION)
 from hand_kinematics.kinematics.joint_centres import cor_in_plane, cors_from_markers
 from hand_kinematics.kinematics.stacked import StackedChains
 from hand_kinematics.model.names import (
@@ -164,59 +166,6 @@ def skeletal_pass(cors_bh, digit, dc, locked=()):
         local, LAYOUTS[digit], dc.skeletal_theta_offset, locked)
     return {'q': q, 'l': lengths, 'd': d, 'joint_frames': joint_frames,
             'flexion_axes': R @ flex_frames[..., :3, 2:3]}
-
-
-def refine_planes(axes, prev, nxt):
-    """
-    Flexion planes normal to given axes: rows x, y (..., 2, 3).
-
-    x is the part of ``nxt - prev`` normal to the axis z (unit), y = z x x.
-
-    Parameters
-    ----------
-    axes : ndarray, shape (..., 3)
-        Unit flexion axes.
-    prev, nxt : ndarray, shape (..., 3)
-        The joint's CoR and the next one distally (m).
-
-    """
-    x = nxt - prev
-    x = x - (x * axes).sum(axis=-1, keepdims=True) * axes
-    x /= norm3(x)[..., None]
-    out = np.empty(x.shape[:-1] + (2, 3))
-    out[..., 0, :] = x
-    out[..., 1, :] = cross3(axes, x)
-    return out
-
-
-def refine_cors(surface, skeletal, digit, dc, offsets):
-    """
-    Recompute a digit's CoRs in flexion planes normal to the skeletal flexion axes.
-
-    The first pass finds each CoR in the *surface* flexion plane of its joint, whose normal
-    is tilted against the bone's flexion axis wherever the marker line is not parallel to
-    the bone (the ring/little CMC-MCP link most: the MCP marker sits ||h|| dorsal of a short
-    lever). With the flexion axes of the skeletal pass, the plane through the marker normal to
-    the axis contains the true CoR and the next CoR distally, so the same circle intersection
-    is exact there. One refinement is usually enough (the error is second order).
-
-    Returns
-    -------
-    cors : ndarray, shape (N, n + 1, 3)
-        Refined skeletal chain points in {BH}.
-    gap : ndarray, shape (N, n)
-
-    """
-    idx = DIGIT_INDEX[digit]
-    points = surface['points']
-    axes = skeletal['flexion_axes'][..., 0]  # (N, n, 3)
-    planes = refine_planes(axes, surface['cors'][:, :-1], surface['cors'][:, 1:])
-    frames = np.zeros(axes.shape[:2] + (4, 4))
-    frames[..., :3, :2] = planes.swapaxes(-1, -2)
-    frames[..., :3, 2] = axes
-    frames[..., :3, 3] = points[:, :-1]
-    frames[..., 3, 3] = 1.0
-    return cors_from_markers(points, frames, idx.has_cor, offsets, dc.bone_lengths)
 
 
 def forward_model(q, digit, dc):
@@ -492,13 +441,49 @@ class _StackedHand:
         local = (cors - origin[:, :, None]) @ self.R_skeletal
         return self.chains.inverse(local, *self.skeletal_rules)
 
+    def _skeletal_planes(self, frames):
+        """Rows x, y (N, 5, G, 2, 3) in {BH} of skeletal frames (N, 5, G, 3, 3)."""
+        R = self.R_skeletal[:, None] @ frames
+        return np.ascontiguousarray(R.swapaxes(-1, -2)[..., :2, :])
+
     def refine(self, pts, cors, skel):
-        """One refinement: CoRs in planes normal to the skeletal flexion axes (in {BH})."""
-        axes = (self.R_skeletal[:, None] @ skel['flex_R'][..., 2:3])[..., 0]
-        planes = np.zeros(axes.shape[:3] + (2, 3))
-        g = self.cor_groups
-        planes[:, :, g] = refine_planes(axes[:, :, g], cors[:, :, g], cors[:, :, g + 1])
-        return self._cors(pts, planes, pts)
+        """
+        Recompute the CoRs distal to proximal, in planes normal to the skeletal flexion axes.
+
+        The first pass finds each CoR in the *surface* flexion plane of its joint, whose
+        normal is tilted against the bone's flexion axis wherever the marker line is not
+        parallel to the bone (the ring/little CMC-MCP link most: the MCP marker sits ||h||
+        dorsal of a short lever). The plane through the marker normal to the skeletal axis
+        holds the true CoR and the next CoR distally, so the same intersection is exact there.
+        """
+        return self._cors(pts, self._skeletal_planes(skel['flex_R']), pts)
+
+    def proximal(self, pts, cors, skel):
+        """
+        Recompute the CoRs proximal to distal (the better-conditioned order).
+
+        The first CoR is the constant identified joint for index, middle (CMC2/3 are
+        static, so the MCP joint is fixed in {BH}) and thumb (the trapeziometacarpal joint is
+        fixed in {BH}); for ring and little it is found from the identified CMC point. Each
+        next CoR is the intersection of the circle of radius ||h|| about its marker with the
+        circle of radius l (the bone it ends) about the CoR just found, in the plane of that
+        bone's skeletal joint frame (x along the bone, +y volar). The marker sits normal to
+        that bone, so the circles cross at close to a right angle at any flexion, where the
+        distal-to-proximal order meets them at up to 90 deg + the distal joint's flexion and
+        amplifies noise.
+        """
+        planes = self._skeletal_planes(skel['joint_R'])
+        out = cors.copy()
+        gap = np.zeros(cors.shape[:2] + (self.chains.n_groups,))
+        first = self.cor_groups.min()
+        fixed = self.skeletal_from_cor
+        out[:, fixed, first] = self.o_skeletal[fixed]
+        for g in sorted(self.cor_groups):
+            rows = slice(None) if g != first else ~fixed
+            out[:, rows, g], gap[:, rows, g] = cor_in_plane(
+                out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g],
+                self.h_norm[rows, g], self.bones[rows, g - 1])
+        return out, gap
 
     def forward(self, q_a, q_b):
         """
@@ -532,16 +517,26 @@ class HandPipeline:
     calibration : Calibration
         An identified subject model (``identification.identify``).
     refinements : int
-        Passes of ``refine_cors`` after the paper's surface-plane pass (0 = the paper alone).
+        CoR passes after the paper's surface-plane pass (0 = the paper's pass alone).
+    cor_order : {'proximal', 'distal'}, optional
+        Order of those passes: ``'proximal'`` (proximal to distal, better conditioned under
+        noise) or ``'distal'`` (the paper's order, in skeletal planes); default the
+        calibration's ``cor_order``. See docs/method.md.
 
     """
 
     #: Frames per chunk of a long batch (results do not depend on it).
     CHUNK = 1024
 
-    def __init__(self, calibration, refinements=1):
+    def __init__(self, calibration, refinements=1, cor_order=None):
+        cor_order = calibration.cor_order if cor_order is None else cor_order
+        if cor_order not in COR_ORDERS:
+            raise ValueError(f'cor_order must be one of {COR_ORDERS}, got {cor_order!r}')
+        if int(refinements) != refinements or refinements < 0:
+            raise ValueError(f'refinements must be a non-negative integer, got {refinements!r}')
         self.calibration = calibration
         self.refinements = int(refinements)
+        self.cor_order = cor_order
         self._offsets = {}
         for digit in DIGITS:
             names = DIGIT_CHAINS[digit].cor_names
@@ -549,6 +544,7 @@ class HandPipeline:
                 [np.nan if c is None else calibration.offsets[c] for c in names])
         self._locked = {d: calibration.locked_rows(d) for d in DIGITS}
         self._hand = _StackedHand(calibration)
+        self._palm_template = np.asarray(calibration.palm_template, dtype=float)
 
     def process(self, markers):
         """
@@ -587,7 +583,10 @@ class HandPipeline:
     def _process(self, m):
         """Process validated marker frames (N, 25, 3); see ``process``."""
         side = self.calibration.side
-        bh2w, bh_valid = bh_from_markers(m)
+        if self.calibration.bh_fit == 'palm':
+            bh2w, bh_valid = bh_from_palm(m, self._palm_template)
+        else:
+            bh2w, bh_valid = bh_from_markers(m)
         with np.errstate(invalid='ignore', divide='ignore'):
             X = to_bh(m, bh2w, side)
             out = self._solve(m, X, bh_valid)
@@ -605,8 +604,9 @@ class HandPipeline:
         digit_valid = bh_valid[:, None] & np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
         pts, cors, Q_a, Q_b, gap = hand.surface(X)
         skel = hand.skeletal(cors)
+        step = hand.proximal if self.cor_order == 'proximal' else hand.refine
         for _ in range(self.refinements):
-            cors, gap = hand.refine(pts, cors, skel)
+            cors, gap = step(pts, cors, skel)
             skel = hand.skeletal(cors)
         q_a = skel['a'] - hand.skeletal_off_a
         q_b = skel['b'] - hand.skeletal_off_b

@@ -81,18 +81,48 @@ def test_marker_noise_half_millimetre():
     """
     0.5 mm noise per coordinate (reference also noisy): errors stay near the noise.
 
-    The noise alone is 0.87 mm RMS in 3-D per marker, and the {BH} cluster's 30-35 mm edges
-    turn it into a frame jitter that moves the distal markers further; measured here: about
-    1.8 mm marker RMS and 1.0 mm CoR RMS (the issue's goal of < 1 mm marker RMS is not met
-    at this noise level; benchmarks/bench_core.py reports the figures).
+    The noise alone is 0.87 mm RMS in 3-D per marker. Measured here with the defaults (palm
+    fit for {BH}, proximal CoR order): about 1.0 mm marker RMS and 0.85 mm CoR RMS;
+    benchmarks/bench_core.py reports the full table.
     """
     cal = _calibrate('right', seed=3, noise=0.5e-3)
     trial = simulate('D2', noise=0.5e-3, seed=4, duration=4.0, rate=50.0)
     res, cor, ang = _errors(cal, trial)
     rms = np.sqrt(np.nanmean(res.errors ** 2))
-    assert rms < 2.2e-3, f'marker RMS {rms * 1e3:.2f} mm'
-    assert np.sqrt(np.mean(cor ** 2)) < 1.5e-3
-    assert np.sqrt(np.mean(ang[:, PIP_DIP] ** 2)) < 5.0
+    assert rms < 1.3e-3, f'marker RMS {rms * 1e3:.2f} mm'
+    assert np.sqrt(np.mean(cor ** 2)) < 1.1e-3
+    assert cor.max() < 4e-3
+    assert np.sqrt(np.mean(ang[:, PIP_DIP] ** 2)) < 4.0
+
+
+def test_proximal_order_and_palm_fit_beat_the_papers_pass_under_noise():
+    """
+    The paper's distal-to-proximal pass amplifies noise in flexed fingers (D3).
+
+    With the PIP flexed ~75 deg its two circles cross at ~165 deg, so a small error in the
+    distal CoR moves the proximal one several times as much; proximal to distal they cross
+    near 90 deg. The palm fit removes most of the {BH} cluster's jitter.
+    """
+    ref = simulate('S1', noise=0.5e-3, seed=3)
+    trial = simulate('D3', noise=0.5e-3, seed=4, duration=4.0, rate=50.0)
+    out = {}
+    for fit in ('cluster', 'palm'):
+        cal = identify(ref.markers, ref.hand_length, offsets=ref.offsets, bh_fit=fit)
+        for order in ('distal', 'proximal'):
+            res = HandPipeline(cal, cor_order=order).process(trial.markers)
+            cor = np.linalg.norm(res.cors - trial.cors, axis=-1)
+            out[fit, order] = (cor.max(), np.sqrt(np.nanmean(res.errors ** 2)))
+    assert out['cluster', 'proximal'][0] < 0.7 * out['cluster', 'distal'][0]
+    assert out['palm', 'proximal'][1] < 0.8 * out['cluster', 'proximal'][1]
+    assert out['palm', 'proximal'][1] < 0.6 * out['cluster', 'distal'][1]
+
+
+def test_papers_order_is_still_exact_noise_free():
+    cal = _calibrate('right', bh_fit='cluster', cor_order='distal')
+    trial = simulate('D3', noise=0.0, seed=1, duration=4.0, rate=50.0)
+    res, cor, ang = _errors(cal, trial)
+    assert cor.max() < COR_TOL and ang[:, PIP_DIP].max() < ANGLE_TOL
+    assert np.nanmax(res.errors) < MARKER_TOL
 
 
 def test_bone_length_mismatch_degrades_gracefully():
@@ -131,7 +161,7 @@ def test_thumb_models_four_five_six_dof():
     err = {}
     for dof in (4, 5, 6):
         res = HandPipeline(_calibrate('right', thumb_dof=dof)).process(trial.markers)
-        err[dof] = np.nanmax(res.errors, axis=0)
+        err[dof] = res.errors.max(axis=0)     # NaN for the cluster markers, unused
     assert err[6][tip] < MARKER_TOL
     assert err[5][tip] > 1e-3 > err[5][ip]
     assert err[4][tip] > err[5][tip]

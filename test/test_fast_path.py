@@ -4,7 +4,8 @@
 Refactoring consistency of the kinematics core against frozen outputs.
 
 ``test/data/fast_path_reference.npz`` holds seeded simulator inputs and the outputs of
-``identify``, ``HandPipeline.process`` and ``model_forward`` as computed by the original
+``identify``, ``HandPipeline.process`` (in the paper's distal CoR order, the only one the
+reference knew) and ``model_forward`` as computed by the original
 (pre-optimisation, per-digit 4x4) implementation, commit 52442d9. These tests check that the
 fast implementation reproduces them to 1e-9 (NaN at the same places). They say nothing about
 accuracy against the truth, which other tests check.
@@ -68,7 +69,12 @@ def reference():
 
 
 def _calibration(reference, key):
-    return calibration_from_dict(json.loads(str(reference[f'cal_{key}_dict'])))
+    data = json.loads(str(reference[f'cal_{key}_dict']))
+    # Frozen before the palm fit and the CoR order existed: the paper's choices, which are
+    # what the reference computed (the palm template is then unused).
+    data['model'].update(cor_order='distal', bh_fit='cluster')
+    data.setdefault('palm_template', [[0.0, 0.0, 0.0]] * 5)
+    return calibration_from_dict(data)
 
 
 def _case_names(reference):
@@ -95,7 +101,8 @@ def test_identify_unchanged(reference):
         if dyn is not None:
             kwargs['dynamic'] = [dyn]
         cal = identify(reference[f'cal_{key}_reference'], float(reference['hand_length']),
-                       side=side, offsets=json.loads(str(reference['offsets'])), **kwargs)
+                       side=side, offsets=json.loads(str(reference['offsets'])),
+                       cor_order='distal', bh_fit='cluster', **kwargs)
         frozen = _calibration(reference, key)
         _assert_close(_digits_arrays(cal), _digits_arrays(frozen), f'identify {key}')
         # identify now reports the q-Q regression only for joints that move (a rule added
@@ -112,7 +119,7 @@ def test_process_batch_unchanged(reference):
     assert len(names) >= 40
     for name in names:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        result = HandPipeline(cal).process(reference[f'{name}/markers'])
+        result = HandPipeline(cal, cor_order='distal').process(reference[f'{name}/markers'])
         for field in RESULT_FIELDS:
             _assert_close(getattr(result, field), reference[f'{name}/{field}'],
                           f'{name} {field}')
@@ -122,7 +129,7 @@ def test_process_chunked_unchanged(reference):
     """A long batch runs in chunks; chunking must not change any number."""
     for name in _case_names(reference)[1::4]:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        pipe = HandPipeline(cal)
+        pipe = HandPipeline(cal, cor_order='distal')
         pipe.CHUNK = 3
         result = pipe.process(reference[f'{name}/markers'])
         for field in RESULT_FIELDS:
@@ -133,7 +140,7 @@ def test_process_chunked_unchanged(reference):
 def test_process_single_frames_unchanged(reference):
     for name in _case_names(reference)[::3]:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        pipe = HandPipeline(cal)
+        pipe = HandPipeline(cal, cor_order='distal')
         markers = reference[f'{name}/markers']
         for i in range(len(markers)):
             result = pipe.process(markers[i])
@@ -190,7 +197,7 @@ def generate_reference(path=DATA):
             out[f'cal_{key}_dynamic'] = dyn
             kwargs['dynamic'] = [dyn]
         cal = identify(ref.markers, ref.hand_length, side=side, offsets=ref.offsets,
-                       **kwargs)
+                       cor_order='distal', bh_fit='cluster', **kwargs)
         data = calibration_to_dict(cal)
         data['info'] = {}
         out[f'cal_{key}_dict'] = np.array(json.dumps(data))
@@ -218,7 +225,7 @@ def generate_reference(path=DATA):
         name = f'case_{i:03d}_{label}'
         out[f'{name}/calibration'] = np.array(key)
         out[f'{name}/markers'] = markers
-        result = HandPipeline(cals[key]).process(markers)
+        result = HandPipeline(cals[key], cor_order='distal').process(markers)
         for field in RESULT_FIELDS:
             out[f'{name}/{field}'] = getattr(result, field)
         if label.endswith('_D3') and key in cals:

@@ -61,3 +61,29 @@ def test_reflection_conjugation_keeps_rotations_proper():
     R = Rotation.from_rotvec([0.3, -0.5, 0.8]).as_matrix()
     assert np.linalg.det(M @ R @ M) > 0.999999
     assert np.linalg.det(M) < 0
+
+
+def test_palm_fit_is_the_cluster_frame_without_noise_and_steadier_with_it():
+    from hand_kinematics.identification import identify
+    from hand_kinematics.kinematics.frames import bh_from_palm
+    from hand_kinematics.simulator import simulate
+    ref = simulate('S1', seed=0)
+    cal = identify(ref.markers, ref.hand_length, offsets=ref.offsets)
+    trial = simulate('D2', seed=1, duration=2.0, rate=50.0)
+    clean, ok = bh_from_markers(trial.markers)
+    fit, ok2 = bh_from_palm(trial.markers, cal.palm_template)
+    assert ok.all() and ok2.all()
+    np.testing.assert_allclose(fit, clean, atol=1e-9)
+    noisy = simulate('D2', seed=1, duration=2.0, rate=50.0, noise=0.5e-3)
+    jitter = {}
+    for name, frames in (('cluster', bh_from_markers(noisy.markers)[0]),
+                         ('palm', bh_from_palm(noisy.markers, cal.palm_template)[0])):
+        rel = np.swapaxes(clean[:, :3, :3], 1, 2) @ frames[:, :3, :3]
+        jitter[name] = np.degrees(Rotation.from_matrix(rel).magnitude()).mean()
+    assert jitter['palm'] < 0.6 * jitter['cluster']
+    # a missing MCP marker drops out of the fit; a missing BH marker invalidates the frame
+    m = noisy.markers.copy()
+    m[0, landmark_index('MCP2')] = np.nan
+    m[1, landmark_index('BHx')] = np.nan
+    frames, ok = bh_from_palm(m, cal.palm_template)
+    assert ok[0] and not ok[1] and np.isnan(frames[1]).all()

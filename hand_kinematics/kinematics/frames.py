@@ -99,6 +99,61 @@ def bh_from_markers(markers):
     return frame_from_cluster(m[:, _BH[0]], m[:, _BH[1]], m[:, _BH[2]])
 
 
+#: Markers rigid with {BH} once identified: the BH cluster and the index and middle MCP
+#: markers (on the metacarpal heads; CMC2/3 are static).
+PALM_LANDMARKS = ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')
+_PALM = [landmark_index(n) for n in PALM_LANDMARKS]
+
+
+def bh_from_palm(markers, template):
+    """
+    Return {BH} tracked by a least-squares rigid fit of the palm markers to their S1 template.
+
+    The three-marker construction of ``bh_from_markers`` turns marker noise on 30-35 mm
+    cluster edges into a frame jitter that the whole hand inherits. The BH cluster and the
+    index and middle MCP markers are rigid with the hand base (CMC2/3 are static), so once
+    their positions in {BH} are identified (S1), the frame is better found as the rigid
+    transform that best maps that template onto the markers (Kabsch, SVD). In S1 it is the
+    cluster frame. A missing MCP marker drops out of the fit; the BH cluster itself must be
+    present and not degenerate (as for ``bh_from_markers``).
+
+    Parameters
+    ----------
+    markers : ndarray, shape (N, 25, 3)
+        Markers (m) in {W}, canonical order.
+    template : ndarray, shape (5, 3)
+        ``PALM_LANDMARKS`` in {BH} (m), from identification.
+
+    Returns
+    -------
+    bh2w : ndarray, shape (N, 4, 4)
+        NaN where not valid.
+    valid : ndarray of bool, shape (N,)
+
+    """
+    m = np.asarray(markers, dtype=float)
+    _, valid = bh_from_markers(m)
+    pts = m[:, _PALM]
+    w = (np.isfinite(pts).all(axis=-1) & valid[:, None]).astype(float)
+    pts = np.where(w[..., None] > 0, pts, 0.0)
+    total = np.maximum(w.sum(axis=1), 1.0)[:, None]
+    p_mean = (w[..., None] * pts).sum(axis=1) / total
+    t_mean = (w[..., None] * template).sum(axis=1) / total
+    t_c = (template[None] - t_mean[:, None]) * w[..., None]
+    H = t_c.swapaxes(-1, -2) @ (pts - p_mean[:, None])
+    u, _, vt = np.linalg.svd(H)
+    v = vt.swapaxes(-1, -2)
+    d = np.sign(np.linalg.det(v @ u.swapaxes(-1, -2)))
+    v[..., :, 2] *= d[:, None]
+    R = v @ u.swapaxes(-1, -2)
+    out = np.zeros((len(m), 4, 4))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = p_mean - (R @ t_mean[..., None])[..., 0]
+    out[:, 3, 3] = 1.0
+    out[~valid] = np.nan
+    return out, valid
+
+
 def bt_from_markers(markers):
     """Return the thumb cluster frame ``BT2P`` (N, 4, 4) in the frame of ``markers``."""
     m = np.asarray(markers, dtype=float)

@@ -3,13 +3,20 @@
 """
 Inter-level mapping: centres of rotation from markers (paper section 2.2.2, Appendix 3).
 
-Units: metres. Each CoR ``x_i = X_i - h_i`` is found in its joint's 2-D flexion plane,
-distal to proximal: it is the point at distance ``||h_i||`` from its marker X_i and at
-distance ``l`` (the bone length) from the next CoR distally (the fingertip for the last
-joint), on the volar side. That is the intersection of two circles, which is what the paper's
-law-of-cosines construction (angles alpha, beta and the 2x2 solve for e_h) computes; this
-module solves the intersection directly, which needs no matrix inverse and no arccos of a
-value that noise can push past 1.
+Units: metres. Each CoR ``x_i = X_i - h_i`` is found in a 2-D plane through its marker X_i
+as the intersection of two circles: radius ``||h_i||`` about the marker and radius ``l`` (a
+bone length) about a neighbouring point on the chain. The paper works distal to proximal
+(the neighbour is the next CoR distally, the fingertip for the last joint); the pipeline can
+also work proximal to distal (the neighbour is the previous CoR), which is better conditioned
+(see docs/method.md). This is what the paper's law-of-cosines construction (angles alpha,
+beta and the 2x2 solve for e_h) computes; the intersection is solved directly, which needs no
+matrix inverse and no arccos of a value that noise can push past 1.
+
+Of the two intersections, the *volar* one is kept: the one with the larger y in a plane
+frame whose x runs along the segment the marker rides and whose +y points volar. The marker
+sits ||h|| dorsal of the CoR, normal to that segment, so the true CoR has y = +||h|| there and
+its mirror image about the line through the two circle centres can only have a smaller y,
+whatever the flexion.
 """
 
 import numpy as np
@@ -20,10 +27,10 @@ def _volar_intersection(centre, radius_a, radius_b):
     Circle intersection on complex plane coordinates (the one implementation).
 
     ``centre`` (complex, any shape) is the second circle's centre; the first is about 0.
-    Returns the volar intersection (complex, counter-clockwise of the centre's direction) and
-    the gap (m) where the circles miss (the point is then the nearest tangency). Written with
-    complex numbers so that the rotation onto the centre's direction, ``u * (along + i
-    across)``, is one product.
+    Returns the volar intersection (complex: the one with the larger imaginary part, i.e.
+    larger y) and the gap (m) where the circles miss (the point is then the nearest
+    tangency). Written with complex numbers so that the rotation onto the centre's direction,
+    ``u * (along +/- i across)``, is one product.
     """
     dist = np.abs(centre)
     along = (radius_a * radius_a - radius_b * radius_b + dist * dist) / (2.0 * dist)
@@ -31,15 +38,18 @@ def _volar_intersection(centre, radius_a, radius_b):
     # fmax ignores NaN, as the original where/clip pair did for the gap.
     gap = np.sqrt(np.fmax(-across2, 0.0))
     across = np.sqrt(np.fmax(across2, 0.0))
-    return centre / dist * (along + 1j * across), gap
+    u = centre / dist
+    # u * (along + i across) and u * (along - i across) differ in y by 2 across Re(u): keep
+    # the one with the larger y.
+    return u * (along + 1j * np.copysign(across, u.real)), gap
 
 
 def circle_intersection_volar(centre_b, radius_a, radius_b):
     """
     Intersect a circle about the origin with a circle about ``centre_b``, volar side.
 
-    Works in a flexion plane whose +y axis points volar: of the two intersections, the one
-    counter-clockwise of the direction origin -> ``centre_b`` is returned.
+    Works in a plane whose x runs along the segment the marker (at the origin) rides and
+    whose +y points volar: of the two intersections, the one with the larger y is returned.
 
     Parameters
     ----------

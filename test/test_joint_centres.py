@@ -1,0 +1,37 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""CoRs by intersecting the ||h|| circle about a marker with the bone circle (Appendix 3)."""
+
+from hand_kinematics.kinematics.joint_centres import circle_intersection_volar
+import numpy as np
+
+
+def test_intersection_matches_law_of_cosines_construction():
+    """A worked DIP triangle: marker at the origin, tip distal, CoR volar (+y)."""
+    cor = np.array([0.0015, 0.009])          # DIP CoR below (volar of) its marker
+    flex = np.radians(35)
+    tip = cor + 0.018 * np.array([np.cos(flex), np.sin(flex)])
+    h, l_dp = np.linalg.norm(cor), 0.018
+    p, gap = circle_intersection_volar(tip[None], h, l_dp)
+    np.testing.assert_allclose(p[0], cor, atol=1e-12)
+    assert gap[0] == 0
+    # the paper's alpha: angle at the marker between the tip and the CoR, law of cosines
+    length = np.linalg.norm(tip)
+    alpha = np.arccos((l_dp ** 2 - length ** 2 - h ** 2) / (-2 * length * h))
+    cos_alpha = tip @ cor / (length * h)
+    np.testing.assert_allclose(np.cos(alpha), cos_alpha, atol=1e-12)
+
+
+def test_volar_side_is_chosen_for_any_flexion():
+    for deg in (-20, 0, 45, 90, 120):
+        cor = np.array([0.0, 0.01])
+        flex = np.radians(deg)
+        nxt = cor + 0.03 * np.array([np.cos(flex), np.sin(flex)])
+        p, _ = circle_intersection_volar(nxt[None], 0.01, 0.03)
+        np.testing.assert_allclose(p[0], cor, atol=1e-12)
+
+
+def test_circles_that_miss_report_the_gap():
+    p, gap = circle_intersection_volar(np.array([[0.1, 0.0]]), 0.01, 0.03)
+    np.testing.assert_allclose(gap[0], 0.1 - 0.04, atol=0.03)
+    assert gap[0] > 0 and np.isfinite(p).all()
