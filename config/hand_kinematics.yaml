@@ -21,6 +21,8 @@ hand_kinematics_node:
     stillness_threshold: 0.003   # m: largest marker spread accepted by ~/identify
     thumb_dof: 6                 # 4 | 5 | 6 (next identification)
     palm_arc: '2dof'             # '2dof' | 'static' (next identification)
+    cor_order: 'proximal'        # 'proximal' | 'distal' (paper) (next identification)
+    bh_fit: 'palm'               # 'palm' | 'cluster' (next identification)
     d_degree: 2                  # [0, 6]: degree of the d_k(q_k) fits
     qos_depth: 10                # markers subscription depth (read-only)
     qos_reliability: 'best_effort'  # 'best_effort' | 'reliable' (read-only)

@@ -16,7 +16,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hand_kinematics.calibration import (
-    CalibrationError, load_calibration, PALM_ARC_MODELS, save_calibration, SIDES)
+    BH_FITS, CalibrationError, COR_ORDERS, load_calibration, PALM_ARC_MODELS, save_calibration,
+    SIDES)
 from hand_kinematics.identification import identify_dynamic, identify_reference
 from hand_kinematics.kinematics.frames import bh_from_markers
 from hand_kinematics.model.names import CORS, DIGITS, LANDMARKS, prefixed_joint_names
@@ -100,6 +101,10 @@ PARAMETERS = [
      _range(4, 6, integer=True)),
     ('palm_arc', '2dof', "Ring/little CMC model: '2dof' (paper) or 'static' (locked at S1)."
      + _NEXT_ID, {}),
+    ('cor_order', 'proximal', "Order of the CoR passes after the paper's first: 'proximal' "
+     "(better conditioned) or 'distal' (the paper's)." + _NEXT_ID, {}),
+    ('bh_fit', 'palm', "{BH} each frame: 'palm' (rigid fit of BH0/BHx/BHy/MCP2/MCP3 to S1) "
+     "or 'cluster' (three-marker construction)." + _NEXT_ID, {}),
     ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording), [0, 6].',
      _range(0, 6, integer=True)),
     ('qos_depth', 10, 'Depth of the markers subscription queue (messages), [1, 1000]. '
@@ -126,6 +131,8 @@ _CHOICES = {
     'side': SIDES,
     'label_source': ('ns', 'text'),
     'palm_arc': PALM_ARC_MODELS,
+    'cor_order': COR_ORDERS,
+    'bh_fit': BH_FITS,
     'qos_reliability': ('best_effort', 'reliable'),
 }
 
@@ -629,7 +636,8 @@ class HandKinematicsNode(Node):
             offsets = self._offsets()
             cal = identify_reference(
                 frames, float(self._cfg['hand_length']), self._cfg['side'], offsets,
-                int(self._cfg['thumb_dof']), self._cfg['palm_arc'])
+                int(self._cfg['thumb_dof']), self._cfg['palm_arc'], self._cfg['cor_order'],
+                self._cfg['bh_fit'])
         except (ValueError, OSError) as exc:
             return False, f'identification failed: {exc}'
         cal.info['source'] = f'{NODE_NAME} ~/identify'

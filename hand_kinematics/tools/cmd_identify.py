@@ -2,7 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """``hand_kinematics_tool identify``: a subject's calibration from S1 (+ dynamic trials)."""
 
-from hand_kinematics.calibration import PALM_ARC_MODELS, save_calibration, THUMB_DOFS
+from hand_kinematics.calibration import (
+    BH_FITS, COR_ORDERS, PALM_ARC_MODELS, save_calibration, THUMB_DOFS)
 from hand_kinematics.identification import identify
 from hand_kinematics.io import load_label_map, read_markers
 from hand_kinematics.model.names import JOINTS
@@ -29,6 +30,12 @@ def add_arguments(parser):
                         help='polynomial degree of d(q) (default 2)')
     parser.add_argument('--thumb-dof', type=int, default=6, choices=THUMB_DOFS)
     parser.add_argument('--palm-arc', default='2dof', choices=PALM_ARC_MODELS)
+    parser.add_argument('--cor-order', default='proximal', choices=COR_ORDERS,
+                        help="order of the CoR passes after the paper's first one: proximal "
+                        "(default, better conditioned) or distal (the paper's)")
+    parser.add_argument('--bh-fit', default='palm', choices=BH_FITS,
+                        help='{BH} each frame by a rigid fit of the palm markers (default) or '
+                        'the three-marker cluster construction')
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')
     parser.add_argument('--output', required=True, metavar='YAML',
@@ -38,7 +45,8 @@ def add_arguments(parser):
 def report(cal, n_reference, n_dynamic_trials):
     """Format the identification report for people (mm, degrees)."""
     lines = [f'identified {cal.side} hand: HL {1000 * cal.hand_length:.1f} mm, thumb '
-             f'{cal.thumb_dof} DoF, palm arc {cal.palm_arc}']
+             f'{cal.thumb_dof} DoF, palm arc {cal.palm_arc}, CoR order {cal.cor_order}, '
+             f'{{BH}} by {cal.bh_fit} fit']
     lines.append(f'reference frames used: {cal.info.get("reference_frames")} of {n_reference}'
                  f'; dynamic frames: {cal.info.get("dynamic_frames", 0)} '
                  f'({n_dynamic_trials} trial(s))')
@@ -73,7 +81,7 @@ def run(args):
     offsets = load_offsets(args.offsets) if args.offsets else None
     cal = identify(reference, args.hand_length, side=args.side, offsets=offsets,
                    dynamic=dynamic, degree=args.degree, thumb_dof=args.thumb_dof,
-                   palm_arc=args.palm_arc)
+                   palm_arc=args.palm_arc, cor_order=args.cor_order, bh_fit=args.bh_fit)
     cal.info['reference_file'] = str(args.reference)
     if args.dynamic:
         cal.info['dynamic_files'] = [str(p) for p in args.dynamic]
