@@ -1,0 +1,211 @@
+# Copyright 2026 hand_kinematics contributors
+# SPDX-License-Identifier: Apache-2.0
+"""
+Benchmark of the retargeting methods, optionally side by side with dex-retargeting.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_retargeting.py [--robots allegro_right leap_right ...]
+        [--robot-dir ../shared/robot_hands] [--peer-python /tmp/dexvenv/bin/python]
+
+Per robot hand: the human motions (simulated D2 and D3 grasps, truth joint angles through the
+default hand's model, 100 Hz; and the synthetic thumb-index pinch of
+``keypoints.synthetic_pinch``) are retargeted by the project's task-space and joint-mapping
+methods and, with ``--peer-python`` (an interpreter that has ``dex-retargeting``, e.g. a
+scratch venv; never the project's), by dex-retargeting's DexPilot optimiser run in that
+interpreter as a subprocess on the same motions, the same URDF and the MANO 21-keypoint layout
+built from our CoRs and tips (``keypoints.mano21``), rotated into the robot's root frame, with
+the same scale factor. Every metric is computed here with the project's FK on the returned
+joint values:
+
+* tip error (mm, mean / max): robot fingertip vs the scaled human tip ``s R h + t`` (the
+  project's alignment, ``task_space.align_hands``), all fingers and frames of D2 + D3;
+* pinch (%): of the pinch-motion frames where the human thumb and index tips are < 10 mm
+  apart, those where the robot's are < 15 mm apart;
+* limits: joint values beyond the URDF position limits by more than 1e-6 rad (count) and the
+  largest excess (rad);
+* step (rad): largest joint change between consecutive frames (after the first 10);
+* time (ms per frame, median / p99), measured around each method's per-frame call.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+URDFS = {
+    'allegro': 'allegro_hand/allegro_hand_{side}.urdf',
+    'leap': 'leap_hand/leap_hand_{side}.urdf',
+    'svh': 'schunk_svh_hand/schunk_svh_hand_{side}.urdf',
+}
+#: dex-retargeting DexPilot wrist links (from its shipped teleop configs).
+PEER_WRIST = {'allegro': 'wrist', 'leap': 'base', 'svh': '{side}_hand_base_link'}
+RATE = 100.0
+
+
+def _motions(cal):
+    from hand_kinematics.retargeting.keypoints import human_from_q, synthetic_pinch
+    from hand_kinematics.simulator import simulate
+    grasp = np.concatenate([simulate(t, side=cal.side, duration=6.0, rate=RATE, seed=1).q
+                            for t in ('D2', 'D3')])
+    return {'grasp': human_from_q(cal, grasp),
+            'pinch': human_from_q(cal, synthetic_pinch(cal, rate=RATE))}
+
+
+def _run_ours(rt, human):
+    rt.reset()
+    q = np.empty((len(human), rt.robot.model.n))
+    times = np.empty(len(human))
+    for i in range(len(human)):
+        frame = human.frame(i)
+        t0 = time.perf_counter()
+        q[i] = rt.retarget(frame)
+        times[i] = time.perf_counter() - t0
+    return q, times
+
+
+def _metrics(rh, align, q_grasp, q_pinch, human, times):
+    from hand_kinematics.model.names import DIGITS
+    s, R, t = align
+    idx = [DIGITS.index(f.human) for f in rh.fingers]
+    names = [f.name for f in rh.fingers]
+    tips = np.array([rh.tips(x) for x in q_grasp])
+    target = s * human['grasp'].tips[:, idx] @ R.T + t
+    err = np.linalg.norm(tips - target, axis=2) * 1e3
+    hp = human['pinch'].tips
+    pinched = np.linalg.norm(hp[:, 1] - hp[:, 0], axis=1) < 0.010
+    ptips = np.array([rh.tips(x) for x in q_pinch])
+    d_r = np.linalg.norm(ptips[:, names.index('index')] - ptips[:, names.index('thumb')],
+                         axis=1)
+    both = np.concatenate([q_grasp, q_pinch])
+    m = rh.model
+    excess = np.maximum(m.lower - both, both - m.upper)
+    beyond = int((excess > 1e-6).sum())
+    step = max(np.abs(np.diff(q_grasp[10:], axis=0)).max(),
+               np.abs(np.diff(q_pinch[10:], axis=0)).max())
+    return {
+        'tip_mean': float(np.nanmean(err)), 'tip_max': float(np.nanmax(err)),
+        'pinch': float((d_r[pinched] < 0.015).mean() * 100), 'beyond': beyond,
+        'excess': float(max(excess.max(), 0.0)),
+        'step': float(step), 'ms_med': float(np.median(times) * 1e3),
+        'ms_p99': float(np.percentile(times, 99) * 1e3), 'nan': int(np.isnan(both).sum()),
+    }
+
+
+def _run_peer(python, rh, kind, side, urdf, align, human):
+    from hand_kinematics.retargeting.keypoints import mano21
+    s, R, _ = align
+    Rb = rh.points._Rb          # root_R_base of the configured base link
+    rot = Rb @ R                # {BH} -> robot root frame
+    with tempfile.TemporaryDirectory(prefix='bench_peer_') as tmp:
+        inp = Path(tmp) / 'in.npz'
+        out = Path(tmp) / 'out.npz'
+        meta = {
+            'urdf': str(urdf), 'wrist': PEER_WRIST[kind].format(side=side),
+            'tips': [f.tip_link for f in rh.fingers], 'scale': float(s),
+            'joints': list(rh.joint_names), 'motions': list(human),
+        }
+        arrays = {k: mano21(h) @ rot.T for k, h in human.items()}
+        np.savez(inp, meta=json.dumps(meta), **arrays)
+        res = subprocess.run([python, __file__, '--peer-worker', str(inp), str(out)],
+                             capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f'peer failed:\n{res.stdout[-2000:]}\n{res.stderr[-4000:]}')
+        data = np.load(out)
+        return ({k: data[f'q_{k}'] for k in human},
+                np.concatenate([data[f't_{k}'] for k in human]))
+
+
+def peer_worker(inp, out):
+    """Run dex-retargeting's DexPilot on the keypoints of ``inp`` (in the peer interpreter)."""
+    from dex_retargeting.retargeting_config import RetargetingConfig
+    data = np.load(inp)
+    meta = json.loads(str(data['meta']))
+    cfg = RetargetingConfig.from_dict({
+        'type': 'DexPilot', 'urdf_path': meta['urdf'], 'wrist_link_name': meta['wrist'],
+        'finger_tip_link_names': meta['tips'], 'scaling_factor': meta['scale'],
+        'target_joint_names': meta['joints'], 'low_pass_alpha': 0.2,
+    })
+    result = {}
+    for motion in meta['motions']:
+        retargeting = cfg.build()
+        names = retargeting.joint_names
+        col = [names.index(j) for j in meta['joints']]
+        indices = retargeting.optimizer.target_link_human_indices
+        keypoints = data[motion]
+        q = np.empty((len(keypoints), len(col)))
+        times = np.empty(len(keypoints))
+        for i, kp in enumerate(keypoints):
+            ref = kp[indices[1]] - kp[indices[0]]
+            t0 = time.perf_counter()
+            qpos = retargeting.retarget(ref)
+            times[i] = time.perf_counter() - t0
+            q[i] = qpos[col]
+        result[f'q_{motion}'] = q
+        result[f't_{motion}'] = times
+    np.savez(out, **result)
+    return 0
+
+
+ROW = ('{robot:<14} {method:<24} {tip_mean:>8.1f} {tip_max:>8.1f} {pinch:>8.1f} {beyond:>7d} '
+       '{excess:>9.1e} {step:>7.3f} {ms_med:>8.3f} {ms_p99:>8.3f}')
+
+
+def main(argv=None):
+    """Run the benchmark and print the table; return 0."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robots', nargs='+',
+                        default=['allegro_right', 'leap_right', 'svh_right'])
+    parser.add_argument('--robot-dir', default=str(REPO.parent / 'shared' / 'robot_hands'))
+    parser.add_argument('--peer-python', default=None,
+                        help='interpreter with dex-retargeting installed (else: not run)')
+    parser.add_argument('--peer-worker', nargs=2, metavar=('IN', 'OUT'),
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.peer_worker:
+        return peer_worker(*args.peer_worker)
+    from hand_kinematics.identification import default_calibration
+    from hand_kinematics.retargeting import load_robot_hand, make_retargeter
+    from hand_kinematics.retargeting.task_space import align_hands
+    from hand_kinematics.retargeting.keypoints import human_from_q
+    header = (f'{"robot":<14} {"method":<24} {"tip mean":>8} {"tip max":>8} {"pinch %":>8} '
+              f'{"beyond":>7} {"excess":>9} {"step":>7} {"ms med":>8} {"ms p99":>8}')
+    print('tip error (mm) vs the scaled human tips; pinch: robot < 15 mm when human < 10 mm; '
+          'beyond: joint values > 1e-6 rad outside the limits, excess: the largest (rad); '
+          'step: max joint change per frame (rad, 100 Hz)')
+    print(header)
+    print('-' * len(header))
+    cals = {}
+    for robot in args.robots:
+        kind, side = robot.rsplit('_', 1)
+        urdf = Path(args.robot_dir) / URDFS[kind].format(side=side)
+        rh = load_robot_hand(robot, urdf)
+        if side not in cals:
+            cals[side] = default_calibration(side=side)
+        cal = cals[side]
+        human = _motions(cal)
+        align = align_hands(rh, human_from_q(cal, np.zeros(26)))
+        for method in ('task_space', 'joint_mapping'):
+            rt = make_retargeter(rh, method, cal)
+            qg, tg = _run_ours(rt, human['grasp'])
+            qp, tp = _run_ours(rt, human['pinch'])
+            m = _metrics(rh, align, qg, qp, human, np.concatenate([tg, tp]))
+            print(ROW.format(robot=robot, method=f'ours {method}', **m))
+        if args.peer_python:
+            q, times = _run_peer(args.peer_python, rh, kind, side, urdf, align, human)
+            m = _metrics(rh, align, q['grasp'], q['pinch'], human, times)
+            print(ROW.format(robot=robot, method='dex-retargeting DexPilot', **m))
+        else:
+            print(f'{robot:<14} {"dex-retargeting":<24} peer not run (give --peer-python)')
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
