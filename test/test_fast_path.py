@@ -13,6 +13,13 @@ accuracy against the truth, which other tests check.
 The file was made by running this module as a script (``python3 test/test_fast_path.py``)
 against that commit; re-running it against the current code would only freeze the current
 code, so do not regenerate it unless an intended change of the numbers is reviewed.
+
+The keys under ``default/`` freeze the package's DEFAULT mode (CoRs proximal to distal, {BH}
+by the rigid palm fit), as computed by commit 19b7441 before the core was optimised for it:
+default and ``thumb_dof=4, palm_arc='static'`` calibrations from ``identify`` (one refined
+with a dynamic trial), seeded trials of both sides, with missing digit markers, missing MCP2
+/ MCP3 markers (which the palm fit drops) and degenerate BH clusters. They were added with
+``python3 test/test_fast_path.py default`` (which leaves the other keys as they are).
 """
 
 import json
@@ -238,5 +245,157 @@ def generate_reference(path=DATA):
     return path
 
 
+# ------------------------------------------------------------- default mode (palm, proximal)
+
+#: Default-mode calibrations: (key, side, identify keyword arguments, dynamic trial or None).
+DEFAULT_CALIBRATIONS = (
+    ('right', 'right', {}, None),
+    ('left', 'left', {}, None),
+    ('right_t4_static', 'right', {'thumb_dof': 4, 'palm_arc': 'static'}, None),
+    ('left_t4_static', 'left', {'thumb_dof': 4, 'palm_arc': 'static'}, None),
+    ('right_dynamic', 'right', {'degree': 2}, 'D1'),
+)
+
+
+def _default_calibration(reference, key):
+    return calibration_from_dict(json.loads(str(reference[f'default/cal_{key}_dict'])))
+
+
+def _default_case_names(reference):
+    return sorted({k.split('/')[1] for k in reference if k.startswith('default/case_')})
+
+
+def _default_cases(reference, stride=1):
+    for name in _default_case_names(reference)[::stride]:
+        key = str(reference[f'default/{name}/calibration'])
+        yield name, _default_calibration(reference, key), reference[f'default/{name}/markers']
+
+
+def _check_result(result, reference, name, rows=slice(None), what=''):
+    for field in RESULT_FIELDS:
+        _assert_close(getattr(result, field), reference[f'default/{name}/{field}'][rows],
+                      f'default {name}{what} {field}')
+
+
+def test_default_calibrations_are_default(reference):
+    for key, *_ in DEFAULT_CALIBRATIONS:
+        cal = _default_calibration(reference, key)
+        assert (cal.cor_order, cal.bh_fit) == ('proximal', 'palm')
+
+
+def test_default_identify_unchanged(reference):
+    for key, side, kwargs, _ in DEFAULT_CALIBRATIONS:
+        kwargs = dict(kwargs)
+        dyn = reference.get(f'default/cal_{key}_dynamic')
+        if dyn is not None:
+            kwargs['dynamic'] = [dyn]
+        cal = identify(reference[f'default/cal_{key}_reference'],
+                       float(reference['hand_length']), side=side,
+                       offsets=json.loads(str(reference['offsets'])), **kwargs)
+        frozen = _default_calibration(reference, key)
+        _assert_close(_digits_arrays(cal), _digits_arrays(frozen), f'default identify {key}')
+        _assert_close(cal.palm_template, frozen.palm_template, f'default identify {key} palm')
+        assert set(cal.regression) == set(frozen.regression)
+        for joint, fit in cal.regression.items():
+            for name, value in fit.items():
+                _assert_close(value, frozen.regression[joint][name],
+                              f'default identify {key} regression {joint}.{name}')
+
+
+def test_default_process_batch_unchanged(reference):
+    names = _default_case_names(reference)
+    assert len(names) >= 38
+    for name, cal, markers in _default_cases(reference):
+        _check_result(HandPipeline(cal).process(markers), reference, name)
+
+
+def test_default_process_chunked_unchanged(reference):
+    """A long batch runs in chunks; chunking must not change any number."""
+    for name, cal, markers in _default_cases(reference, 3):
+        pipe = HandPipeline(cal)
+        pipe.CHUNK = 3
+        _check_result(pipe.process(markers), reference, name, what=' chunked')
+
+
+def test_default_process_single_frames_unchanged(reference):
+    for name, cal, markers in _default_cases(reference, 2):
+        pipe = HandPipeline(cal)
+        for i in range(len(markers)):
+            _check_result(pipe.process(markers[i]), reference, name, slice(i, i + 1),
+                          f' frame {i}')
+
+
+def test_default_model_forward_unchanged(reference):
+    keys = [k[len('default/model_'):-len('/q')] for k in reference
+            if k.startswith('default/model_') and k.endswith('/q')]
+    assert len(keys) == len(DEFAULT_CALIBRATIONS)
+    for key in keys:
+        out = model_forward(_default_calibration(reference, key),
+                            reference[f'default/model_{key}/q'])
+        for field, value in zip(MODEL_FIELDS, out):
+            _assert_close(value, reference[f'default/model_{key}/{field}'],
+                          f'default model_forward {key} {field}')
+
+
+def _palm_damaged(markers):
+    """``_damaged`` plus frames without the MCP2 or MCP3 marker (the palm fit drops them)."""
+    m = _damaged(markers)
+    m[[0, 4], landmark_index('MCP2')] = np.nan         # index invalid there, {BH} still fit
+    m[3, landmark_index('MCP3')] = np.nan
+    m[6, [landmark_index('MCP2'), landmark_index('MCP3')]] = np.nan   # cluster alone
+    return m
+
+
+def generate_default_reference(path=DATA):
+    """Add the ``default/`` keys to the reference file with the CURRENT code (docstring)."""
+    from hand_kinematics.simulator import simulate
+    with np.load(path, allow_pickle=False) as data:
+        out = {k: data[k] for k in data.files if not k.startswith('default/')}
+    hand_length = float(out['hand_length'])
+    offsets = json.loads(str(out['offsets']))
+    cals = {}
+    for key, side, kwargs, dyn_task in DEFAULT_CALIBRATIONS:
+        ref = simulate('S1', side=side, duration=0.2, rate=50.0, noise=0.0002, seed=2)
+        kwargs = dict(kwargs)
+        out[f'default/cal_{key}_reference'] = ref.markers
+        if dyn_task is not None:
+            dyn = simulate(dyn_task, side=side, duration=6.0, rate=6.0, seed=4).markers
+            out[f'default/cal_{key}_dynamic'] = dyn
+            kwargs['dynamic'] = [dyn]
+        cal = identify(ref.markers, hand_length, side=side, offsets=offsets, **kwargs)
+        data = calibration_to_dict(cal)
+        data['info'] = {}
+        out[f'default/cal_{key}_dict'] = np.array(json.dumps(data))
+        cals[key] = calibration_from_dict(json.loads(json.dumps(data)))
+    cases = []
+    for side in ('right', 'left'):
+        for task in ('S1', 'S2', 'D1', 'D3'):
+            for noise in (0.0, 0.0005):
+                m = simulate(task, side=side, rate=20.0, noise=noise, seed=11).markers
+                cases.append((f'{side}_{task}_{noise * 1e3:g}mm', side, _subsample(m)))
+        m = simulate('D3', side=side, rate=20.0, noise=0.0005, seed=12).markers
+        cases.append((f'{side}_damaged', side, _palm_damaged(_subsample(m, 10))))
+    for key, side, _, _ in DEFAULT_CALIBRATIONS:
+        for task in ('S2', 'D1', 'D3'):
+            m = simulate(task, side=side, rate=20.0, noise=0.0005, seed=13).markers
+            cases.append((f'{key}_{task}', key, _subsample(m, 4)))
+        cases.append((f'{key}_damaged', key, _palm_damaged(_subsample(m, 10))))
+    for i, (label, key, markers) in enumerate(cases):
+        name = f'default/case_{i:03d}_{label}'
+        out[f'{name}/calibration'] = np.array(key)
+        out[f'{name}/markers'] = markers
+        result = HandPipeline(cals[key]).process(markers)
+        for field in RESULT_FIELDS:
+            out[f'{name}/{field}'] = getattr(result, field)
+        if label.endswith('_D3') and key in cals:
+            q = np.nan_to_num(result.q)
+            out[f'default/model_{key}/q'] = q
+            for field, value in zip(MODEL_FIELDS, model_forward(cals[key], q)):
+                out[f'default/model_{key}/{field}'] = value
+    np.savez_compressed(path, **out)
+    return path
+
+
 if __name__ == '__main__':
-    print(generate_reference())
+    import sys
+    print(generate_default_reference() if sys.argv[1:] == ['default'] else generate_reference())
