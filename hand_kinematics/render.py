@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Headless 3-D pictures of the skeletal hand (matplotlib, Agg backend), from its URDF.
+"""
+Headless 3-D pictures of the skeletal hand (matplotlib, Agg backend), from its URDF.
 
 The picture is drawn from the URDF's own visual primitives (cylinders = bones, spheres =
 joints and fingertips, the palm box) placed by the URDF's forward kinematics at q, so it shows
@@ -23,7 +24,8 @@ DEFAULT_VIEW = (50.0, -130.0)
 
 
 def load_urdf(source):
-    """Parse a URDF with yourdfpy (no meshes) and build its scene graph.
+    """
+    Parse a URDF with yourdfpy (no meshes) and build its scene graph.
 
     Parameters
     ----------
@@ -40,6 +42,7 @@ def load_urdf(source):
         If ``source`` is a path that does not exist.
     ValueError
         If the text is not a URDF yourdfpy can read.
+
     """
     import yourdfpy
     if isinstance(source, str) and source.lstrip().startswith('<'):
@@ -57,12 +60,14 @@ def load_urdf(source):
 
 
 def joint_prefix(urdf):
-    """Return the name prefix of the URDF's joints (e.g. ``'rh_'``).
+    """
+    Return the name prefix of the URDF's joints (e.g. ``'rh_'``).
 
     Raises
     ------
     ValueError
         If the URDF does not have the 26 hand joints with one common prefix.
+
     """
     first = [n for n in urdf.actuated_joint_names if n.endswith(JOINTS[0])]
     if len(first) != 1:
@@ -85,7 +90,8 @@ def set_joints(urdf, q):
 
 
 def urdf_primitives(urdf):
-    """Return the visual primitives of a URDF at its current configuration, in its root frame.
+    """
+    Return the visual primitives of a URDF at its current configuration, in its root frame.
 
     Returns
     -------
@@ -93,6 +99,7 @@ def urdf_primitives(urdf):
         ``cylinders``: list of ``(p0 (3,), p1 (3,), radius)``; ``spheres``: list of
         ``(centre (3,), radius, rgba)``; ``boxes``: list of ``(pose (4, 4), size (3,), rgba)``;
         all in m. ``frames``: ``{link name: pose (4, 4)}``.
+
     """
     root = urdf.base_link
     out = {'cylinders': [], 'spheres': [], 'boxes': [], 'frames': {}}
@@ -132,7 +139,8 @@ def _box_faces(T, size):
 
 def render_primitives(output, primitives, markers=None, markers_hat=None, title=None,
                       view=DEFAULT_VIEW):
-    """Draw primitives (and optional markers) to a PNG file.
+    """
+    Draw primitives (and optional markers) to a PNG file.
 
     Parameters
     ----------
@@ -151,6 +159,7 @@ def render_primitives(output, primitives, markers=None, markers_hat=None, title=
     ------
     FileNotFoundError
         If the output folder does not exist.
+
     """
     import matplotlib
     matplotlib.use('Agg', force=True)
@@ -213,7 +222,8 @@ def render_primitives(output, primitives, markers=None, markers_hat=None, title=
 
 def render_urdf(output, urdf, q=None, markers=None, markers_hat=None, title=None,
                 view=DEFAULT_VIEW):
-    """Render a hand URDF at q to a PNG file.
+    """
+    Render a hand URDF at q to a PNG file.
 
     Parameters
     ----------
@@ -229,6 +239,7 @@ def render_urdf(output, urdf, q=None, markers=None, markers_hat=None, title=None
         Picture title.
     view : (float, float)
         Elevation and azimuth (deg).
+
     """
     if not hasattr(urdf, 'update_cfg'):
         urdf = load_urdf(urdf)
@@ -237,12 +248,14 @@ def render_urdf(output, urdf, q=None, markers=None, markers_hat=None, title=None
 
 
 def markers_in_bh(markers):
-    """Express one frame of markers (25, 3) in {W} in the real {BH} of that frame.
+    """
+    Express one frame of markers (25, 3) in {W} in the real {BH} of that frame.
 
     Raises
     ------
     ValueError
         If the BH cluster of the frame is missing or degenerate.
+
     """
     from hand_kinematics.kinematics.frames import bh_from_markers
     m = np.asarray(markers, dtype=float)[None]

@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""Independent simulated human hand: the ground truth for tests and benchmarks.
+"""
+Independent simulated human hand: the ground truth for tests and benchmarks.
 
 This module is deliberately built WITHOUT the project's D-H code (``hand_kinematics.kinematics``
 and ``hand_kinematics.model.dh_tables`` are never imported): every joint is an anatomical
@@ -174,7 +175,8 @@ _MIRROR = np.diag([1.0, -1.0, 1.0])
 
 @dataclass
 class SimulatedTrial:
-    """One simulated trial: noisy markers and the clean ground truth, all in the world frame.
+    """
+    One simulated trial: noisy markers and the clean ground truth, all in the world frame.
 
     Attributes
     ----------
@@ -208,6 +210,7 @@ class SimulatedTrial:
         ``{cor_name: m}`` marker-to-CoR distances as simulated.
     phases : list of tuple
         ``(task, t_start, t_end)`` (s) of each phase; one entry for :func:`simulate`.
+
     """
 
     task: str
@@ -226,7 +229,8 @@ class SimulatedTrial:
     phases: list = field(default_factory=list)
 
     def chain_points(self, digit):
-        """Return the true chain points of one digit, proximal to distal.
+        """
+        Return the true chain points of one digit, proximal to distal.
 
         Parameters
         ----------
@@ -238,6 +242,7 @@ class SimulatedTrial:
         points : numpy.ndarray, shape (N, n_bones + 1, 3)
             World positions (m): thumb CMC, MCP, IP, tip; index/middle MCP, PIP, DIP, tip;
             ring/little CMC, MCP, PIP, DIP, tip.
+
         """
         if digit not in DIGITS:
             raise ValueError(f'digit must be one of {DIGITS}, got {digit!r}')
@@ -252,7 +257,8 @@ class SimulatedTrial:
         return np.stack(pts, axis=1)
 
     def bone_vectors(self):
-        """Return the true bone vectors of every digit.
+        """
+        Return the true bone vectors of every digit.
 
         Returns
         -------
@@ -260,6 +266,7 @@ class SimulatedTrial:
             ``{digit: array (N, n_bones, 3)}`` world vectors (m) from each bone's proximal to
             its distal point, bones in ``DIGIT_CHAINS[digit].bones`` order (thumb: mc, pp, dp;
             index/middle: pp, mp, dp; ring/little: mc, pp, mp, dp).
+
         """
         return {d: np.diff(self.chain_points(d), axis=1) for d in DIGITS}
 
@@ -327,7 +334,8 @@ def _world_motion(t, duration, phases):
 # ---------------------------------------------------------------------------------------------
 
 def _frame(yaw, pitch, roll=0.0):
-    """Bone frame (3, 3) in H: x along Rz(yaw) Ry(pitch) x_H, z volar (-z_H) turned by roll.
+    """
+    Bone frame (3, 3) in H: x along Rz(yaw) Ry(pitch) x_H, z volar (-z_H) turned by roll.
 
     ``yaw`` > 0 turns x radially (+y_H), ``pitch`` > 0 tilts it volar, ``roll`` > 0 turns the
     volar normal toward ulnar about the bone's own x axis.
@@ -345,7 +353,8 @@ def _joint(first, flex):
 
 
 def _chain(r_parent, p0, joints, lengths):
-    """Forward-compose one digit chain.
+    """
+    Forward-compose one digit chain.
 
     Parameters
     ----------
@@ -364,6 +373,7 @@ def _chain(r_parent, p0, joints, lengths):
         P0 ... Pn (m), in H.
     frames : list of numpy.ndarray, each (n, 3, 3)
         R0 (the parent, broadcast) ... Rn: frame of the bone ending at each point.
+
     """
     n = len(joints[0][1])
     frame = np.broadcast_to(r_parent, (n, 3, 3))
@@ -378,7 +388,8 @@ def _chain(r_parent, p0, joints, lengths):
 
 
 def _hand_in_h(q, lengths, offsets, scale):
-    """Simulate the right hand in H.
+    """
+    Simulate the right hand in H.
 
     Parameters
     ----------
@@ -398,6 +409,7 @@ def _hand_in_h(q, lengths, offsets, scale):
     tips : numpy.ndarray, shape (n, 5, 3)
     cmc : numpy.ndarray, shape (n, 2, 3)
         All positions in H (m), right hand, noise-free.
+
     """
     marks, cor_pts, tip_pts, cmc_pts = {}, {}, {}, {}
     n = len(q[JOINTS[0]])
@@ -616,7 +628,8 @@ def _simulate_phases(tasks, durations, side, rate, noise, seed, hand_length, off
 def simulate(task, side='right', duration=None, rate=100.0, noise=0.0, seed=0,
              hand_length=DEFAULT_HAND_LENGTH, offsets=None, bone_mismatch=0.0,
              world_motion=True, world_pose=None):
-    """Simulate one task of the paper's Figure 5.
+    """
+    Simulate one task of the paper's Figure 5.
 
     Parameters
     ----------
@@ -657,6 +670,7 @@ def simulate(task, side='right', duration=None, rate=100.0, noise=0.0, seed=0,
     ValueError
         Naming the bad argument (task, side, duration, rate, noise, hand_length, offsets,
         bone_mismatch, world_pose).
+
     """
     _check_task(task)
     if duration is None:
@@ -667,7 +681,8 @@ def simulate(task, side='right', duration=None, rate=100.0, noise=0.0, seed=0,
 
 
 def simulate_sequence(tasks=('S1', 'D1', 'D2', 'D3'), durations=None, **kwargs):
-    """Simulate several tasks as one continuous trial.
+    """
+    Simulate several tasks as one continuous trial.
 
     Time keeps running across phases; angles and world motion are continuous because each
     dynamic phase starts and ends at zero angles and at the base pose, and an ``S2`` phase
@@ -686,6 +701,7 @@ def simulate_sequence(tasks=('S1', 'D1', 'D2', 'D3'), durations=None, **kwargs):
     -------
     SimulatedTrial
         ``task`` is ``'+'.join(tasks)``; ``phases`` lists ``(task, t_start, t_end)`` (s).
+
     """
     if isinstance(tasks, str):
         raise ValueError(f'tasks must be a sequence of task names, got the string {tasks!r}')
@@ -704,9 +720,9 @@ def simulate_sequence(tasks=('S1', 'D1', 'D2', 'D3'), durations=None, **kwargs):
     for bad in ('task', 'duration'):
         if bad in kwargs:
             raise ValueError(f'simulate_sequence takes tasks/durations, not {bad!r}')
-    params = dict(side='right', rate=100.0, noise=0.0, seed=0,
-                  hand_length=DEFAULT_HAND_LENGTH, offsets=None, bone_mismatch=0.0,
-                  world_motion=True, world_pose=None)
+    params = {'side': 'right', 'rate': 100.0, 'noise': 0.0, 'seed': 0,
+              'hand_length': DEFAULT_HAND_LENGTH, 'offsets': None, 'bone_mismatch': 0.0,
+              'world_motion': True, 'world_pose': None}
     unknown = sorted(set(kwargs) - set(params))
     if unknown:
         raise ValueError(f'simulate_sequence: unknown argument(s) {unknown}')

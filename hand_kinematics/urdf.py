@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""URDF of a subject's skeletal hand, generated from a ``Calibration`` (see docs/urdf.md).
+"""
+URDF of a subject's skeletal hand, generated from a ``Calibration`` (see docs/urdf.md).
 
 The tree, in the real hand base {BH} (metres, radians)::
 
@@ -119,7 +120,8 @@ def limit_key(name):
 
 
 def bone_link_name(cor, prefix=''):
-    """Return the URDF link whose frame is the joint frame at a CoR (e.g. ``rh_index_mp``).
+    """
+    Return the URDF link whose frame is the joint frame at a CoR (e.g. ``rh_index_mp``).
 
     Parameters
     ----------
@@ -127,6 +129,7 @@ def bone_link_name(cor, prefix=''):
         A name of ``CORS`` (``'index_pip'``) or a ring/little CMC (``'ring_cmc'``).
     prefix : str
         Side prefix (``'rh_'``).
+
     """
     digit, joint = cor.split('_')
     chain = DIGIT_CHAINS[digit]
@@ -161,7 +164,8 @@ def _transform(R=None, p=None):
 
 
 def rpy_from_matrix(R):
-    """Return URDF roll, pitch, yaw (rad) of a rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+    """
+    Return URDF roll, pitch, yaw (rad) of a rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
 
     Parameters
     ----------
@@ -171,6 +175,7 @@ def rpy_from_matrix(R):
     Returns
     -------
     rpy : tuple of float
+
     """
     R = np.asarray(R, dtype=float)
     cp = math.hypot(R[0, 0], R[1, 0])
@@ -302,7 +307,8 @@ def _check_prefix(prefix):
 
 
 def digit_geometry(cal, digit):
-    """Return the chain of one digit as URDF-ready transforms in the real {BH}.
+    """
+    Return the chain of one digit as URDF-ready transforms in the real {BH}.
 
     Parameters
     ----------
@@ -318,6 +324,7 @@ def digit_geometry(cal, digit):
         with ``after`` (4, 4) the constant transform ``Tz(d) Tx(a) Rx(alpha)`` (real-{BH}
         signs) that follows the row's rotation; ``d_poly`` per row (or None) and
         ``radii`` per bone (m).
+
     """
     dc = cal.digits[digit]
     layout = LAYOUTS[digit]
@@ -359,7 +366,8 @@ def _palm_frame(cal, heads, bases):
 
 
 def urdf_from_calibration(cal, prefix=None):
-    """Return the URDF (XML text) of a calibrated hand.
+    """
+    Return the URDF (XML text) of a calibrated hand.
 
     Parameters
     ----------
@@ -378,6 +386,7 @@ def urdf_from_calibration(cal, prefix=None):
     ------
     ValueError
         If the prefix contains characters that are not valid in a TF frame name.
+
     """
     side = cal.side
     prefix = DEFAULT_PREFIXES[side] if prefix is None else _check_prefix(prefix)
@@ -495,7 +504,8 @@ def _add_digit(b, cal, digit, g, limits, anthro):
 
 
 def write_urdf(path, text):
-    """Write URDF ``text`` to ``path`` atomically (temporary file in its folder + rename).
+    """
+    Write URDF ``text`` to ``path`` atomically (temporary file in its folder + rename).
 
     Parameters
     ----------
@@ -508,6 +518,7 @@ def write_urdf(path, text):
     ------
     FileNotFoundError
         If the folder of ``path`` does not exist.
+
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))

@@ -213,7 +213,7 @@ def test_noise():
     np.testing.assert_array_equal(noisy.cors, clean.cors)
     np.testing.assert_array_equal(noisy.tips, clean.tips)
     # another seed: other noise
-    kwargs = dict(rate=RATE, world_pose=clean.hand2world[0], world_motion=False)
+    kwargs = {'rate': RATE, 'world_pose': clean.hand2world[0], 'world_motion': False}
     other = simulate('D1', seed=2, noise=0.001, **kwargs)
     other_err = other.markers - simulate('D1', seed=2, **kwargs).markers
     assert abs(np.std(other_err) - 0.001) < 0.05 * 0.001

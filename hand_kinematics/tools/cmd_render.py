@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""``hand_kinematics_tool render``: a headless PNG of the skeletal hand (see docs/urdf.md).
+"""
+``hand_kinematics_tool render``: a headless PNG of the skeletal hand (see docs/urdf.md).
 
 Examples::
 
@@ -50,7 +51,8 @@ def _nearest(times, t):
 
 
 def read_joints(path):
-    """Return ``(time (N,), q (N, 26))`` (s, rad) from a result CSV.
+    """
+    Return ``(time (N,), q (N, 26))`` (s, rad) from a result CSV.
 
     Uses ``hand_kinematics.io.results_csv.read_result_csv``; the columns needed are ``time``
     and the 26 joint names.
@@ -59,6 +61,7 @@ def read_joints(path):
     ------
     ValueError
         If a column is missing.
+
     """
     from hand_kinematics.io.results_csv import read_result_csv
     from hand_kinematics.model.names import JOINTS

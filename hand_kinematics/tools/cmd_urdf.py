@@ -1,6 +1,7 @@
 # Copyright 2026 hand_kinematics contributors
 # SPDX-License-Identifier: Apache-2.0
-"""``hand_kinematics_tool urdf``: write the URDF of a calibrated (or the default) hand.
+"""
+``hand_kinematics_tool urdf``: write the URDF of a calibrated (or the default) hand.
 
 Examples::
 
@@ -31,7 +32,8 @@ def add_arguments(parser):
 
 
 def calibration_from_args(args):
-    """Return the ``Calibration`` named by ``--calibration`` or the default hand.
+    """
+    Return the ``Calibration`` named by ``--calibration`` or the default hand.
 
     Raises
     ------
@@ -39,6 +41,7 @@ def calibration_from_args(args):
         If ``--side`` contradicts the calibration, or the hand length is out of range.
     FileNotFoundError
         If the calibration file does not exist.
+
     """
     if getattr(args, 'calibration', None):
         from hand_kinematics.calibration import load_calibration
