@@ -22,6 +22,8 @@ import os
 from pathlib import Path
 import platform
 import re
+import signal
+import sys
 import tempfile
 import threading
 import time
@@ -188,7 +190,12 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=20.0,
                         help='streaming time per case (s, default 20)')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--logs', default=None, metavar='DIR',
+                        help='keep the node and simulator logs in DIR (default: a temporary '
+                             'folder, removed)')
     args = parser.parse_args(argv)
+    # SIGTERM unwinds like Ctrl-C, so the node and simulator processes are stopped.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     _ensure_loopback_environment()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -202,11 +209,20 @@ def main(argv=None):
     monitor = make_monitor()
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+
+    def spin():
+        try:
+            executor.spin()
+        except Exception as exc:  # noqa: BLE001 - report, the table would be wrong
+            print(f'receiver executor stopped: {exc!r}', file=sys.stderr, flush=True)
+            raise
+
+    spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     results = []
     with tempfile.TemporaryDirectory(prefix='hk-bench-') as tmp:
-        out_dir = Path(tmp)
+        out_dir = Path(args.logs or tmp)
+        out_dir.mkdir(parents=True, exist_ok=True)
         calibration = out_dir / 'calibration.yaml'
         make_calibration(calibration, args.seed)
         header = (f'{"reader":>8} {"rate":>6} {"achieved":>9} {"sent":>6} {"recv":>6} '

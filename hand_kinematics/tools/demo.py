@@ -579,9 +579,15 @@ def build_parser():
     return parser
 
 
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
     """Command-line entry point; return the exit code."""
     args = build_parser().parse_args(argv)
+    # SIGTERM stops the children as cleanly as Ctrl-C does.
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     if not args.duration_scale > 0.0:
         build_parser().error('--duration-scale must be positive')
     if not 1.0 <= args.rate <= 5000.0:
