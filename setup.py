@@ -25,6 +25,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', share_files('launch/*.py')),
         ('share/' + package_name + '/config', share_files('config/*')),
+        ('share/' + package_name + '/config/retargeting',
+         share_files('config/retargeting/*.yaml')),
         ('share/' + package_name + '/urdf', share_files('urdf/*')),
     ],
     install_requires=['setuptools'],
