@@ -418,9 +418,10 @@ class _StackedHand:
         pts[:, self.marker_less, 0] = self.surface_origin
         origin = pts[:, :, :1]                      # base point (repeated in the pads)
         local = (pts - origin) @ self.R_surface
-        inv = self.chains.inverse(local, *self.surface_rules)
+        inv = self.chains.inverse(local, self.surface_rules, ('a', 'b', 'flex_R'))
         planes = inv['flex_R'].swapaxes(-1, -2)[..., :2, :]         # rows x, y
-        cors, gap = self._cors(local, planes, inv['origin'])
+        # Free angles: each group's origin is its chain point.
+        cors, gap = self._cors(local, planes, local)
         cors = cors @ self.R_surface.swapaxes(-1, -2) + origin
         return pts, cors, inv['a'], inv['b'], gap
 
@@ -439,7 +440,7 @@ class _StackedHand:
         origin = np.where(self.skeletal_from_cor[:, None],
                           cors[:, self.digit_rows, self.base_point], self.o_skeletal)
         local = (cors - origin[:, :, None]) @ self.R_skeletal
-        return self.chains.inverse(local, *self.skeletal_rules)
+        return self.chains.inverse(local, self.skeletal_rules)
 
     def _skeletal_planes(self, frames):
         """Rows x, y (N, 5, G, 2, 3) in {BH} of skeletal frames (N, 5, G, 3, 3)."""

@@ -188,7 +188,7 @@ def chain_inverse(points, layout, theta_offset=None, locked=()):
     chains = _stacked(layout)
     ndof = len(layout.names)
     off = np.zeros(ndof) if theta_offset is None else np.asarray(theta_offset, dtype=float)
-    out = chains.inverse(points[:, None], *chains.angle_rules([off], [tuple(locked)]))
+    out = chains.inverse(points[:, None], chains.angle_rules([off], [tuple(locked)]))
     n_frames = points.shape[0]
     raw = np.concatenate([out['a'].reshape(n_frames, -1), out['b'].reshape(n_frames, -1)],
                          axis=1)

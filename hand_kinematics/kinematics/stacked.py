@@ -20,7 +20,13 @@ CoR recursion free of per-chain masks.
 Rotations are 3x3 (columns = frame axes in the chain's base frame) plus an origin row vector,
 not 4x4: a point v in the base frame has local coordinates ``(v - o) @ R`` (a transpose, not an
 inverse). Arrays are batch-first with a chain axis: ``(N, C, ...)``.
+
+The inverse carries the chain's remaining points and the rows of the current rotation as one
+stack of row vectors in the current frame, so that each rotation step is one matrix product
+for all of them (few numpy calls per group: the single-frame cost is call overhead).
 """
+
+from collections import namedtuple
 
 import numpy as np
 
@@ -28,6 +34,32 @@ import numpy as np
 _EC = np.diag([1.0, 1.0, 0.0])
 _ES = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 _EI = np.diag([0.0, 0.0, 1.0])
+#: cos(theta - _SHIFT) = (cos(theta), sin(theta)).
+_SHIFT = np.array([0.0, np.pi / 2])
+_EYE = np.eye(3)
+
+#: Outputs ``StackedChains.inverse`` can return.
+INVERSE_OUTPUTS = ('a', 'b', 'L', 'd', 'flex_R', 'joint_R', 'origin')
+
+
+class AngleRules(namedtuple('AngleRules', 'free_a fixed_a free_b fixed_b flags locked')):
+    """
+    Raw angle rules of ``StackedChains.inverse`` (from ``angle_rules``), (C, G) each.
+
+    ``flags`` is ``(scale_a, shift_a, scale_b, shift_b)``: per group, whether any chain needs
+    the multiplication by ``free`` / the addition of ``fixed`` (the others are skipped);
+    ``locked`` (tuple of bool per group) whether any chain has a locked angle there.
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def of(cls, free_a, fixed_a, free_b, fixed_b, locked):
+        """Return the rules with their flags; ``locked`` (C, G) of bool."""
+        arrays = (free_a, fixed_a, free_b, fixed_b)
+        flags = tuple(tuple(bool(v) for v in (x != ref).any(axis=0))
+                      for x, ref in zip(arrays, (1.0, 0.0, 1.0, 0.0)))
+        return cls(*arrays, flags, tuple(bool(v) for v in np.asarray(locked).any(axis=0)))
 
 
 def rx(alpha):
@@ -104,6 +136,21 @@ class StackedChains:
         self._tmask[..., 0, 0] = 1.0
         self._tmask[..., 0, 2] = self.one_dof
         self._one = self.one_dof.astype(float)
+        # The same as (C, G, 3, 9) templates for one product with (cos, sin, 1): Rz(a) . W,
+        # and Rz(b) . Rx(alpha), the group's second step with its closing twist folded in.
+        self._ka = np.stack([self._ka_c, self._ka_s, self._ka_1], axis=2).reshape(
+            n_chains, n_groups, 3, 9)
+        self._kb = np.stack([_EC @ self._after, _ES @ self._after, _EI @ self._after],
+                            axis=2).reshape(n_chains, n_groups, 3, 9)
+        self._after_t = np.ascontiguousarray(self._after.swapaxes(-1, -2))
+        # The bone's translation (L, 0, d) in the joint frame, from the next point's
+        # coordinates v' in the frame after the closing twist: v' @ _tproj, in that frame.
+        tproj = self._after_t * self._tmask @ self._after
+        diagonal = (tproj == tproj * np.eye(3)).all()
+        self._tdiag = np.diagonal(tproj, axis1=-2, axis2=-1)[:, :, None] if diagonal else None
+        self._tproj = tproj
+        # d = the joint-frame z of the next point, from v': v' . _dvec (0 for two-DoF groups).
+        self._dvec = self._after[..., 2, :] * self._one[..., None]
 
     # ---------------------------------------------------------------- row bookkeeping
 
@@ -136,7 +183,7 @@ class StackedChains:
 
     def angle_rules(self, theta_offsets, locked=None):
         """
-        Return ``(free_a, fixed_a, free_b, fixed_b)`` (C, G) for ``inverse``.
+        Return the ``AngleRules`` ``(free_a, fixed_a, free_b, fixed_b)`` (C, G) of ``inverse``.
 
         A raw angle is ``atan2(...) * free + fixed``: free = 1 and fixed = 0 for a solved
         row, free = 0 and fixed = theta offset for a locked row (q = 0), both 0 where the
@@ -159,7 +206,8 @@ class StackedChains:
         real_b = self.two_dof | self.one_dof
         free_a = (self.two_dof & ~lock_a).astype(float)
         free_b = (real_b & ~lock_b).astype(float)
-        return free_a, np.where(lock_a, off_a, 0.0), free_b, np.where(lock_b, off_b, 0.0)
+        return AngleRules.of(free_a, np.where(lock_a, off_a, 0.0), free_b,
+                             np.where(lock_b, off_b, 0.0), lock_a | lock_b)
 
     def row_slots(self):
         """Per chain, each row's index into ``concatenate([a.ravel(), b.ravel()])`` of (C, G)."""
@@ -169,7 +217,7 @@ class StackedChains:
 
     # ------------------------------------------------------------------------ inverse
 
-    def inverse(self, points, free_a, fixed_a, free_b, fixed_b):
+    def inverse(self, points, rules, outputs=INVERSE_OUTPUTS):
         """
         Closed-form inverse of all chains (Appendix 2), either level.
 
@@ -177,13 +225,22 @@ class StackedChains:
         next point in the current frame (computed as the atan2 in the frame rotated by a and
         W); each one-DoF group gives ``b = atan2(y, x)`` and the offset ``d = z``.
 
+        The next point relative to the current origin, the remaining bones (point-to-point
+        differences) and the rows of the current rotation are one stack of row vectors in the
+        current frame, rotated by one product per step; the next point is always the stack's
+        first row. The bone then ends at the next point (its translation in the joint frame
+        is (L, 0, d), the next point's coordinates (L, ~0, d) with free angles), except where
+        an angle is locked: the dropped part is then carried into the next bone.
+
         Parameters
         ----------
         points : ndarray, shape (N, C, G + 1, 3)
             Chain points (m) in each chain's base frame, ``points[:, c, pads[c]]`` at the
             origin and the pad points equal to it.
-        free_a, fixed_a, free_b, fixed_b : ndarray, shape (C, G)
+        rules : AngleRules
             From ``angle_rules``.
+        outputs : collection of str
+            The outputs wanted (``INVERSE_OUTPUTS``); the others are not computed.
 
         Returns
         -------
@@ -196,34 +253,66 @@ class StackedChains:
 
         """
         n, c, g_count = points.shape[0], self.n_chains, self.n_groups
-        out = {'a': np.empty((n, c, g_count)), 'b': np.empty((n, c, g_count)),
-               'L': np.empty((n, c, g_count)), 'd': np.empty((n, c, g_count)),
-               'flex_R': np.empty((n, c, g_count, 3, 3)),
-               'joint_R': np.empty((n, c, g_count, 3, 3)),
-               'origin': np.empty((n, c, g_count, 3))}
-        R = np.broadcast_to(np.eye(3), (n, c, 3, 3))
-        o = np.zeros((n, c, 1, 3))
+        free_a, fixed_a, free_b, fixed_b, (scale_a, shift_a, scale_b, shift_b), _ = rules
+        a_out, b_out = np.empty((n, c, g_count)), np.empty((n, c, g_count))
+        out = {'a': a_out, 'b': b_out}
+        want_flex, want_joint = 'flex_R' in outputs, 'joint_R' in outputs or 'origin' in outputs
+        if want_flex:
+            out['flex_R'] = flex = np.empty((n, c, g_count, 3, 3))
+        if want_joint:
+            joint = np.empty((n, c, g_count, 3, 3))             # joint frame . Rx(alpha)
+        want_L, want_d, want_o = 'L' in outputs, 'd' in outputs, 'origin' in outputs
+        if want_L or want_d or want_o:
+            nxt = np.empty((n, c, g_count, 3))                   # next point, v'
+        # Rows: point 1 (relative to the origin), the bones 1-2 ... (G-1)-G, the rows of R.
+        T = np.empty((n, c, g_count + 3, 3))
+        np.subtract(points[:, :, 2:], points[:, :, 1:-1], out=T[:, :, 1:g_count])
+        T[:, :, 0] = points[:, :, 1]
+        T[:, :, g_count:] = _EYE
+        cs = np.empty((n, c, 1, 3))                              # (cos, sin, 1)
+        cs[..., 2] = 1.0
+        csv = cs[:, :, 0, :2]
+        tdiag = self._tdiag
         for g in range(g_count):
-            out['origin'][:, :, g] = o[:, :, 0]
-            p = (points[:, :, g + 1, None, :] - o) @ R           # next point in T_g, row
-            a = np.arctan2(p[..., 0, 1], p[..., 0, 0]) * free_a[:, g] + fixed_a[:, g]
-            ca, sa = _cs(a)
-            Ka = ca * self._ka_c[:, g] + sa * self._ka_s[:, g] + self._ka_1[:, g]
-            RF = R @ Ka                                           # flexion frame
-            pp = p @ Ka
-            b = np.arctan2(pp[..., 0, 1], pp[..., 0, 0]) * free_b[:, g] + fixed_b[:, g]
-            cb, sb = _cs(b)
-            Kb = cb * _EC + sb * _ES + _EI
-            RC = RF @ Kb                                          # joint frame
-            local = pp @ Kb                                       # (L, ~0, d) in it
-            o = o + (local * self._tmask[:, g]) @ RC.swapaxes(-1, -2)
-            R = RC @ self._after[:, g]
-            out['a'][:, :, g] = a
-            out['b'][:, :, g] = b
-            out['L'][:, :, g] = local[..., 0, 0]
-            out['d'][:, :, g] = local[..., 0, 2] * self._one[:, g]
-            out['flex_R'][:, :, g] = RF
-            out['joint_R'][:, :, g] = RC
+            p = T[:, :, 0]
+            a = np.arctan2(p[..., 1], p[..., 0], out=a_out[:, :, g])
+            if scale_a[g]:
+                a *= free_a[:, g]
+            if shift_a[g]:
+                a += fixed_a[:, g]
+            np.cos(a[..., None] - _SHIFT, out=csv)
+            T = T @ (cs @ self._ka[:, g]).reshape(n, c, 3, 3)   # flexion frame
+            if want_flex:
+                flex[:, :, g] = T[:, :, -3:]
+            p = T[:, :, 0]
+            b = np.arctan2(p[..., 1], p[..., 0], out=b_out[:, :, g])
+            if scale_b[g]:
+                b *= free_b[:, g]
+            if shift_b[g]:
+                b += fixed_b[:, g]
+            np.cos(b[..., None] - _SHIFT, out=csv)
+            T = T @ (cs @ self._kb[:, g]).reshape(n, c, 3, 3)   # joint frame . Rx(alpha)
+            if want_joint:
+                joint[:, :, g] = T[:, :, -3:]
+            if want_L or want_d or want_o:
+                nxt[:, :, g] = T[:, :, 0]
+            if g + 1 < g_count:
+                if rules.locked[g]:
+                    # The part of the next point the bone does not reach starts the next bone.
+                    v = T[:, :, 0]
+                    T[:, :, 1] += v - (v * tdiag[:, g, 0] if tdiag is not None
+                                       else (v[..., None, :] @ self._tproj[:, g])[..., 0, :])
+                T = T[:, :, 1:]
+        if want_L:
+            out['L'] = nxt[..., 0]
+        if want_d:
+            out['d'] = (nxt[..., None, :] @ self._dvec[..., None])[..., 0, 0]
+        if want_joint:
+            out['joint_R'] = joint @ self._after_t
+        if want_o:
+            step = (nxt[..., None, :] @ self._tproj @ joint.swapaxes(-1, -2))[..., 0, :]
+            origin = out['origin'] = np.zeros((n, c, g_count, 3))
+            np.cumsum(step[:, :, :-1], axis=2, out=origin[:, :, 1:])
         return out
 
     # ------------------------------------------------------------------------ forward
