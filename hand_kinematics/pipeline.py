@@ -333,11 +333,14 @@ class _StackedHand:
         if not (cor_groups | ~self.has_cor.any(axis=0)).all():
             raise RuntimeError('CoR pattern differs between digits after padding')
         self.cor_groups = np.flatnonzero(cor_groups)[::-1]          # distal to proximal
+        self.cor_groups_up = [int(g) for g in self.cor_groups[::-1]]
         self.R_surface = np.array([dc.surface_base[:3, :3] for dc in dcs])
         self.R_skeletal = np.array([dc.skeletal_base[:3, :3] for dc in dcs])
         self.o_skeletal = np.array([dc.skeletal_base[:3, 3] for dc in dcs])
         # Skeletal chains start at their first CoR, ring/little at the identified CMC.
         self.skeletal_from_cor = np.array([d not in ('ring', 'little') for d in DIGITS])
+        self.o_fixed_first = self.o_skeletal[self.skeletal_from_cor]
+        self.found_first = np.flatnonzero(~self.skeletal_from_cor)
         self.base_point = pads
         self.surface_rules = chains.angle_rules([dc.surface_theta_offset for dc in dcs])
         self.skeletal_rules = chains.angle_rules([dc.skeletal_theta_offset for dc in dcs],
@@ -435,12 +438,12 @@ class _StackedHand:
                 self.bones[:, g])
         return cors, gap
 
-    def skeletal(self, cors):
+    def skeletal(self, cors, outputs=('a', 'b', 'd', 'joint_R')):
         """Skeletal inverse of all digits from a CoR chain (N, 5, G + 1, 3) in {BH}."""
         origin = np.where(self.skeletal_from_cor[:, None],
                           cors[:, self.digit_rows, self.base_point], self.o_skeletal)
         local = (cors - origin[:, :, None]) @ self.R_skeletal
-        return self.chains.inverse(local, self.skeletal_rules)
+        return self.chains.inverse(local, self.skeletal_rules, outputs)
 
     def _skeletal_planes(self, frames):
         """Rows x, y (N, 5, G, 2, 3) in {BH} of skeletal frames (N, 5, G, 3, 3)."""
@@ -476,11 +479,11 @@ class _StackedHand:
         planes = self._skeletal_planes(skel['joint_R'])
         out = cors.copy()
         gap = np.zeros(cors.shape[:2] + (self.chains.n_groups,))
-        first = self.cor_groups.min()
+        first = self.cor_groups_up[0]
         fixed = self.skeletal_from_cor
-        out[:, fixed, first] = self.o_skeletal[fixed]
-        for g in sorted(self.cor_groups):
-            rows = slice(None) if g != first else ~fixed
+        out[:, fixed, first] = self.o_fixed_first
+        for g in self.cor_groups_up:
+            rows = slice(None) if g != first else self.found_first
             out[:, rows, g], gap[:, rows, g] = cor_in_plane(
                 out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g],
                 self.h_norm[rows, g], self.bones[rows, g - 1])
@@ -604,11 +607,14 @@ class HandPipeline:
         n_frames = m.shape[0]
         digit_valid = bh_valid[:, None] & np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
         pts, cors, Q_a, Q_b, gap = hand.surface(X)
-        skel = hand.skeletal(cors)
         step = hand.proximal if self.cor_order == 'proximal' else hand.refine
-        for _ in range(self.refinements):
+        final = ('a', 'b', 'd', 'joint_R')
+        skel = hand.skeletal(cors, final if self.refinements == 0 else (
+            ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
+        for i in range(self.refinements):
             cors, gap = step(pts, cors, skel)
-            skel = hand.skeletal(cors)
+            skel = hand.skeletal(cors, final if i + 1 == self.refinements else (
+                ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
         q_a = skel['a'] - hand.skeletal_off_a
         q_b = skel['b'] - hand.skeletal_off_b
         _, hats = hand.forward(q_a, q_b)

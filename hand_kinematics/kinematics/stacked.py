@@ -337,21 +337,24 @@ class StackedChains:
 
         """
         n, c, g_count = a.shape
-        ca, sa = _cs(a)
-        cb, sb = _cs(b)
-        Ka = ca * self._ka_c + sa * self._ka_s + self._ka_1
-        M = Ka @ (cb * _EC + sb * _ES + _EI)                      # all groups at once
+        # Each group's whole step with its closing twist, M = Rz(a) W . Rz(b) Rx(alpha).
+        cs = np.empty((n, c, g_count, 1, 3))
+        cs[..., 2] = 1.0
+        np.cos(a[..., None] - _SHIFT, out=cs[..., 0, :2])
+        Ka = (cs @ self._ka).reshape(n, c, g_count, 3, 3)
+        np.cos(b[..., None] - _SHIFT, out=cs[..., 0, :2])
+        M = Ka @ (cs @ self._kb).reshape(n, c, g_count, 3, 3)
+        # R[g] = joint frame g . Rx(alpha_g), the frame the next group starts from.
+        R = np.empty((n, c, g_count, 3, 3))
+        R[:, :, 0] = M[:, :, 0]
+        for g in range(1, g_count):
+            np.matmul(R[:, :, g - 1], M[:, :, g], out=R[:, :, g])
+        # The bone (L, 0, d) in joint frame g is (L, 0, d) . Rx(alpha_g) in R[g].
         t = np.zeros((n, c, g_count, 1, 3))
         t[..., 0, 0] = lengths
         t[..., 0, 2] = offsets * self._one
         points = np.zeros((n, c, g_count + 1, 3))
-        joint_R = np.empty((n, c, g_count, 3, 3))
-        R = np.broadcast_to(np.eye(3), (n, c, 3, 3))
-        o = np.zeros((n, c, 1, 3))
-        for g in range(g_count):
-            RC = R @ M[:, :, g]
-            o = o + t[:, :, g] @ RC.swapaxes(-1, -2)
-            R = RC @ self._after[:, g]
-            joint_R[:, :, g] = RC
-            points[:, :, g + 1] = o[:, :, 0]
+        np.cumsum(((t @ self._after) @ R.swapaxes(-1, -2))[..., 0, :], axis=2,
+                  out=points[:, :, 1:])
+        joint_R = R @ self._after_t
         return points, joint_R
