@@ -12,9 +12,8 @@ real {BH} (what TF publishes). Units: metres, radians.
 
 from dataclasses import dataclass, field
 import datetime
-import os
-import tempfile
 
+from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS
 from hand_kinematics.model.offsets import validate_offsets
@@ -332,20 +331,7 @@ def save_calibration(cal, path):
                             .isoformat(timespec='seconds'))
     text = ('# hand_kinematics calibration (schema %d). Units: m, rad.\n' % SCHEMA_VERSION
             + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100))
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp',
-                               dir=folder)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, text, make_dirs=True)
 
 
 def load_calibration(path):

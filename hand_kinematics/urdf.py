@@ -31,11 +31,10 @@ S1); each such joint's comment states the largest deviation over its limits.
 """
 
 import math
-import os
-import tempfile
 import textwrap
 import xml.etree.ElementTree as ET
 
+from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.kinematics.dh import chain_links, LAYOUTS
 from hand_kinematics.model.anthropometry import (
     ANTHROPOMETRIC_CITATION, bone_lengths_from_hand_length)
@@ -520,19 +519,4 @@ def write_urdf(path, text):
         If the folder of ``path`` does not exist.
 
     """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f'output folder does not exist: {folder}')
-    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp',
-                               dir=folder)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, text)

@@ -4,9 +4,9 @@
 
 import os
 
-from hand_kinematics import calibration as calmod
 from hand_kinematics.calibration import CalibrationError, load_calibration, save_calibration
 from hand_kinematics.identification import identify
+from hand_kinematics.io import atomic
 from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.simulator import simulate
 import numpy as np
@@ -41,7 +41,7 @@ def test_failed_write_keeps_the_old_file(cal, tmp_path, monkeypatch):
 
     def boom(*args, **kwargs):
         raise OSError('disk full')
-    monkeypatch.setattr(calmod.os, 'fsync', boom)
+    monkeypatch.setattr(atomic.os, 'fsync', boom)
     with pytest.raises(OSError, match='disk full'):
         save_calibration(cal, path)
     assert path.read_bytes() == before

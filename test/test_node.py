@@ -14,8 +14,8 @@ import os
 import subprocess
 import threading
 
-from hand_kinematics import calibration as calibration_module
 from hand_kinematics.calibration import load_calibration, save_calibration
+from hand_kinematics.io import atomic as atomic_module
 from hand_kinematics.model.names import CORS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names
 from hand_kinematics.simulator import simulate
 from node_helpers import NodeProcess, Probe, stamp_seconds
@@ -134,7 +134,7 @@ def test_failed_write_leaves_old_file(tmp_path, monkeypatch):
 
     def failing_fsync(fd):
         raise OSError(28, 'No space left on device (simulated)')
-    monkeypatch.setattr(calibration_module.os, 'fsync', failing_fsync)
+    monkeypatch.setattr(atomic_module.os, 'fsync', failing_fsync)
     cal.hand_length = 0.2
     with pytest.raises(OSError, match='simulated'):
         save_calibration(cal, path)

@@ -18,8 +18,8 @@ import csv
 import io
 import logging
 import os
-import tempfile
 
+from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
@@ -32,41 +32,6 @@ MARKER_COLUMNS = ('time',) + tuple(f'{label}_{a}' for label in LANDMARKS for a i
 
 #: Number format of written cells: 10 significant digits (0.1 nm at 1 m).
 CELL_FORMAT = '%.10g'
-
-
-def atomic_write_text(path, text):
-    """
-    Write ``text`` to ``path`` atomically (temporary file in the same folder + rename).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file; its folder must exist.
-    text : str
-        The whole file content.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the target folder does not exist.
-
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f'output folder does not exist: {folder}')
-    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp',
-                               dir=folder)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8', newline='') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def format_table(columns, data):
