@@ -127,6 +127,10 @@ def run_case(monitor, rate, seconds, fast, calibration, out_dir, seed):
     sent = int(match.group(1)) if match else round(seconds * rate) + 1
     achieved = float(match.group(3)) if match else float('nan')
     lat = monitor.latencies_ms()
+    if monitor.foreign or monitor.others():
+        print(f'  warning: other ROS processes on this domain ({monitor.others()}, '
+              f'{monitor.foreign} foreign JointStates ignored): numbers may be disturbed',
+              flush=True)
     return {
         'rate': rate, 'fast': fast, 'sent': sent, 'received': len(lat),
         'dropped': sent - len(lat), 'achieved': achieved,
@@ -161,11 +165,22 @@ def make_monitor():
             with self._lock:
                 self._lat = []
                 self._phases = []
+                self.foreign = 0
+                self._since = time.time_ns()
+
+        def others(self):
+            """Return the names of nodes on this domain that are not the benchmark's."""
+            ours = {'hand_kinematics_bench', 'hand_kinematics_node', 'mocap_simulator'}
+            return sorted({n for n, _ in self.get_node_names_and_namespaces()} - ours)
 
         def on_joint_state(self, msg):
             now = time.time_ns()
             s = msg.header.stamp
-            self._lat.append((now - (s.sec * 1_000_000_000 + s.nanosec)) * 1e-6)
+            stamp = s.sec * 1_000_000_000 + s.nanosec
+            if stamp < self._since or stamp > now:  # not from this case's stream
+                self.foreign += 1
+                return
+            self._lat.append((now - stamp) * 1e-6)
 
         def on_phase(self, msg):
             self._phases.append(msg.data)
@@ -199,13 +214,16 @@ def main(argv=None):
     _ensure_loopback_environment()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     print(f'machine: {machine()}')
     print(f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]} (loopback only)')
     parse_us, deser_us = microbenchmark()
     print(f'microbenchmark, 25-marker MarkerArray: parse_marker_array {parse_us:.0f} µs, '
           f'deserialize_message {deser_us:.0f} µs ({deser_us / parse_us:.1f}x)')
-    rclpy.init()
+    # No rclpy signal handler: Ctrl-C must raise KeyboardInterrupt here so that the child
+    # processes are stopped (rclpy's handler would only shut the context down).
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     monitor = make_monitor()
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
@@ -219,6 +237,10 @@ def main(argv=None):
 
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
+    time.sleep(1.5)  # discovery
+    if monitor.others():
+        print(f'warning: ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]} is also used by '
+              f'{monitor.others()}; set another ROS_DOMAIN_ID for clean numbers', flush=True)
     results = []
     with tempfile.TemporaryDirectory(prefix='hk-bench-') as tmp:
         out_dir = Path(args.logs or tmp)

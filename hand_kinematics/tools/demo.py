@@ -439,6 +439,7 @@ def run(args):
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.node import Node
 
     scale = args.duration_scale
@@ -457,7 +458,9 @@ def run(args):
           flush=True)
 
     children = []
-    rclpy.init()
+    # No rclpy signal handler: Ctrl-C must raise KeyboardInterrupt here so that the child
+    # processes are stopped (rclpy's handler would only shut the context down).
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor()
     monitor = _make_monitor(Node, None)()
     executor.add_node(monitor)
