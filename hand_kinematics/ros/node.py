@@ -25,11 +25,11 @@ from hand_kinematics.model.offsets import load_offsets, OFFSET_RANGE
 from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, MAX_PLAUSIBLE_CLUSTER_EDGE
 from hand_kinematics.ros import conversions
 from hand_kinematics.ros.marker_reader import parse_marker_array, parsed_from_msg
+from hand_kinematics.ros.parameters import (
+    choice_reason, declare_table, validated_update, value_range)
 from hand_kinematics.ros.tf import StaticTransformBroadcaster, TransformBroadcaster
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, Parameter as ParameterMsg, ParameterDescriptor,
-    ParameterType, ParameterValue, SetParametersResult)
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException
@@ -63,13 +63,6 @@ TIME_JUMP = 1.0
 NOT_IDENTIFIED = 'not identified: call ~/identify with the hand still and flat (S1)'
 
 
-def _range(lo, hi, integer=False):
-    if integer:
-        return {'integer_range': [IntegerRange(from_value=lo, to_value=hi, step=1)]}
-    return {'floating_point_range': [FloatingPointRange(from_value=float(lo),
-                                                        to_value=float(hi), step=0.0)]}
-
-
 _NEXT_ID = ' Takes effect at the next identification.'
 
 #: (name, default, description, extra descriptor fields). Defaults match
@@ -79,7 +72,7 @@ PARAMETERS = [
     ('prefix', '', "Joint/TF name prefix; '' = 'rh_' for a right hand, 'lh_' for a left "
      'hand.' + _NEXT_ID, {}),
     ('hand_length', 0.1838, 'Hand length HL (m), wrist crease to middle fingertip, '
-     '[0.05, 0.40].' + _NEXT_ID, _range(0.05, 0.40)),
+     '[0.05, 0.40].' + _NEXT_ID, value_range(0.05, 0.40)),
     ('offsets_file', '', "YAML of marker-to-CoR distances ||h|| (m) per CoR; '' = the "
      'packaged config/marker_offsets.yaml.' + _NEXT_ID, {}),
     ('label_source', 'ns', "Marker field that carries the label: 'ns' or 'text'.", {}),
@@ -88,17 +81,17 @@ PARAMETERS = [
     ('label_map', [''], "Entries 'their_label=canonical' (canonical: BH0 ... Tip5); empty "
      'entries are ignored.', {'type': ParameterType.PARAMETER_STRING_ARRAY}),
     ('unit_scale', 1.0, 'Factor from the source unit to metres, (0, 1]: 1.0 for metres, '
-     '0.001 for millimetres.', _range(0.0, 1.0)),
+     '0.001 for millimetres.', value_range(0.0, 1.0)),
     ('calibration_file', '', 'Calibration YAML loaded at start and written by the services; '
      "'' = $ROS_HOME/hand_kinematics/calibration_<side>.yaml (ROS_HOME default ~/.ros). "
      'A change takes effect at the next save (it is not loaded).', {}),
     ('reference_window', 1.0, 'Seconds of recent frames ~/identify uses (s), [0.1, 10].',
-     _range(0.1, 10.0)),
+     value_range(0.1, 10.0)),
     ('stillness_threshold', 0.003, 'Largest marker spread (m, distance from its mean) in the '
      'reference window for the hand to count as still, [0.0001, 0.05].',
-     _range(0.0001, 0.05)),
+     value_range(0.0001, 0.05)),
     ('thumb_dof', 6, 'Thumb model: 6 (paper, passive IP pronation), 5 or 4 DoF.' + _NEXT_ID,
-     _range(4, 6, integer=True)),
+     value_range(4, 6, integer=True)),
     ('palm_arc', '2dof', "Ring/little CMC model: '2dof' (paper) or 'static' (locked at S1)."
      + _NEXT_ID, {}),
     ('cor_order', 'proximal', "Order of the CoR passes after the paper's first: 'proximal' "
@@ -106,9 +99,9 @@ PARAMETERS = [
     ('bh_fit', 'palm', "{BH} each frame: 'palm' (rigid fit of BH0/BHx/BHy/MCP2/MCP3 to S1) "
      "or 'cluster' (three-marker construction)." + _NEXT_ID, {}),
     ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording), [0, 6].',
-     _range(0, 6, integer=True)),
+     value_range(0, 6, integer=True)),
     ('qos_depth', 10, 'Depth of the markers subscription queue (messages), [1, 1000]. '
-     'Read-only.', dict(_range(1, 1000, integer=True), read_only=True)),
+     'Read-only.', dict(value_range(1, 1000, integer=True), read_only=True)),
     ('qos_reliability', 'best_effort', 'Reliability of the markers subscription: '
      "'best_effort' (mocap default) or 'reliable'. Read-only.", {'read_only': True}),
     ('fast_reader', True, 'Read markers with the raw CDR reader (true) or deserialised '
@@ -116,14 +109,15 @@ PARAMETERS = [
     ('publish_markers_estimated', True, 'Publish ~/markers_estimated (measured, X-hat, CoRs).',
      {}),
     ('markers_estimated_rate', 30.0, 'Largest rate of ~/markers_estimated (Hz), [0.1, 1000].',
-     _range(0.1, 1000.0)),
-    ('diagnostics_period', 1.0, 'Period of /diagnostics (s), [0.1, 60].', _range(0.1, 60.0)),
+     value_range(0.1, 1000.0)),
+    ('diagnostics_period', 1.0, 'Period of /diagnostics (s), [0.1, 60].',
+     value_range(0.1, 60.0)),
     ('max_recording_seconds', 60.0, 'Longest dynamic recording (s), [1, 600]; frames after it '
-     'are not recorded.', _range(1.0, 600.0)),
+     'are not recorded.', value_range(1.0, 600.0)),
 ]
 PARAMETERS += [
     (f'offsets.{cor}', 0.0, f'Marker-to-CoR distance ||h|| of {cor} (m), [0.001, 0.04]; 0 = '
-     'from offsets_file.' + _NEXT_ID, _range(0.0, OFFSET_RANGE[1]))
+     'from offsets_file.' + _NEXT_ID, value_range(0.0, OFFSET_RANGE[1]))
     for cor in CORS
 ]
 
@@ -149,8 +143,9 @@ def validate_parameter(name, value):
 
     Ranges and types are also enforced by the descriptors; this checks what they cannot.
     """
-    if name in _CHOICES and value not in _CHOICES[name]:
-        return f'{name} must be one of {list(_CHOICES[name])}, got {value!r}'
+    reason = choice_reason(name, value, _CHOICES)
+    if reason is not None:
+        return reason
     if name == 'prefix' and value and not all(c.isalnum() or c in '_/' for c in value):
         return f'prefix {value!r} may hold only letters, digits, "_" and "/"'
     if name == 'unit_scale' and not value > 0.0:
@@ -219,10 +214,7 @@ class HandKinematicsNode(Node):
         self._cfg = {}
         self._ready = False
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        for name, default, description, extra in PARAMETERS:
-            descriptor = ParameterDescriptor(description=description, **extra)
-            value = self.declare_parameter(name, default, descriptor).value
-            self._cfg[name] = value
+        self._cfg.update(declare_table(self, PARAMETERS))
         self._resolver = self._make_resolver()
 
         # State
@@ -279,12 +271,9 @@ class HandKinematicsNode(Node):
 
     def on_set_parameters(self, params):
         """Validate parameter changes; apply them if all are acceptable."""
-        for p in params:
-            reason = validate_parameter(p.name, p.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-        for p in params:
-            self._cfg[p.name] = p.value
+        result = validated_update(params, validate_parameter, self._cfg)
+        if not result.successful:
+            return result
         if self._ready:
             names = {p.name for p in params}
             if names & {'label_map', 'label_prefix'}:
@@ -294,7 +283,7 @@ class HandKinematicsNode(Node):
                 self.destroy_timer(self._diag_timer)
                 self._diag_timer = self.create_timer(float(self._cfg['diagnostics_period']),
                                                      self.on_diagnostics_timer)
-        return SetParametersResult(successful=True)
+        return result
 
     def _make_resolver(self):
         entries = [e for e in (self._cfg.get('label_map') or []) if e]

@@ -35,8 +35,9 @@ from hand_kinematics.model.names import JOINTS
 from hand_kinematics.retargeting import (
     ConfigError, load_robot_hand, make_retargeter, METHODS)
 from hand_kinematics.retargeting.keypoints import human_from_q
+from hand_kinematics.ros.parameters import (
+    choice_reason, declare_table, validated_update, value_range)
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterValueException
@@ -57,11 +58,6 @@ DEFAULT_TOPICS = {
 }
 #: Longest time step (s) the velocity limit grants (after a pause the robot still ramps).
 MAX_DT = 0.1
-
-
-def _range(lo, hi):
-    return {'floating_point_range': [FloatingPointRange(from_value=float(lo),
-                                                        to_value=float(hi), step=0.0)]}
 
 
 _RO = {'read_only': True}
@@ -87,14 +83,15 @@ PARAMETERS = [
      '/forward_position_controller/commands or /joint_trajectory_controller/joint_trajectory '
      'by output. Read-only.', _RO),
     ('time_from_start', 0.05, 'time_from_start of the trajectory point (s), [0, 10].',
-     _range(0.0, 10.0)),
+     value_range(0.0, 10.0)),
     ('max_velocity', 3.0, 'Largest commanded joint speed (rad/s), [0.01, 100]; the URDF '
-     'velocity limit applies too when smaller.', _range(0.01, 100.0)),
+     'velocity limit applies too when smaller.', value_range(0.01, 100.0)),
     ('timeout', 0.5, 'Human input older than this (s) is stale: the last command is held, '
-     '[0.01, 60].', _range(0.01, 60.0)),
+     '[0.01, 60].', value_range(0.01, 60.0)),
     ('hold_rate', 10.0, 'Rate (Hz) at which a held command is re-published, [0.1, 1000].',
-     _range(0.1, 1000.0)),
-    ('diagnostics_period', 1.0, 'Period of /diagnostics (s), [0.1, 60].', _range(0.1, 60.0)),
+     value_range(0.1, 1000.0)),
+    ('diagnostics_period', 1.0, 'Period of /diagnostics (s), [0.1, 60].',
+     value_range(0.1, 60.0)),
 ]
 
 _CHOICES = {'method': METHODS, 'output': OUTPUTS}
@@ -102,8 +99,9 @@ _CHOICES = {'method': METHODS, 'output': OUTPUTS}
 
 def validate_parameter(name, value):
     """Return None if ``value`` is acceptable for parameter ``name``, else the reason."""
-    if name in _CHOICES and value not in _CHOICES[name]:
-        return f'{name} must be one of {list(_CHOICES[name])}, got {value!r}'
+    reason = choice_reason(name, value, _CHOICES)
+    if reason is not None:
+        return reason
     if name == 'human_prefix' and value and not all(c.isalnum() or c in '_/' for c in value):
         return f'human_prefix {value!r} may hold only letters, digits, "_" and "/"'
     return None
@@ -135,9 +133,7 @@ class HandRetargetingNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._cfg = {}
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        for name, default, description, extra in PARAMETERS:
-            descriptor = ParameterDescriptor(description=description, **extra)
-            self._cfg[name] = self.declare_parameter(name, default, descriptor).value
+        self._cfg.update(declare_table(self, PARAMETERS))
         for name in _CHOICES:
             reason = validate_parameter(name, self._cfg[name])
             if reason:
@@ -198,12 +194,9 @@ class HandRetargetingNode(Node):
 
     def on_set_parameters(self, params):
         """Validate parameter changes; apply them if all are acceptable."""
-        for p in params:
-            reason = validate_parameter(p.name, p.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-        for p in params:
-            self._cfg[p.name] = p.value
+        result = validated_update(params, validate_parameter, self._cfg)
+        if not result.successful:
+            return result
         names = {p.name for p in params}
         if hasattr(self, '_hold_timer'):
             if 'hold_rate' in names:
@@ -217,7 +210,7 @@ class HandRetargetingNode(Node):
             if 'calibration_file' in names:
                 self._cal_mtime = None
                 self._load_calibration()
-        return SetParametersResult(successful=True)
+        return result
 
     def _prefix(self):
         return self._cfg['human_prefix'] or ('rh_' if self._side == 'right' else 'lh_')
