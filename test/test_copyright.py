@@ -1,4 +1,17 @@
 # Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
 # SPDX-License-Identifier: Apache-2.0
 """Copyright and licence headers: ament_copyright where it exists, and a project check."""
 
@@ -10,9 +23,11 @@ import pytest
 # Folders whose .py / .sh files must carry the header, and files without a suffix.
 HEADER_FOLDERS = ('hand_kinematics', 'test', 'scripts', 'launch', 'benchmarks')
 EXTRA_FILES = ('.ci/run', 'setup.py')
-HEADER_LINES = 20
+HEADER_LINES = 25
 COPYRIGHT_RE = re.compile(r'Copyright (\(c\) )?\d{4}(-\d{4})? \S')
 SPDX_LINE = 'SPDX-License-Identifier: Apache-2.0'
+#: The first line of the Apache-2.0 file header that ament_copyright recognises.
+APACHE_HEADER = 'Licensed under the Apache License, Version 2.0 (the "License");'
 
 
 @pytest.mark.copyright
@@ -48,6 +63,8 @@ def test_copyright_and_spdx_headers():
             problems.append('no "Copyright YYYY <holder>" line')
         if SPDX_LINE not in text:
             problems.append('no "%s" line' % SPDX_LINE)
+        if APACHE_HEADER not in text:
+            problems.append('no Apache-2.0 header (as ament_copyright expects)')
         if problems:
             missing.append('%s: %s' % (path.relative_to(REPO_ROOT), ', '.join(problems)))
     assert not missing, (
