@@ -1,0 +1,79 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+After identification the node pushes the new URDF to robot_state_publisher (real DDS).
+
+robot_state_publisher does not exist here (no ROS distro), so the test starts a plain rclpy
+node *named* ``robot_state_publisher`` that declares a ``robot_description`` string
+parameter, as the real one does; the hand node must find it and set the parameter through
+the standard ``rcl_interfaces/srv/SetParameters`` service.
+"""
+
+import threading
+import time
+
+from hand_kinematics.simulator import simulate
+from node_helpers import NodeProcess, Probe
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+RATE = 100.0
+
+
+def test_identify_pushes_urdf_to_robot_state_publisher(tmp_path):
+    context = Context()
+    rclpy.init(context=context)
+    holder = rclpy.create_node('robot_state_publisher', context=context)
+    holder.declare_parameter('robot_description', '')
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(holder)
+    spinning = threading.Thread(target=lambda: _spin(executor, context), daemon=True)
+    spinning.start()
+    probe = Probe()
+    node = NodeProcess(tmp_path / 'node.log',
+                       {'calibration_file': str(tmp_path / 'cal.yaml'),
+                        'diagnostics_period': 0.3})
+    try:
+        probe.wait_for_node()
+        s1 = simulate('S1', duration=1.5, rate=RATE, seed=2)
+        probe.publish_frames(s1.markers, t0=1.0, rate=RATE)
+        response = probe.call('identify')
+        assert response.success, response.message
+        deadline = time.monotonic() + 15.0
+        description = ''
+        while time.monotonic() < deadline and '<robot' not in description:
+            description = holder.get_parameter('robot_description').value
+            time.sleep(0.1)
+        assert '<robot' in description, node.log_text()[-2000:]
+        assert 'rh_index_pip_flex' in description
+        urdf_file = tmp_path / 'cal.urdf'
+        assert urdf_file.read_text() == description
+    finally:
+        node.stop()
+        probe.close()
+        context.try_shutdown()
+        spinning.join(timeout=5.0)
+
+
+def _spin(executor, context):
+    while context.ok():
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - context shut down while spinning
+            if not context.ok():
+                return
+            raise
