@@ -14,7 +14,7 @@
 #
 # SPDX-License-Identifier: Apache-2.0
 """
-File input and output: marker trials (CSV, C3D), label maps, results and ground truth.
+File input and output: marker trials (CSV, C3D, rosbag2), label maps, results and ground truth.
 
 All arrays are SI (m, s, rad) and use the canonical orders of ``hand_kinematics.model``.
 """
@@ -24,8 +24,9 @@ import os
 from hand_kinematics.model.names import LANDMARKS
 import yaml
 
-#: File name extensions of the marker trial formats, and their reader's name.
-MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d'}
+#: File name extensions of the marker trial formats, and their reader's name. A folder is
+#: read as a rosbag2 (its ``metadata.yaml`` names the storage files).
+MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d', '.db3': 'rosbag2', '.mcap': 'rosbag2'}
 
 
 def load_label_map(path):
@@ -65,16 +66,19 @@ def load_label_map(path):
     return {str(k): str(v) for k, v in data.items()}
 
 
-def read_markers(path, label_map=None):
+def read_markers(path, label_map=None, topic=None):
     """
-    Read a marker trial, CSV or C3D by file name extension.
+    Read a marker trial: CSV or C3D by file name extension, or a rosbag2.
 
     Parameters
     ----------
     path : str or os.PathLike
-        ``*.csv`` (see ``markers_csv``) or ``*.c3d`` (see ``c3d``).
+        ``*.csv`` (see ``markers_csv``), ``*.c3d`` (see ``c3d``), or a rosbag2 folder or
+        its ``*.db3`` / ``*.mcap`` storage file of MarkerArray messages (see ``rosbag``).
     label_map : dict, optional
         ``{their_label: canonical_label}``.
+    topic : str, optional
+        rosbag2 only: the MarkerArray topic; default the only one in the bag.
 
     Returns
     -------
@@ -91,12 +95,20 @@ def read_markers(path, label_map=None):
         If the file does not exist.
 
     """
+    if os.path.isdir(path):
+        from hand_kinematics.io.rosbag import read_rosbag
+        return read_rosbag(path, topic=topic, label_map=label_map)
     ext = os.path.splitext(os.fspath(path))[1].lower()
+    if not ext and not os.path.exists(path):
+        raise FileNotFoundError(f'no such file or rosbag2 folder: {path}')
     if ext not in MARKER_FORMATS:
         raise ValueError(f'{path}: unknown marker file type {ext!r}; expected one of '
-                         f'{sorted(MARKER_FORMATS)}')
+                         f'{sorted(MARKER_FORMATS)} or a rosbag2 folder')
     if not os.path.exists(path):
         raise FileNotFoundError(f'no such file: {path}')
+    if MARKER_FORMATS[ext] == 'rosbag2':
+        from hand_kinematics.io.rosbag import read_rosbag
+        return read_rosbag(path, topic=topic, label_map=label_map)
     if ext == '.c3d':
         from hand_kinematics.io.c3d import read_c3d
         return read_c3d(path, label_map)

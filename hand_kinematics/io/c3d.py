@@ -70,7 +70,7 @@ def _strip_prefix(label):
     return label.rsplit(':', 1)[-1].strip()
 
 
-def match_labels(file_labels, label_map=None):
+def match_labels(file_labels, label_map=None, what='C3D labels'):
     """
     Return, for each canonical label, the index of its file label.
 
@@ -80,6 +80,8 @@ def match_labels(file_labels, label_map=None):
         Labels in the file, in its point order.
     label_map : dict, optional
         ``{their_label: canonical_label}``.
+    what : str
+        What the labels are, for the error message (the rosbag2 reader shares this).
 
     Returns
     -------
@@ -120,7 +122,7 @@ def match_labels(file_labels, label_map=None):
             missing.append(canonical)
         index.append(found)
     if missing:
-        raise ValueError(f'C3D labels: no point for {missing}; the file has {list(file_labels)}'
+        raise ValueError(f'{what}: no point for {missing}; the file has {list(file_labels)}'
                          ' (give a label map {their_label: canonical} for other names)')
     return index
 

@@ -36,7 +36,7 @@ def add_arguments(parser):
     parser.add_argument('--calibration', required=True, metavar='YAML',
                         help='calibration file from `identify`')
     parser.add_argument('--input', required=True, metavar='FILE',
-                        help='marker trial (.csv or .c3d)')
+                        help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap)')
     parser.add_argument('--truth', metavar='CSV',
                         help='truth CSV from `simulate --truth` (same frames as --input)')
     parser.add_argument('--label-map', metavar='YAML',

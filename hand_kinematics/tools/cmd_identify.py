@@ -31,9 +31,11 @@ HELP = 'identify a subject model from a reference trial S1 (and dynamic trials)'
 def add_arguments(parser):
     """Add the ``identify`` options to ``parser``."""
     parser.add_argument('--reference', required=True, metavar='FILE',
-                        help='static reference trial S1 (.csv or .c3d)')
+                        help='static reference trial S1: CSV, C3D or rosbag2 '
+                             '(folder, .db3 or .mcap)')
     parser.add_argument('--dynamic', nargs='+', action='extend', default=[], metavar='FILE',
-                        help='dynamic trials for d(q) fits and the q-Q regression')
+                        help='dynamic trials for d(q) fits and the q-Q regression '
+                             '(CSV, C3D or rosbag2)')
     parser.add_argument('--hand-length', type=float, required=True, metavar='M',
                         help='hand length (m), wrist crease to middle fingertip')
     parser.add_argument('--side', default='right', choices=('right', 'left'))

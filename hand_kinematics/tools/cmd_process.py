@@ -31,7 +31,7 @@ def add_arguments(parser):
     parser.add_argument('--calibration', required=True, metavar='YAML',
                         help='calibration file from `identify`')
     parser.add_argument('--input', required=True, metavar='FILE',
-                        help='marker trial (.csv or .c3d)')
+                        help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap)')
     parser.add_argument('--output', required=True, metavar='CSV', help='result CSV to write')
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')

@@ -1,0 +1,267 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+Marker trials from rosbag2 recordings of ``visualization_msgs/msg/MarkerArray`` messages.
+
+A lab records its motion-capture stream with ``ros2 bag record /markers``; the bag (its
+folder, or one ``.db3`` / ``.mcap`` storage file) is read here with the pure-Python
+``rosbags`` package, without ROS: no rclpy and no message packages are imported.
+
+Each message is one frame. Its time is the ``header.stamp`` of its first marker (s), or the
+bag's receive time when that stamp is zero; frames are sorted by time. The label of each
+marker is its ``ns`` (default) or ``text`` field, matched to the canonical labels exactly as
+the C3D reader does (:func:`hand_kinematics.io.c3d.match_labels`: exact, then after
+stripping a ``Subject:`` prefix, then through the label map). Positions are
+``pose.position`` times ``unit_scale`` (metres). A marker missing in a frame is NaN; a label
+given twice in one frame is NaN in that frame; markers whose ``header.frame_id`` differs from
+the first marker's of the bag are ignored. Each of these is logged once, with a count.
+
+Messages are deserialised with the message definitions stored in the bag when it has them
+(mcap; sqlite3 bags of version 9), else with the ``rosbags`` type store of the bag's ROS
+distribution (the latest one if the bag does not name it).
+"""
+
+import logging
+import os
+from pathlib import Path
+
+from hand_kinematics.io.c3d import match_labels
+from hand_kinematics.model.names import LANDMARKS
+import numpy as np
+
+_LOG = logging.getLogger(__name__)
+
+#: The message type read.
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+
+#: Storage file extensions of rosbag2 (a bag folder holds one or more of them).
+STORAGE_EXTENSIONS = ('.db3', '.mcap')
+
+#: Marker fields that can carry the label.
+LABEL_SOURCES = ('ns', 'text')
+
+_DELETE_ACTIONS = (2, 3)  # visualization_msgs/Marker DELETE, DELETEALL
+
+
+def _rosbags():
+    try:
+        from rosbags import rosbag2, typesys
+    except ImportError:  # pragma: no cover - rosbags is a declared dependency of the tool
+        raise ValueError('reading rosbag2 files needs the rosbags package '
+                         '(pip install rosbags)') from None
+    return rosbag2, typesys
+
+
+def _typestore(typesys, connection, distro):
+    """Return a type store that deserialises ``connection`` (its own definition first)."""
+    msgdef = connection.msgdef
+    fmt = getattr(msgdef.format, 'name', '')
+    if msgdef.data and fmt in ('MSG', 'IDL'):
+        try:
+            store = typesys.get_typestore(typesys.Stores.EMPTY)
+            if fmt == 'MSG':
+                store.register(typesys.get_types_from_msg(msgdef.data, connection.msgtype))
+            else:
+                store.register(typesys.get_types_from_idl(msgdef.data))
+            store.get_msgdef(connection.msgtype)
+            return store
+        except Exception as exc:  # noqa: BLE001 - any parse failure: use a packaged store
+            _LOG.debug('cannot use the message definition stored in the bag (%s)', exc)
+    try:
+        name = typesys.Stores(f'ros2_{distro}')
+    except ValueError:
+        name = typesys.Stores.LATEST
+    return typesys.get_typestore(name)
+
+
+def _open_reader(rosbag2, path):
+    """Return an opened rosbags Reader of ``path`` (ValueError if it is not a rosbag2)."""
+    path = Path(path)
+    if path.is_dir():
+        if not (path / 'metadata.yaml').is_file():
+            raise ValueError(f'{path}: not a rosbag2 folder (no metadata.yaml)')
+    elif path.suffix.lower() not in STORAGE_EXTENSIONS:
+        raise ValueError(f'{path}: not a rosbag2 folder or storage file '
+                         f'({", ".join(STORAGE_EXTENSIONS)})')
+    try:
+        reader = rosbag2.Reader(path)
+        reader.open()
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - rosbags raises ReaderError, sqlite3, mcap errors
+        raise ValueError(f'{path}: cannot read as rosbag2 ({exc})') from None
+    return reader
+
+
+def _choose_topic(path, reader, topic):
+    """Return the connections of the MarkerArray topic to read."""
+    topics = reader.topics
+    if topic is not None:
+        if topic not in topics:
+            raise ValueError(f'{path}: no topic {topic!r}; the bag has '
+                             f'{ {name: info.msgtype for name, info in topics.items()} }')
+        info = topics[topic]
+        if info.msgtype != MARKER_ARRAY:
+            raise ValueError(f'{path}: topic {topic!r} is {info.msgtype}, not {MARKER_ARRAY}')
+        return topic, info.connections
+    arrays = sorted(name for name, info in topics.items() if info.msgtype == MARKER_ARRAY)
+    if not arrays:
+        raise ValueError(f'{path}: no {MARKER_ARRAY} topic; the bag has '
+                         f'{ {name: info.msgtype for name, info in topics.items()} }')
+    if len(arrays) > 1:
+        raise ValueError(f'{path}: several {MARKER_ARRAY} topics {arrays}; choose one '
+                         '(topic=...)')
+    return arrays[0], topics[arrays[0]].connections
+
+
+def _read_frames(path, reader, typesys, connections, label_source):
+    """
+    Deserialise the frames of ``connections``.
+
+    Returns
+    -------
+    frames : list of (float, list of str, list of str, ndarray (K, 3))
+        Time (s), labels, frame ids and positions of each message, in bag order.
+    empty : int
+        Number of messages without markers (skipped).
+
+    """
+    distro = getattr(reader, 'ros_distro', None) or ''
+    stores = {c.id: _typestore(typesys, c, distro) for c in connections}
+    frames = []
+    empty = 0
+    count = 0
+    try:
+        for connection, receive_ns, raw in reader.messages(connections=connections):
+            count += 1
+            msg = stores[connection.id].deserialize_cdr(raw, connection.msgtype)
+            markers = [m for m in msg.markers if m.action not in _DELETE_ACTIONS]
+            if not markers:
+                empty += 1
+                continue
+            stamp = markers[0].header.stamp
+            if stamp.sec or stamp.nanosec:
+                t = stamp.sec + stamp.nanosec * 1e-9
+            else:
+                t = receive_ns * 1e-9
+            labels = [str(getattr(m, label_source)).strip() for m in markers]
+            frame_ids = [m.header.frame_id for m in markers]
+            xyz = np.array([(m.pose.position.x, m.pose.position.y, m.pose.position.z)
+                            for m in markers], dtype=float)
+            frames.append((t, labels, frame_ids, xyz))
+    except Exception as exc:  # noqa: BLE001 - rosbags SerdeError, storage errors on bad data
+        raise ValueError(f'{path}: cannot read message {count} of {MARKER_ARRAY} '
+                         f'(truncated or corrupt data? {type(exc).__name__}: {exc})') from None
+    return frames, empty
+
+
+def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=1.0):
+    """
+    Read the 25 canonical markers from a rosbag2 recording of MarkerArray messages.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A rosbag2 folder (with ``metadata.yaml``) or one ``.db3`` / ``.mcap`` file.
+    topic : str, optional
+        The MarkerArray topic; default the only ``visualization_msgs/msg/MarkerArray``
+        topic of the bag.
+    label_map : dict, optional
+        ``{their_label: canonical_label}`` (see the module docstring for the matching order).
+    label_source : {'ns', 'text'}
+        The marker field that carries the label.
+    unit_scale : float
+        Factor from the bag's unit to metres (1.0; 0.001 for millimetres).
+
+    Returns
+    -------
+    time : ndarray, shape (N,)
+        Frame times (s), increasing.
+    markers : ndarray, shape (N, 25, 3)
+        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the path does not exist.
+    ValueError
+        If the path is not a rosbag2, the topic is missing or ambiguous or not a MarkerArray,
+        a message does not deserialise (truncated data), or canonical labels are missing
+        from every frame (the message lists them and the labels found).
+
+    """
+    if label_source not in LABEL_SOURCES:
+        raise ValueError(f'label_source must be one of {LABEL_SOURCES}, got {label_source!r}')
+    unit_scale = float(unit_scale)
+    if not np.isfinite(unit_scale) or unit_scale <= 0:
+        raise ValueError(f'unit_scale must be a positive number, got {unit_scale}')
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f'no such rosbag2: {path}')
+    rosbag2, typesys = _rosbags()
+    reader = _open_reader(rosbag2, path)
+    try:
+        topic, connections = _choose_topic(path, reader, topic)
+        frames, empty = _read_frames(path, reader, typesys, connections, label_source)
+    finally:
+        reader.close()
+    if empty:
+        _LOG.warning('%s: %s: skipped %d message(s) without markers', path, topic, empty)
+    if not frames:
+        return np.zeros(0), np.zeros((0, len(LANDMARKS), 3))
+
+    reference_frame = frames[0][2][0]
+    labels = list(dict.fromkeys(label for frame in frames for label in frame[1]))
+    try:
+        index = match_labels(labels, label_map, what=f'marker {label_source} labels')
+    except ValueError as exc:
+        raise ValueError(f'{path}: topic {topic!r}: {exc}') from None
+    slot = {labels[i]: k for k, i in enumerate(index)}
+
+    frames.sort(key=lambda frame: frame[0])  # stable: equal stamps keep the bag order
+    time = np.array([frame[0] for frame in frames])
+    markers = np.full((len(frames), len(LANDMARKS), 3), np.nan)
+    other_frame = 0
+    duplicated = 0
+    for n, (_, frame_labels, frame_ids, xyz) in enumerate(frames):
+        seen = {}
+        for label, frame_id, row in zip(frame_labels, frame_ids, xyz):
+            if frame_id != reference_frame:
+                other_frame += 1
+                continue
+            k = slot.get(label)
+            if k is None:
+                continue
+            if k in seen:
+                seen[k] = None
+                continue
+            seen[k] = row
+        for k, row in seen.items():
+            if row is None:
+                duplicated += 1
+            else:
+                markers[n, k] = row
+    markers *= unit_scale
+    if other_frame:
+        _LOG.warning("%s: %s: ignored %d marker(s) not in frame_id %r (the first marker's)",
+                     path, topic, other_frame, reference_frame)
+    if duplicated:
+        _LOG.warning('%s: %s: %d label(s) given more than once in a frame (set to NaN there)',
+                     path, topic, duplicated)
+    return time, np.ascontiguousarray(markers)
+
+
+__all__ = ['LABEL_SOURCES', 'MARKER_ARRAY', 'STORAGE_EXTENSIONS', 'read_rosbag']
