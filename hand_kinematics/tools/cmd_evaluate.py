@@ -39,6 +39,8 @@ def add_arguments(parser):
                         help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap)')
     parser.add_argument('--truth', metavar='CSV',
                         help='truth CSV from `simulate --truth` (same frames as --input)')
+    parser.add_argument('--topic', metavar='NAME',
+                        help='rosbag2 input: the MarkerArray topic (default: the only one)')
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')
     parser.add_argument('--json', metavar='JSON', help='also write the tables as JSON')
@@ -104,7 +106,8 @@ def report(stats):
 def run(args):
     """Process the trial, print the tables and optionally write them as JSON; return 0."""
     truth = read_truth_csv(args.truth) if args.truth else None
-    time, _, result = load_and_process(args.calibration, args.input, args.label_map)
+    time, _, result = load_and_process(args.calibration, args.input, args.label_map,
+                                       args.topic)
     stats = evaluate(time, result, truth)
     print(report(stats))
     if args.json:

@@ -51,6 +51,8 @@ def add_arguments(parser):
     parser.add_argument('--bh-fit', default='palm', choices=BH_FITS,
                         help='{BH} each frame by a rigid fit of the palm markers (default) or '
                         'the three-marker cluster construction')
+    parser.add_argument('--topic', metavar='NAME',
+                        help='rosbag2 input: the MarkerArray topic (default: the only one)')
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')
     parser.add_argument('--output', required=True, metavar='YAML',
@@ -91,8 +93,8 @@ def report(cal, n_reference, n_dynamic_trials):
 def run(args):
     """Identify, save the calibration atomically and print the report; return 0."""
     label_map = load_label_map(args.label_map) if args.label_map else None
-    _, reference = read_markers(args.reference, label_map)
-    dynamic = [read_markers(path, label_map)[1] for path in args.dynamic]
+    _, reference = read_markers(args.reference, label_map, args.topic)
+    dynamic = [read_markers(path, label_map, args.topic)[1] for path in args.dynamic]
     offsets = load_offsets(args.offsets) if args.offsets else None
     cal = identify(reference, args.hand_length, side=args.side, offsets=offsets,
                    dynamic=dynamic, degree=args.degree, thumb_dof=args.thumb_dof,

@@ -33,11 +33,13 @@ def add_arguments(parser):
     parser.add_argument('--input', required=True, metavar='FILE',
                         help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap)')
     parser.add_argument('--output', required=True, metavar='CSV', help='result CSV to write')
+    parser.add_argument('--topic', metavar='NAME',
+                        help='rosbag2 input: the MarkerArray topic (default: the only one)')
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')
 
 
-def load_and_process(calibration_path, input_path, label_map_path=None):
+def load_and_process(calibration_path, input_path, label_map_path=None, topic=None):
     """
     Load a calibration and a trial and process it.
 
@@ -52,7 +54,7 @@ def load_and_process(calibration_path, input_path, label_map_path=None):
     """
     cal = load_calibration(calibration_path)
     label_map = load_label_map(label_map_path) if label_map_path else None
-    time, markers = read_markers(input_path, label_map)
+    time, markers = read_markers(input_path, label_map, topic)
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
     return time, markers, HandPipeline(cal).process(markers)
@@ -85,7 +87,8 @@ def summary(result):
 
 def run(args):
     """Process, write the result CSV and print the summary; return 0."""
-    time, _, result = load_and_process(args.calibration, args.input, args.label_map)
+    time, _, result = load_and_process(args.calibration, args.input, args.label_map,
+                                       args.topic)
     write_result_csv(args.output, time, result)
     print(summary(result))
     print(f'result: {args.output}')
