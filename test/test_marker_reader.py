@@ -27,7 +27,8 @@ import random
 import struct
 
 from geometry_msgs.msg import Point
-from hand_kinematics.ros.marker_reader import parse_marker_array, parsed_from_msg, ParsedMarkers
+from hand_kinematics.ros.marker_reader import (
+    MarkerArrayReader, parse_marker_array, parsed_from_msg, ParsedMarkers)
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -347,3 +348,139 @@ def test_random_corruption_never_crashes():
                 continue
             assert parsed.positions.shape == (len(parsed.ns), 3)
             assert len(parsed.text) == len(parsed.ns) == len(parsed.frame_ids)
+
+
+# --- MarkerArrayReader: the layout cache ---------------------------------------------------
+
+def _expected_or_error(buf):
+    """Return ('ok', ParsedMarkers) or ('error', message) of the full parse."""
+    try:
+        return 'ok', parse_marker_array(buf)
+    except ValueError as exc:
+        return 'error', str(exc)
+
+
+def _assert_reader_matches(reader, buf):
+    """Assert the cached reader gives exactly what the full parse gives (or raises)."""
+    kind, expected = _expected_or_error(buf)
+    if kind == 'error':
+        with pytest.raises(ValueError) as info:
+            reader(buf)
+        assert str(info.value) == expected
+    else:
+        _assert_same(reader(buf), expected)
+
+
+def _same_length_string(rng, s):
+    """Return a different string of the same UTF-8 length as ``s`` ('' stays '')."""
+    if not s:
+        return s
+    raw = bytearray(s.encode('utf-8'))
+    while True:
+        i = rng.randrange(len(raw))
+        candidate = bytearray(raw)
+        candidate[i] = rng.choice(b'abcXYZ019_:')
+        if candidate != raw:
+            try:
+                return candidate.decode('utf-8')
+            except UnicodeDecodeError:
+                continue
+
+
+def _move(rng, msg):
+    """Change only stamps, positions and orientations (the cached layout still holds)."""
+    stamp = (rng.randrange(-2**31, 2**31), rng.randrange(0, 2**32))
+    for m in msg.markers:
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp
+        p, o = m.pose.position, m.pose.orientation
+        p.x, p.y, p.z = (_random_float(rng) for _ in range(3))
+        o.x, o.y, o.z, o.w = (rng.uniform(-1, 1) for _ in range(4))
+
+
+def _mutate(rng, msg):
+    """Change something the cache must notice (or not: then the results still agree)."""
+    if not msg.markers:
+        return _random_array(rng)
+    m = rng.choice(msg.markers)
+    kind = rng.randrange(8)
+    if kind == 0:
+        m.ns = _same_length_string(rng, m.ns)
+    elif kind == 1:
+        m.text = _same_length_string(rng, m.text)
+    elif kind == 2:
+        m.header.frame_id = _same_length_string(rng, m.header.frame_id)
+    elif kind == 3:
+        frame = _same_length_string(rng, msg.markers[0].header.frame_id)
+        for marker in msg.markers:
+            marker.header.frame_id = frame
+    elif kind == 4:
+        m.scale.x, m.id = rng.random(), rng.randrange(-2**31, 2**31)
+    elif kind == 5:
+        m.points = [Point(x=rng.random()) for _ in range(rng.randrange(0, 4))]
+    elif kind == 6:
+        m.ns = _random_string(rng)  # usually another length
+    else:
+        return _random_array(rng)  # another layout altogether
+    return msg
+
+
+def test_reader_cache_matches_full_parse_on_streams():
+    """Streams of moving markers with layout changes mid-stream: identical to the full parse."""
+    rng = random.Random(20260601)
+    reader = MarkerArrayReader()
+    for _ in range(40):
+        msg = _random_array(rng)
+        for _ in range(rng.randrange(5, 25)):
+            if rng.random() < 0.2:
+                msg = _mutate(rng, msg)
+            else:
+                _move(rng, msg)
+            buf = serialize_message(msg)
+            _assert_reader_matches(reader, buf)
+            _assert_reader_matches(reader, memoryview(buf))
+            if rng.random() < 0.1:  # the same message in the other byte order
+                _assert_reader_matches(reader, _serialize_reference(msg, '>'))
+    assert reader.cached_reads > reader.full_parses > 40
+
+
+def test_reader_cache_hits_on_a_steady_stream():
+    """Only stamps and poses change: one full parse, every other buffer read from the cache."""
+    rng = random.Random(5)
+    msg = _random_array(rng, 25)
+    reader = MarkerArrayReader()
+    for _ in range(50):
+        _move(rng, msg)
+        _assert_reader_matches(reader, serialize_message(msg))
+    assert (reader.full_parses, reader.cached_reads) == (1, 49)
+
+
+def test_reader_cache_survives_corruption():
+    """Byte flips anywhere after a cached buffer: the same record or ValueError as parse."""
+    rng = random.Random(77)
+    for msg in _messages(8, 30):
+        buf = serialize_message(msg)
+        reader = MarkerArrayReader()
+        reader(buf)
+        for _ in range(30):
+            corrupt = bytearray(buf)
+            for _ in range(rng.randrange(1, 3)):
+                if len(corrupt) > 4:
+                    corrupt[rng.randrange(4, len(corrupt))] = rng.randrange(256)
+            _assert_reader_matches(reader, bytes(corrupt))
+            _assert_reader_matches(reader, buf)
+        _assert_reader_matches(reader, buf + b'\0' * 8)  # other length: full parse
+        _assert_reader_matches(reader, buf[:-1])
+
+
+def test_reader_malformed_input_keeps_cache():
+    msg = _random_array(random.Random(9), 3)
+    buf = serialize_message(msg)
+    reader = MarkerArrayReader()
+    reader(buf)
+    for bad in (b'', b'\x00\x01\x00\x00', buf[:len(buf) // 2]):
+        with pytest.raises(ValueError, match='truncated or malformed MarkerArray'):
+            reader(bad)
+    with pytest.raises(ValueError):
+        reader(12345)
+    _assert_same(reader(buf), parsed_from_msg(msg))
+    assert reader.cached_reads == 1

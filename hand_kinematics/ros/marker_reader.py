@@ -23,7 +23,11 @@ Two readers return the same :class:`ParsedMarkers` record:
   (``create_subscription(..., raw=True)``) delivers and extracts only what the kinematics
   needs (stamp, frame ids, ``ns``, ``text``, ``pose.position``). It is several times faster
   than ``rclpy.serialization.deserialize_message``, which builds a Python object for every
-  field of every marker (about 1.9 ms for 25 markers).
+  field of every marker (about 1.9 ms for 25 markers);
+* :class:`MarkerArrayReader` does the same with a layout cache: a mocap stream repeats the
+  same markers (labels, frame ids, sequence lengths) every frame, so a buffer whose bytes
+  equal the last fully parsed one everywhere except in the stamps, positions and
+  orientations is read at the cached offsets (a few µs instead of a full walk).
 
 The CDR layout follows ``visualization_msgs/msg/Marker.msg`` of ROS 2 Kilted (with
 ``texture``, ``uv_coordinates`` and ``mesh_file``), serialised as XCDR1 (plain CDR, the
@@ -39,7 +43,8 @@ from typing import List, NamedTuple
 
 import numpy as np
 
-__all__ = ['ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg', 'parse_marker_array']
+__all__ = ['MarkerArrayReader', 'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg',
+           'parse_marker_array']
 
 #: Encapsulation identifiers (first two bytes) of plain XCDR1, mapped to struct byte order.
 _ENCAPSULATIONS = {b'\x00\x00': '>', b'\x00\x01': '<'}
@@ -157,12 +162,116 @@ def parse_marker_array(buf):
         or uses an encapsulation other than plain XCDR1.
 
     """
+    return _checked_parse(_as_bytes(buf))
+
+
+class _CachedLayout:
+    """
+    The layout of one fully parsed MarkerArray buffer, to read others like it.
+
+    Parameters
+    ----------
+    data : bytes
+        The buffer (valid: :func:`_parse` accepted it).
+    parsed : ParsedMarkers
+        Its parse.
+    offsets : list of (int, int)
+        (stamp offset, position offset) of every marker, from :func:`_parse`.
+    padding : list of (int, int)
+        Byte ranges the parse skipped, from :func:`_parse` (serialisers may leave padding
+        uninitialised: it need not repeat).
+
+    """
+
+    def __init__(self, data, parsed, offsets, padding):
+        n = len(data)
+        self.size = n
+        table = np.array(offsets, dtype=np.int64).reshape(-1, 2)
+        # Variable bytes: header.stamp (8) and pose (position + orientation, 7 float64) of
+        # every marker. Every other byte must be equal for the cached parse to hold.
+        keep = np.full(n, 0xFF, dtype=np.uint8)
+        for stamp_off, pose_off in table:
+            keep[stamp_off:stamp_off + 8] = 0
+            keep[pose_off:pose_off + 56] = 0
+        for start, end in padding:
+            keep[start:end] = 0
+        self._keep = keep
+        self._fixed = np.frombuffer(data, dtype=np.uint8) & keep
+        self._scratch = np.empty(n, dtype=np.uint8)
+        order = _ENCAPSULATIONS[data[:2]]
+        self._f8 = np.dtype(order + 'f8')
+        self._stamp = struct.Struct(order + 'iI').unpack_from
+        self._stamp_off = int(table[0, 0]) if len(table) else None
+        # pose offsets are 8-aligned relative to the end of the encapsulation header.
+        self._pos_index = ((table[:, 1] - _HEADER_SIZE) // 8)[:, None] + np.arange(3)
+        self._frame_id = parsed.frame_id
+        self._ns = parsed.ns
+        self._text = parsed.text
+        self._frame_ids = parsed.frame_ids
+
+    def matches(self, data):
+        """Return True if ``data`` differs from the cached buffer only in variable bytes."""
+        if len(data) != self.size:
+            return False
+        np.bitwise_and(np.frombuffer(data, dtype=np.uint8), self._keep, out=self._scratch)
+        return np.array_equal(self._scratch, self._fixed)
+
+    def read(self, data):
+        """Return the ParsedMarkers of a matching buffer."""
+        if self._stamp_off is None:
+            sec, nanosec = 0, 0
+        else:
+            sec, nanosec = self._stamp(data, self._stamp_off)
+        doubles = np.frombuffer(data, dtype=self._f8, count=(self.size - _HEADER_SIZE) // 8,
+                                offset=_HEADER_SIZE)
+        positions = doubles[self._pos_index].astype(np.float64, copy=False)
+        return ParsedMarkers(int(sec), int(nanosec), self._frame_id, list(self._ns),
+                             list(self._text), positions, list(self._frame_ids))
+
+
+class MarkerArrayReader:
+    """
+    :func:`parse_marker_array` with a layout cache, for a stream of similar MarkerArrays.
+
+    A buffer of the same length whose bytes equal the last fully parsed one everywhere
+    except in the markers' ``header.stamp`` and ``pose`` (position and orientation) and in
+    the bytes the parse skips (alignment padding, trailing bytes) has the same labels, frame
+    ids and layout, and is as valid as that one was; its stamp and positions are read at the
+    cached offsets. Any other buffer is fully parsed (and becomes
+    the cached layout if it is valid). The result is always the one
+    :func:`parse_marker_array` returns, including the ValueError of a malformed buffer.
+    """
+
+    def __init__(self):
+        self._layout = None
+        #: Buffers read at cached offsets / fully parsed so far.
+        self.cached_reads = 0
+        self.full_parses = 0
+
+    def __call__(self, buf):
+        """Return the ParsedMarkers of ``buf`` (as :func:`parse_marker_array`)."""
+        data = _as_bytes(buf)
+        layout = self._layout
+        if layout is not None and layout.matches(data):
+            self.cached_reads += 1
+            return layout.read(data)
+        offsets, padding = [], []
+        parsed = _checked_parse(data, offsets, padding)
+        self._layout = _CachedLayout(data, parsed, offsets, padding)
+        self.full_parses += 1
+        return parsed
+
+
+def _as_bytes(buf):
     try:
-        data = buf if isinstance(buf, bytes) else bytes(memoryview(buf))
+        return buf if isinstance(buf, bytes) else bytes(memoryview(buf))
     except TypeError as exc:
         raise ValueError(f'truncated or malformed MarkerArray: not a byte buffer ({exc})')
+
+
+def _checked_parse(data, offsets=None, padding=None):
     try:
-        return _parse(data)
+        return _parse(data, offsets, padding)
     except _Malformed as exc:
         raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
     except struct.error as exc:  # a fixed-size read past the end (should be caught above)
@@ -207,11 +316,13 @@ def marker_field_offsets(buf):
     return _ENCAPSULATIONS[data[:2]], table[:, 0].copy(), table[:, 1].copy()
 
 
-def _parse(data, offsets=None):
+def _parse(data, offsets=None, padding=None):
     """
     Parse ``data`` (bytes); raise _Malformed on any inconsistency.
 
     If ``offsets`` is a list, (stamp offset, position offset) of every marker is appended.
+    If ``padding`` is a list, the (start, end) byte ranges that the parse skips without
+    reading (alignment padding, trailing bytes) are appended.
     """
     n = len(data)
     if n < _HEADER_SIZE + 4:
@@ -229,6 +340,16 @@ def _parse(data, offsets=None):
     def align(off, size):
         """Return ``off`` advanced to a multiple of ``size`` relative to ``base``."""
         return off + (-(off - base) % size)
+
+    if padding is not None:
+        plain_align = align
+
+        def align(off, size):  # noqa: F811 - the same, recording the bytes skipped
+            """Return ``off`` aligned as above; record the padding bytes skipped."""
+            new = plain_align(off, size)
+            if new != off:
+                padding.append((off, new))
+            return new
 
     def read_u32(off, what):
         """Return (value, new offset) of the 4-aligned uint32 at ``off``."""
@@ -325,5 +446,7 @@ def _parse(data, offsets=None):
         frame_ids.append(frame_id)
         ns_list.append(ns)
         text_list.append(text)
+    if padding is not None and off < n:
+        padding.append((off, n))  # trailing bytes (ignored)
     stamps = [first_stamp] if first_stamp is not None else []
     return _record(stamps, frame_ids, ns_list, text_list, positions)

@@ -37,7 +37,7 @@ from hand_kinematics.model.names import CORS, DIGITS, LANDMARKS, prefixed_joint_
 from hand_kinematics.model.offsets import load_offsets, OFFSET_RANGE
 from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, MAX_PLAUSIBLE_CLUSTER_EDGE
 from hand_kinematics.ros import conversions
-from hand_kinematics.ros.marker_reader import parse_marker_array, parsed_from_msg
+from hand_kinematics.ros.marker_reader import MarkerArrayReader, parsed_from_msg
 from hand_kinematics.ros.parameters import (
     choice_reason, declare_table, validated_update, value_range)
 from hand_kinematics.ros.tf import StaticTransformBroadcaster, TransformBroadcaster
@@ -263,6 +263,7 @@ class HandKinematicsNode(Node):
                        else ReliabilityPolicy.BEST_EFFORT)
         qos = QoSProfile(depth=int(self._cfg['qos_depth']), reliability=reliability)
         self._fast = bool(self._cfg['fast_reader'])
+        self._reader = MarkerArrayReader()
         self._sub = self.create_subscription(MarkerArray, 'markers', self.on_markers, qos,
                                              raw=self._fast)
         self._srv_identify = self.create_service(Trigger, '~/identify', self.on_identify)
@@ -451,7 +452,7 @@ class HandKinematicsNode(Node):
         stats.received += 1
         self._total_received += 1
         try:
-            parsed = parse_marker_array(msg) if self._fast else parsed_from_msg(msg)
+            parsed = self._reader(msg) if self._fast else parsed_from_msg(msg)
         except (ValueError, AttributeError, TypeError) as exc:
             self._reject('malformed message', f'dropped a malformed MarkerArray: {exc}')
             return
