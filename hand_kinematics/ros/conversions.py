@@ -382,6 +382,60 @@ def bh_transform(bh2w, stamp, frame_id, prefix):
     return transform_from_matrix(bh2w, stamp, frame_id, prefix + 'bh')
 
 
+def transform_poses_from_result(result, index=0):
+    """
+    Return the TF transforms of one frame as numbers: CoR slots and pose rows.
+
+    The same transforms as :func:`transforms_from_result` (which builds its messages from
+    these numbers): ``{marker frame} -> {prefix}bh`` first, then ``{prefix}bh ->
+    {prefix}cor_<cor>`` for the finite CoR frames of every valid digit.
+
+    Parameters
+    ----------
+    result : HandResult
+        From ``HandPipeline.process``.
+    index : int
+        Frame of ``result``.
+
+    Returns
+    -------
+    slots : tuple of int
+        ``CORS`` index of every CoR transform, in message order (after the bh one).
+    poses : ndarray, shape (1 + len(slots), 7)
+        Translation x, y, z and rotation x, y, z, w (ROS order) of every transform.
+        None (and ``slots`` empty) if the BH cluster is invalid.
+
+    """
+    if not result.bh_valid[index]:
+        return (), None
+    valid = result.digit_valid[index]
+    slots = [c for j, d in enumerate(DIGITS) if valid[j] for c in DIGIT_COR_INDICES[d]]
+    # One (1 + n, 4, 4) stack: {BH} in {marker frame}, then the CoR frames in {BH}.
+    frames = np.empty((1 + len(slots), 4, 4))
+    frames[0] = result.bh2w[index]
+    if slots:
+        frames[1:] = result.cor2bh[index, slots]
+        finite = np.isfinite(frames[1:]).all(axis=(1, 2))
+        if not finite.all():
+            slots = [c for c, ok in zip(slots, finite) if ok]
+            frames = frames[np.concatenate(([True], finite))]
+    poses = np.empty((len(frames), 7))
+    poses[:, :3] = frames[:, :3, 3]
+    poses[:, 3:] = quaternions_from_matrices(frames[:, :3, :3])
+    return tuple(slots), poses
+
+
+def _transform_from_pose(stamp, parent, child, pose):
+    msg = TransformStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = parent
+    msg.child_frame_id = child
+    tr = msg.transform.translation
+    rot = msg.transform.rotation
+    tr.x, tr.y, tr.z, rot.x, rot.y, rot.z, rot.w = pose.tolist()
+    return msg
+
+
 def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=None):
     """
     Return the TF transforms of one frame, for ONE ``sendTransform`` call.
@@ -410,24 +464,16 @@ def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=
     list of geometry_msgs.msg.TransformStamped
 
     """
-    out = []
-    if not result.bh_valid[index]:
-        return out
+    slots, poses = transform_poses_from_result(result, index)
+    if poses is None:
+        return []
     stamp = to_time(stamp)
-    out.append(bh_transform(result.bh2w[index], stamp, frame_id, prefix))
     if cor_frames is None:
         cor_frames = [f'{prefix}cor_{c}' for c in CORS]
-    slots = [c for j, d in enumerate(DIGITS) if result.digit_valid[index, j]
-             for c in DIGIT_COR_INDICES[d]]
-    if not slots:
-        return out
-    frames = result.cor2bh[index, slots]
-    finite = np.isfinite(frames).all(axis=(1, 2))
-    quats = quaternions_from_matrices(np.nan_to_num(frames[:, :3, :3]))
     parent = prefix + 'bh'
-    for slot, T, quat, ok in zip(slots, frames, quats, finite):
-        if ok:
-            out.append(transform_from_matrix(T, stamp, parent, cor_frames[slot], quat))
+    out = [_transform_from_pose(stamp, frame_id, parent, poses[0])]
+    out += [_transform_from_pose(stamp, parent, cor_frames[slot], pose)
+            for slot, pose in zip(slots, poses[1:])]
     return out
 
 
@@ -536,5 +582,5 @@ __all__ = [
     'bh_transform', 'joint_state_from_result', 'marker_array_from_positions',
     'marker_array_from_result', 'markers_from_parsed', 'parse_label_map',
     'quaternion_from_matrix', 'quaternions_from_matrices', 'to_time', 'transform_from_matrix',
-    'transforms_from_result', 'valid_joint_mask',
+    'transform_poses_from_result', 'transforms_from_result', 'valid_joint_mask',
 ]

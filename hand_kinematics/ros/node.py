@@ -40,7 +40,9 @@ from hand_kinematics.ros import conversions
 from hand_kinematics.ros.marker_reader import MarkerArrayReader, parsed_from_msg
 from hand_kinematics.ros.parameters import (
     choice_reason, declare_table, validated_update, value_range)
-from hand_kinematics.ros.tf import StaticTransformBroadcaster, TransformBroadcaster
+from hand_kinematics.ros.templates import JointStateTemplate, TemplateCache, TFMessageTemplate
+from hand_kinematics.ros.tf import (
+    serialized_sender, StaticTransformBroadcaster, TransformBroadcaster)
 import numpy as np
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -258,6 +260,8 @@ class HandKinematicsNode(Node):
         self._pub_estimated = self.create_publisher(MarkerArray, '~/markers_estimated', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._tf = TransformBroadcaster(self)
+        # Fast path: TFMessages as serialised bytes (None: only sendTransform).
+        self._tf_send_serialized = serialized_sender(self._tf)
         self._tf_static = StaticTransformBroadcaster(self)
         reliability = (ReliabilityPolicy.RELIABLE if self._cfg['qos_reliability'] == 'reliable'
                        else ReliabilityPolicy.BEST_EFFORT)
@@ -308,6 +312,20 @@ class HandKinematicsNode(Node):
         self._prefix = prefix
         self._joint_names = prefixed_joint_names(prefix)
         self._cor_frames = [f'{prefix}cor_{c}' for c in CORS]
+        # Serialised-message templates of this prefix (see _publish_result).
+        self._joint_templates = TemplateCache(self._make_joint_template)
+        self._tf_templates = TemplateCache(self._make_tf_template)
+
+    def _make_joint_template(self, mask):
+        """Return the JointState template of the joints in ``mask`` (bool bytes)."""
+        names = self._joint_names
+        return JointStateTemplate([names[i] for i in np.flatnonzero(np.frombuffer(mask, bool))])
+
+    def _make_tf_template(self, key):
+        """Return the TFMessage template of ``key`` = (marker frame, CoR slots)."""
+        frame_id, slots = key
+        bh = self._prefix + 'bh'
+        return TFMessageTemplate([(frame_id, bh)] + [(bh, self._cor_frames[c]) for c in slots])
 
     def _offsets(self):
         path = self._cfg['offsets_file']
@@ -504,12 +522,12 @@ class HandKinematicsNode(Node):
             self._record(markers, t)
         stats.missing += ~np.isfinite(markers).all(axis=1)
         stats.processed += 1
-        stamp = conversions.to_time((sec, nanosec))
+        stamp = (sec, nanosec)
         if self._pipeline is None:
             bh2w, ok = bh_from_markers(markers[None])
             if ok[0]:
-                self._tf.sendTransform([conversions.bh_transform(bh2w[0], stamp, frame_id,
-                                                                 self._prefix)])
+                self._tf.sendTransform([conversions.bh_transform(
+                    bh2w[0], conversions.to_time(stamp), frame_id, self._prefix)])
             else:
                 stats.bh_invalid += 1
         else:
@@ -529,12 +547,20 @@ class HandKinematicsNode(Node):
         if not result.bh_valid[0]:
             stats.bh_invalid += 1
             return
-        joint_state = conversions.joint_state_from_result(result, stamp, self._prefix,
-                                                          names=self._joint_names)
-        if joint_state is not None:
-            self._pub_joints.publish(joint_state)
-        self._tf.sendTransform(conversions.transforms_from_result(
-            result, stamp, frame_id, self._prefix, cor_frames=self._cor_frames))
+        # Both messages go out as serialised bytes patched into cached templates (the same
+        # messages as conversions.joint_state_from_result / transforms_from_result build).
+        sec, nanosec = stamp
+        mask = conversions.valid_joint_mask(result)
+        if mask.any():
+            template = self._joint_templates(mask.tobytes())
+            self._pub_joints.publish(template.fill(sec, nanosec, result.q[0][mask]))
+        if self._tf_send_serialized is None:
+            self._tf.sendTransform(conversions.transforms_from_result(
+                result, stamp, frame_id, self._prefix, cor_frames=self._cor_frames))
+        else:
+            slots, poses = conversions.transform_poses_from_result(result)
+            template = self._tf_templates((frame_id, slots))
+            self._tf_send_serialized(template.fill(sec, nanosec, poses))
         stats.digit_valid += result.digit_valid[0]
         err = result.errors[0]
         finite = np.isfinite(err)

@@ -21,8 +21,13 @@ On a ROS 2 distro ``tf2_ros`` exists and :data:`TransformBroadcaster` /
 (this project's dev and CI machines: rclpy from PyPI wheels, no tf2_ros) they are the
 stand-ins below, which publish ``tf2_msgs/TFMessage`` exactly the way tf2_ros does, so real tf2
 listeners interoperate with them. Both offer ``sendTransform(transform_or_list)``.
+
+:func:`serialized_sender` gives a broadcaster's fast path for an already serialised
+TFMessage (``bytes``): the stand-in's :meth:`StandInTransformBroadcaster.send_serialized`, or
+the ``publish`` of tf2_ros's own ``/tf`` publisher (its ``pub_tf``, a plain rclpy publisher).
 """
 
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from tf2_msgs.msg import TFMessage
 
@@ -68,6 +73,10 @@ class StandInTransformBroadcaster:
         """Publish one ``TransformStamped`` or a list of them in ONE TFMessage."""
         self._pub.publish(TFMessage(transforms=_as_list(transform)))
 
+    def send_serialized(self, data):
+        """Publish one already serialised TFMessage (CDR ``bytes``, as rclpy serialises)."""
+        self._pub.publish(data)
+
 
 class StandInStaticTransformBroadcaster:
     """
@@ -96,9 +105,36 @@ class StandInStaticTransformBroadcaster:
         self._pub.publish(TFMessage(transforms=list(self._transforms.values())))
 
 
+def serialized_sender(broadcaster):
+    """
+    Return a callable that publishes a serialised TFMessage through ``broadcaster``, or None.
+
+    Parameters
+    ----------
+    broadcaster : StandInTransformBroadcaster or tf2_ros.TransformBroadcaster
+        The broadcaster; for tf2_ros's, its ``pub_tf`` publisher is used if it is an rclpy
+        ``Publisher`` of ``tf2_msgs/TFMessage`` (rclpy's ``publish`` accepts ``bytes``).
+
+    Returns
+    -------
+    callable or None
+        ``send(data)``; None if the broadcaster offers no such path (then use
+        ``sendTransform``).
+
+    """
+    send = getattr(broadcaster, 'send_serialized', None)
+    if callable(send):
+        return send
+    pub = getattr(broadcaster, 'pub_tf', None)
+    if isinstance(pub, Publisher) and pub.msg_type is TFMessage:
+        return pub.publish
+    return None
+
+
 if not HAVE_TF2_ROS:
     TransformBroadcaster = StandInTransformBroadcaster  # noqa: F811
     StaticTransformBroadcaster = StandInStaticTransformBroadcaster  # noqa: F811
 
 __all__ = ['HAVE_TF2_ROS', 'StandInStaticTransformBroadcaster', 'StandInTransformBroadcaster',
-           'StaticTransformBroadcaster', 'TF_QOS', 'TF_STATIC_QOS', 'TransformBroadcaster']
+           'serialized_sender', 'StaticTransformBroadcaster', 'TF_QOS', 'TF_STATIC_QOS',
+           'TransformBroadcaster']
