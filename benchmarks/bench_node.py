@@ -22,12 +22,15 @@ For each ``fast_reader`` setting (raw CDR reader, then deserialised messages) an
 ``hand_kinematics_node`` runs in its own process, already identified (a calibration file made
 here with the core ``identify`` on a simulated S1), and the mocap simulator publishes
 MarkerArrays from another process for ``--seconds``. This process subscribes
-``joint_states`` only and reports dropped frames (sent - received JointStates), end-to-end
+``joint_states`` only (raw, reading just the stamp: the receiver must not be the bottleneck)
+and reports dropped frames (sent - received JointStates), end-to-end
 latency (receipt - marker stamp, both the system clock), the node's CPU use (% of one core,
 ``/proc/<pid>/stat``) and the achieved publish rate (from the simulator's log). Also a
 microbenchmark of ``parse_marker_array`` vs ``rclpy.serialization.deserialize_message``.
-Timing results are printed, never asserted. Traffic stays on loopback (scripts/ros_env.sh
-defaults are applied if the shell did not source it).
+Before the table, a busy-loop probe reports how long this machine stalls a running thread
+(e.g. a VM's vCPU descheduled by its host): stalls longer than the latency target put a floor
+under the p99 that no node can beat. Timing results are printed, never asserted. Traffic
+stays on loopback (scripts/ros_env.sh defaults are applied if the shell did not source it).
 """
 
 import argparse
@@ -103,11 +106,33 @@ def microbenchmark(n=2000):
     return results
 
 
-def run_case(monitor, rate, seconds, fast, calibration, out_dir, seed):
+def stall_probe(seconds=5.0, threshold=0.0005):
+    """
+    Busy-loop for ``seconds``; return (stalled fraction, longest stall s, stalls > 5 ms).
+
+    A gap longer than ``threshold`` between two consecutive clock reads of a busy loop is
+    time this thread was not running (preempted, or its vCPU descheduled by the host).
+    """
+    gaps = []
+    last = start = time.perf_counter()
+    while last - start < seconds:
+        now = time.perf_counter()
+        if now - last > threshold:
+            gaps.append(now - last)
+        last = now
+    gaps = np.array(gaps)
+    return (gaps.sum() / seconds, gaps.max(initial=0.0),
+            int((gaps > TARGET_P99 * 1e-3).sum()))
+
+
+def run_case(monitor, rate, seconds, fast, calibration, out_dir, seed, qos_depth=None):
     """Run one (rate, fast_reader) case; return a dict of results."""
-    node = ChildProcess('hand_kinematics_node', 'hand_kinematics.ros.node', {
-        'calibration_file': str(calibration), 'fast_reader': fast,
-        'publish_markers_estimated': False}, out_dir / f'node_{rate:g}_{fast}.log')
+    params = {'calibration_file': str(calibration), 'fast_reader': fast,
+              'publish_markers_estimated': False}
+    if qos_depth is not None:
+        params['qos_depth'] = qos_depth
+    node = ChildProcess('hand_kinematics_node', 'hand_kinematics.ros.node', params,
+                        out_dir / f'node_{rate:g}_{fast}.log')
     try:
         deadline = time.monotonic() + 30.0
         while not monitor.identify.service_is_ready():
@@ -155,6 +180,8 @@ def run_case(monitor, rate, seconds, fast, calibration, out_dir, seed):
 
 def make_monitor():
     """Return the benchmark's receiver node (joint_states, the simulator phase)."""
+    import struct
+
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -169,7 +196,11 @@ def make_monitor():
             self._lock = threading.Lock()
             self.reset()
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-            self.create_subscription(JointState, 'joint_states', self.on_joint_state, qos)
+            # Raw: the stamp is the first field (int32 sec, uint32 nanosec after the 4-byte
+            # encapsulation header); deserialising the whole JointState in Python is not
+            # needed and would load the receiver.
+            self.create_subscription(JointState, 'joint_states', self.on_joint_state, qos,
+                                     raw=True)
             latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.create_subscription(String, '/mocap_simulator/phase', self.on_phase, latched)
             self.identify = self.create_client(Trigger, '/hand_kinematics_node/identify')
@@ -186,10 +217,10 @@ def make_monitor():
             ours = {'hand_kinematics_bench', 'hand_kinematics_node', 'mocap_simulator'}
             return sorted({n for n, _ in self.get_node_names_and_namespaces()} - ours)
 
-        def on_joint_state(self, msg):
+        def on_joint_state(self, data):
             now = time.time_ns()
-            s = msg.header.stamp
-            stamp = s.sec * 1_000_000_000 + s.nanosec
+            sec, nanosec = struct.unpack_from('<iI' if data[1] else '>iI', data, 4)
+            stamp = sec * 1_000_000_000 + nanosec
             if stamp < self._since or stamp > now:  # not from this case's stream
                 self.foreign += 1
                 return
@@ -218,6 +249,8 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=20.0,
                         help='streaming time per case (s, default 20)')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--qos-depth', type=int, default=None,
+                        help="the node's qos_depth (markers queue; default: the node's)")
     parser.add_argument('--logs', default=None, metavar='DIR',
                         help='keep the node and simulator logs in DIR (default: a temporary '
                              'folder, removed)')
@@ -230,7 +263,11 @@ def main(argv=None):
     from rclpy.signals import SignalHandlerOptions
 
     print(f'machine: {machine()}')
-    print(f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]} (loopback only)')
+    print(f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]} (loopback only); node qos_depth '
+          f'{args.qos_depth if args.qos_depth is not None else "default"}')
+    stalled, longest, long_stalls = stall_probe()
+    print(f'stall probe (busy loop, 5 s): {stalled * 100:.1f} % of the time stalled, longest '
+          f'{longest * 1e3:.1f} ms, {long_stalls} stalls > {TARGET_P99:g} ms', flush=True)
     parse_us, deser_us = microbenchmark()
     print(f'microbenchmark, 25-marker MarkerArray: parse_marker_array {parse_us:.0f} µs, '
           f'deserialize_message {deser_us:.0f} µs ({deser_us / parse_us:.1f}x)')
@@ -267,7 +304,7 @@ def main(argv=None):
             for fast in (True, False):
                 for rate in args.rates:
                     r = run_case(monitor, rate, args.seconds, fast, calibration, out_dir,
-                                 args.seed)
+                                 args.seed, args.qos_depth)
                     results.append(r)
                     print(f'{"raw" if fast else "message":>8} {rate:6g} {r["achieved"]:9.1f} '
                           f'{r["sent"]:6d} {r["received"]:6d} {r["dropped"]:7d} '
