@@ -24,7 +24,7 @@ hand_kinematics_node:
     cor_order: 'proximal'        # 'proximal' | 'distal' (paper) (next identification)
     bh_fit: 'palm'               # 'palm' | 'cluster' (next identification)
     d_degree: 2                  # [0, 6]: degree of the d_k(q_k) fits
-    qos_depth: 10                # markers subscription depth (read-only)
+    qos_depth: 100               # markers subscription depth (read-only); absorbs OS stalls
     qos_reliability: 'best_effort'  # 'best_effort' | 'reliable' (read-only)
     fast_reader: true            # raw CDR reader (read-only)
     publish_markers_estimated: true

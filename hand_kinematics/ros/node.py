@@ -115,7 +115,7 @@ PARAMETERS = [
      "or 'cluster' (three-marker construction)." + _NEXT_ID, {}),
     ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording), [0, 6].',
      value_range(0, 6, integer=True)),
-    ('qos_depth', 10, 'Depth of the markers subscription queue (messages), [1, 1000]. '
+    ('qos_depth', 100, 'Depth of the markers subscription queue (messages), [1, 1000]. '
      'Read-only.', dict(value_range(1, 1000, integer=True), read_only=True)),
     ('qos_reliability', 'best_effort', 'Reliability of the markers subscription: '
      "'best_effort' (mocap default) or 'reliable'. Read-only.", {'read_only': True}),
