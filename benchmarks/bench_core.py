@@ -34,7 +34,6 @@ c. Speed on one core: ``HandPipeline.process`` batch and single frame, against a
 
 import argparse
 import os
-import platform
 import sys
 import time
 
@@ -49,8 +48,8 @@ from hand_kinematics.model.anthropometry import BONE_FRACTIONS  # noqa: E402
 from hand_kinematics.model.names import JOINTS, landmark_index, LANDMARKS  # noqa: E402
 from hand_kinematics.pipeline import HandPipeline, model_forward, RECONSTRUCTED  # noqa: E402
 from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, simulate  # noqa: E402
+from hand_kinematics.tools import machine_description  # noqa: E402
 import numpy as np  # noqa: E402
-import scipy  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
 SEED = 7
@@ -63,22 +62,6 @@ BH_IDX = [landmark_index(m) for m in ('BH0', 'BHx', 'BHy')]
 TARGET_BATCH_FPS = 50_000.0
 TARGET_SINGLE_US = 200.0
 MARKER_GOAL_MM = 1.0
-
-
-def machine():
-    """Return a one-paragraph description of the machine and the software versions."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open('/proc/cpuinfo', encoding='utf-8') as stream:
-            for line in stream:
-                if line.startswith('model name'):
-                    cpu = line.split(':', 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f'CPU: {cpu}; {os.cpu_count()} logical cores (benchmark uses 1 thread)\n'
-            f'Python {platform.python_version()} ({sys.executable}), numpy {np.__version__}, '
-            f'scipy {scipy.__version__}, {platform.platform()}')
 
 
 def table(headers, rows, fmt='.3f'):
@@ -365,7 +348,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     print('hand_kinematics core benchmark' + (' (quick)' if args.quick else ''))
-    print(machine())
+    print('machine:', machine_description(), '(benchmark uses 1 thread)')
     print(f'subject: simulated right hand, HL {HL * 1000:.1f} mm, seed {SEED}; '
           f'{len(LANDMARKS)} markers, {len(JOINTS)} DoF\n')
     print('a. Accuracy against the simulator truth')

@@ -36,7 +36,6 @@ stays on loopback (scripts/ros_env.sh defaults are applied if the shell did not 
 import argparse
 import os
 from pathlib import Path
-import platform
 import re
 import signal
 import sys
@@ -44,25 +43,12 @@ import tempfile
 import threading
 import time
 
+from hand_kinematics.tools import machine_description
 from hand_kinematics.tools.demo import _ensure_loopback_environment, ChildProcess
 import numpy as np
 
 TARGET_RATE = 250.0  # Hz
 TARGET_P99 = 5.0  # ms
-
-
-def machine():
-    """Return a one-line description of the CPU."""
-    model = platform.processor() or '?'
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                model = line.split(':', 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f'{model}, {os.cpu_count()} logical cores, Python {platform.python_version()}, '
-            f'{platform.system()} {platform.release()}')
 
 
 def cpu_seconds(pid):
@@ -262,7 +248,7 @@ def main(argv=None):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    print(f'machine: {machine()}')
+    print(f'machine: {machine_description()}')
     print(f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]} (loopback only); node qos_depth '
           f'{args.qos_depth if args.qos_depth is not None else "default"}')
     stalled, longest, long_stalls = stall_probe()

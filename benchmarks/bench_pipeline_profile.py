@@ -28,6 +28,7 @@ import time
 from hand_kinematics.identification import identify
 from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.simulator import simulate
+from hand_kinematics.tools import machine_description
 import numpy as np
 
 
@@ -39,6 +40,7 @@ def main():
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--profile', action='store_true')
     args = parser.parse_args()
+    print(f'machine: {machine_description()}')
     ref = simulate('S1')
     cal = identify(ref.markers, ref.hand_length, offsets=ref.offsets)
     pipe = HandPipeline(cal)

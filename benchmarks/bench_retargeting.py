@@ -187,6 +187,8 @@ def main(argv=None):
     from hand_kinematics.retargeting import load_robot_hand, make_retargeter
     from hand_kinematics.retargeting.task_space import align_hands
     from hand_kinematics.retargeting.keypoints import human_from_q
+    from hand_kinematics.tools import machine_description
+    print(f'machine: {machine_description()}')
     header = (f'{"robot":<14} {"method":<24} {"tip mean":>8} {"tip max":>8} {"pinch %":>8} '
               f'{"beyond":>7} {"excess":>9} {"step":>7} {"ms med":>8} {"ms p99":>8}')
     print('tip error (mm) vs the scaled human tips; pinch: robot < 15 mm when human < 10 mm; '

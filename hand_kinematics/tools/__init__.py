@@ -21,8 +21,28 @@ Each ``cmd_<name>.py`` exposes ``HELP`` (one line), ``add_arguments(parser)`` an
 """
 
 import math
+import os
+import platform
+import sys
 
 import numpy as np
+
+
+def machine_description():
+    """Return a one-line description of this machine and the numeric stack (benchmarks)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as stream:
+            for line in stream:
+                if line.startswith('model name'):
+                    cpu = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import scipy
+    return (f'{cpu}, {os.cpu_count()} logical cores; Python {platform.python_version()} '
+            f'({sys.executable}), numpy {np.__version__}, scipy {scipy.__version__}; '
+            f'{platform.platform()}')
 
 
 def error_stats(values):
