@@ -335,8 +335,9 @@ def table_speed(quick):
     out += '\n\n' + table(['accuracy on the baseline frames', 'X RMS mm', 'X max mm',
                            'q RMS deg', 'q max deg'], acc)
     out += (f'\n(ours over all {n_batch} frames: X RMS {ours[6]:.3f} mm, max {ours[7]:.3f} mm; '
-            'the baseline minimises exactly X - X-hat, so its marker error is a lower bound '
-            'for the model, not a sign of better joint angles)')
+            'the baseline minimises X - X-hat directly, warm-started with few iterations, so '
+            'fully converged it would bound the model\'s marker error from below; a lower '
+            'marker error is not a sign of better joint angles)')
     return out
 
 
