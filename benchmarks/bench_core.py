@@ -336,7 +336,7 @@ def table_speed(quick):
                            'q RMS deg', 'q max deg'], acc)
     out += (f'\n(ours over all {n_batch} frames: X RMS {ours[6]:.3f} mm, max {ours[7]:.3f} mm; '
             'the baseline minimises X - X-hat directly, warm-started with few iterations, so '
-            'fully converged it would bound the model\'s marker error from below; a lower '
+            'fully converged it would bound the marker error of the model from below; a lower '
             'marker error is not a sign of better joint angles)')
     return out
 
