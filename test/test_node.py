@@ -388,8 +388,7 @@ def _set_immutable(folder, on):
 def check_unwritable_folder(node, probe, trials, path):
     """Identify with the calibration folder unwritable: the old file stays, the log says so."""
     before = path.read_bytes()
-    if not _set_immutable(path.parent, True):
-        pytest.skip('cannot make a folder unwritable here')
+    assert _set_immutable(path.parent, True), 'cannot make the calibration folder unwritable'
     try:
         send(probe, trials['S1'].markers)
         response = probe.call('identify')

@@ -211,9 +211,7 @@ def test_installed_console_script_help():
     script = Path(sys.prefix) / 'bin' / 'hand_kinematics_tool'
     if not script.exists():
         script = Path(__file__).resolve().parent.parent / '.venv' / 'bin' / 'hand_kinematics_tool'
-    if not script.exists():
-        pytest.skip('the console script is not installed (build the venv: '
-                    'scripts/setup_venv.sh)')
+    assert script.exists(), 'the console script is not installed (scripts/setup_venv.sh)'
     done = subprocess.run([str(script), '--help'], capture_output=True, text=True, timeout=60,
                           check=False)
     assert done.returncode == 0, done.stderr

@@ -40,12 +40,11 @@ def xml_files():
 
 @pytest.mark.linter
 @pytest.mark.xmllint
+@pytest.mark.skipif(not shutil.which('xmllint') and os.environ.get('HK_REQUIRE_XMLLINT') != '1',
+                    reason='xmllint is not installed (Debian: apt-get install libxml2-utils)')
 def test_xmllint(monkeypatch):
-    if not shutil.which('xmllint'):
-        # CI sets HK_REQUIRE_XMLLINT=1 (and installs it), so there this cannot pass silently.
-        if os.environ.get('HK_REQUIRE_XMLLINT') == '1':
-            pytest.fail('xmllint is not installed (Debian: apt-get install libxml2-utils)')
-        pytest.skip('xmllint is not installed (Debian: apt-get install libxml2-utils)')
+    # CI sets HK_REQUIRE_XMLLINT=1 (and installs it), so there this cannot pass silently.
+    assert shutil.which('xmllint'), 'xmllint is not installed (apt-get install libxml2-utils)'
     from ament_xmllint.main import main
 
     monkeypatch.chdir(REPO_ROOT)
