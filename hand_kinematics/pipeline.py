@@ -375,7 +375,18 @@ class _StackedHand:
                 if dof == 1:
                     coeffs = dcs[c].d_poly[k]
                     self.d_poly[degree - len(coeffs):, c, pads[c] + k] = coeffs
+        self.d_constant = not self.d_poly[:-1].any()     # d_k(q_k) constant: no Horner
         self.h_norm, self.bones = offsets, bones
+        self.R_surface_t = np.ascontiguousarray(self.R_surface.swapaxes(-1, -2))
+        self.R_skeletal_t = np.ascontiguousarray(self.R_skeletal.swapaxes(-1, -2))
+        # Per CoR step: the group and its constant radii (||h||, bone), sliced once here.
+        self.cor_steps = [(int(g), offsets[:, g].copy(), bones[:, g].copy())
+                          for g in self.cor_groups]
+        self.proximal_steps = []
+        for g in self.cor_groups_up:
+            rows = slice(None) if g != self.cor_groups_up[0] else self.found_first
+            self.proximal_steps.append((g, rows, offsets[rows, g].copy(),
+                                        bones[rows, g - 1].copy()))
         # Marker offset vectors h of points 1 ... G - 1, and the group whose joint frame
         # each rides (segment_rotations): point P rides joint P - 1, the thumb's base point
         # (BT0) rides its own first joint; a pad's joint frame is the identity.
@@ -387,8 +398,8 @@ class _StackedHand:
                 if k >= 0:
                     self.h_local[c, P - 1] = dcs[c].marker_offsets[k]
                 self.seg_group[c, P - 1] = pads[c] if (digit == 'thumb' and k == 0) else P - 1
-        self.h_valid = ~np.isnan(self.h_local).all(axis=-1)
-        self.h_filled = np.nan_to_num(self.h_local)
+        # NaN rows (no marker) make the model marker NaN by themselves.
+        self.h_column = self.h_local[..., None]
         # Output scatter: joints, CoRs and reconstructed landmarks.
         slots = chains.row_slots()
         self.joint_slot = np.concatenate(slots)
@@ -411,6 +422,8 @@ class _StackedHand:
         self.cor_point = np.array(cor_src)                           # into (5 * (G + 1))
         self.cor_group = np.array([i - i // (n_g + 1) for i in cor_src])   # into (5 * G)
         self.cor_digit = np.array(cor_digit)
+        #: CoR frame rotations in the real {BH}: refl . R_skeletal . R_joint (. refl).
+        self.cor_rotation = SIDE_REFLECTION[cal.side] @ self.R_skeletal[self.cor_digit]
         lm_dst, lm_src, lm_digit = [], [], []
         for c, digit in enumerate(DIGITS):
             for p, i in enumerate(DIGIT_INDEX[digit].marker_idx):
@@ -422,13 +435,21 @@ class _StackedHand:
         self.lm_digit = np.array(lm_digit)
         self.needed = np.array([DIGIT_INDEX[d].needed for d in DIGITS])
         self.refl = SIDE_REFLECTION[cal.side]
+        self.reflected = cal.side != 'right'
+        # q and Q in one gather from concatenate([a, b, Q_a, Q_b]) (N, 4 C G): q first.
+        self.qQ_slot = np.concatenate([self.joint_slot, self.joint_slot + 2 * size])
+        self.qQ_offset = np.concatenate([self.joint_skel_off, self.joint_surf_off])
+        self.qQ_digit = np.concatenate([self.joint_digit, self.joint_digit])
+        # Reconstructed-landmark mask (25,) per digit, for masking invalid digits.
+        self.lm_of_digit = np.zeros((n_c, len(LANDMARKS)), dtype=bool)
+        self.lm_of_digit[self.lm_digit, self.lm_dst] = True
 
     def surface(self, X):
         """
         Surface inverse and CoRs of all digits from {BH} markers (N, 25, 3).
 
         Returns the surface points and CoRs in {BH} (N, 5, G + 1, 3), raw surface angles a, b
-        (N, 5, G) and the gap (N, 5, G).
+        (N, 5, G) and the gap (N, 5, K) of the K CoR-carrying groups.
         """
         pts = X[:, self.point_landmark]
         pts[:, self.marker_less, 0] = self.surface_origin
@@ -438,30 +459,31 @@ class _StackedHand:
         planes = inv['flex_R'].swapaxes(-1, -2)[..., :2, :]         # rows x, y
         # Free angles: each group's origin is its chain point.
         cors, gap = self._cors(local, planes, local)
-        cors = cors @ self.R_surface.swapaxes(-1, -2) + origin
+        cors = cors @ self.R_surface_t
+        cors += origin
         return pts, cors, inv['a'], inv['b'], gap
 
     def _cors(self, points, planes, origins):
         """Run the CoR recursion, distal to proximal, in the planes of the CoR-carrying groups."""
         cors = points.copy()
-        gap = np.zeros(points.shape[:2] + (self.chains.n_groups,))
-        for g in self.cor_groups:
-            cors[:, :, g], gap[:, :, g] = cor_in_plane(
-                cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], self.h_norm[:, g],
-                self.bones[:, g])
+        gap = np.empty(points.shape[:2] + (len(self.cor_steps),))
+        for k, (g, radius_marker, radius_bone) in enumerate(self.cor_steps):
+            cors[:, :, g], gap[:, :, k] = cor_in_plane(
+                cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], radius_marker,
+                radius_bone)
         return cors, gap
 
     def skeletal(self, cors, outputs=('a', 'b', 'd', 'joint_R')):
         """Skeletal inverse of all digits from a CoR chain (N, 5, G + 1, 3) in {BH}."""
-        origin = np.where(self.skeletal_from_cor[:, None],
-                          cors[:, self.digit_rows, self.base_point], self.o_skeletal)
-        local = (cors - origin[:, :, None]) @ self.R_skeletal
+        origin = cors[:, self.digit_rows, self.base_point, None]
+        origin[:, self.found_first, 0] = self.o_skeletal[self.found_first]
+        local = (cors - origin) @ self.R_skeletal
         return self.chains.inverse(local, self.skeletal_rules, outputs)
 
     def _skeletal_planes(self, frames):
         """Rows x, y (N, 5, G, 2, 3) in {BH} of skeletal frames (N, 5, G, 3, 3)."""
-        R = self.R_skeletal[:, None] @ frames
-        return np.ascontiguousarray(R.swapaxes(-1, -2)[..., :2, :])
+        return np.ascontiguousarray((frames.swapaxes(-1, -2)[..., :2, :]
+                                     @ self.R_skeletal_t[:, None]))
 
     def refine(self, pts, cors, skel):
         """
@@ -491,35 +513,50 @@ class _StackedHand:
         """
         planes = self._skeletal_planes(skel['joint_R'])
         out = cors.copy()
-        gap = np.zeros(cors.shape[:2] + (self.chains.n_groups,))
-        first = self.cor_groups_up[0]
-        fixed = self.skeletal_from_cor
-        out[:, fixed, first] = self.o_fixed_first
-        for g in self.cor_groups_up:
-            rows = slice(None) if g != first else self.found_first
-            out[:, rows, g], gap[:, rows, g] = cor_in_plane(
-                out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g],
-                self.h_norm[rows, g], self.bones[rows, g - 1])
+        gap = np.zeros(cors.shape[:2] + (len(self.proximal_steps),))
+        out[:, self.skeletal_from_cor, self.cor_groups_up[0]] = self.o_fixed_first
+        for k, (g, rows, radius_marker, radius_bone) in enumerate(self.proximal_steps):
+            out[:, rows, g], gap[:, rows, k] = cor_in_plane(
+                out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radius_marker,
+                radius_bone)
         return out, gap
 
-    def forward(self, q_a, q_b):
+    def forward(self, raw_a, raw_b):
         """
-        Run the validation path of all digits: q (N, 5, G) -> x-hat and X-hat in {BH}.
+        Run the validation path of all digits: raw skeletal angles -> x-hat and X-hat in {BH}.
 
-        Returns the model chain points (N, 5, G + 1, 3) and the model markers of points
-        1 ... G (N, 5, G, 3), NaN where a point has no marker.
+        Parameters
+        ----------
+        raw_a, raw_b : ndarray, shape (N, 5, G)
+            Raw D-H angles (rad) of the skeletal table, i.e. q plus the theta offsets
+            (``skeletal_off_a``, ``skeletal_off_b``).
+
+        Returns
+        -------
+        cors_hat : ndarray, shape (N, 5, G + 1, 3)
+            Model chain points in {BH}.
+        hats : ndarray, shape (N, 5, G, 3)
+            Model markers of points 1 ... G in {BH}, NaN where a point has no marker.
+
         """
         chains = self.chains
-        d = _poly(self.d_poly, q_b)
-        pts, joint_R = chains.forward(q_a + self.skeletal_off_a, q_b + self.skeletal_off_b,
-                                      self.bones, d)
-        cors_hat = pts @ self.R_skeletal.swapaxes(-1, -2) + self.o_skeletal[:, None]
-        seg = joint_R[:, self.digit_rows[:, None], self.seg_group]  # (N, 5, G - 1, 3, 3)
-        h = (self.R_skeletal[:, None] @ (seg @ self.h_filled[..., None]))[..., 0]
-        hats = np.empty(cors_hat.shape[:2] + (chains.n_groups, 3))
-        hats[:, :, :-1] = np.where(self.h_valid[..., None], cors_hat[:, :, 1:-1] + h, np.nan)
-        hats[:, :, -1] = cors_hat[:, :, -1]
-        return cors_hat, hats
+        n_g = chains.n_groups
+        if self.d_constant:
+            d = self.d_poly[-1]
+        else:
+            d = _poly(self.d_poly, raw_b - self.skeletal_off_b)
+        pts, joint_R = chains.forward(raw_a, raw_b, self.bones, d)
+        # Chain points and markers (point + its h, NaN where none) in the skeletal base
+        # frames, then into {BH} with one product.
+        local = np.empty(pts.shape[:2] + (2 * n_g + 1, 3))
+        local[:, :, :n_g + 1] = pts
+        np.add(pts[:, :, 1:-1],
+               (joint_R[:, self.digit_rows[:, None], self.seg_group] @ self.h_column)[..., 0],
+               out=local[:, :, n_g + 1:-1])
+        local[:, :, -1] = pts[:, :, -1]
+        out = local @ self.R_skeletal_t
+        out += self.o_skeletal[:, None]
+        return out[:, :, :n_g + 1], out[:, :, n_g + 1:]
 
 
 class HandPipeline:
@@ -618,7 +655,8 @@ class HandPipeline:
         """All digits of all frames at once; invalid digits are computed, then masked."""
         hand = self._hand
         n_frames = m.shape[0]
-        digit_valid = bh_valid[:, None] & np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
+        digit_valid = np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
+        digit_valid &= bh_valid[:, None]
         pts, cors, Q_a, Q_b, gap = hand.surface(X)
         step = hand.proximal if self.cor_order == 'proximal' else hand.refine
         final = ('a', 'b', 'd', 'joint_R')
@@ -628,32 +666,37 @@ class HandPipeline:
             cors, gap = step(pts, cors, skel)
             skel = hand.skeletal(cors, final if i + 1 == self.refinements else (
                 ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
-        q_a = skel['a'] - hand.skeletal_off_a
-        q_b = skel['b'] - hand.skeletal_off_b
-        _, hats = hand.forward(q_a, q_b)
-        # Joint-space outputs, scattered from the padded groups to the 26 JOINTS columns.
-        joint_ok = digit_valid[:, hand.joint_digit]
-        raw = np.concatenate([skel['a'].reshape(n_frames, -1),
-                              skel['b'].reshape(n_frames, -1)], axis=1)
-        q = np.where(joint_ok, raw[:, hand.joint_slot] - hand.joint_skel_off, np.nan)
-        raw = np.concatenate([Q_a.reshape(n_frames, -1), Q_b.reshape(n_frames, -1)], axis=1)
-        Q = np.where(joint_ok, raw[:, hand.joint_slot] - hand.joint_surf_off, np.nan)
-        skel_d = np.where(joint_ok & hand.joint_one_dof,
+        _, hats = hand.forward(skel['a'], skel['b'])
+        # Joint-space outputs, gathered from the padded groups to the 26 JOINTS columns (q
+        # and Q in one gather).
+        qQ = np.concatenate((skel['a'], skel['b'], Q_a, Q_b), axis=1).reshape(n_frames, -1)
+        qQ = qQ[:, hand.qQ_slot]
+        qQ -= hand.qQ_offset
+        skel_d = np.where(hand.joint_one_dof,
                           skel['d'].reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
         # CoRs and their joint frames in the real {BH}.
-        cor_ok = digit_valid[:, hand.cor_digit]
         cors15 = cors.reshape(n_frames, -1, 3)[:, hand.cor_point]
-        rot = skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
-        rot = (hand.refl @ hand.R_skeletal[hand.cor_digit]) @ rot @ hand.refl
+        rot = hand.cor_rotation @ skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
         cor_frames = np.empty((n_frames, len(CORS), 4, 4))
-        cor_frames[..., :3, :3] = rot
-        cor_frames[..., :3, 3] = cors15 @ hand.refl
+        if hand.reflected:
+            cor_frames[..., :3, :3] = rot @ hand.refl
+            cor_frames[..., :3, 3] = cors15 @ hand.refl
+        else:
+            cor_frames[..., :3, :3] = rot
+            cor_frames[..., :3, 3] = cors15
         cor_frames[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
-        cor_frames[~cor_ok] = np.nan
-        cors15[~cor_ok] = np.nan
         hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
-        hat_bh[:, hand.lm_dst] = np.where(digit_valid[:, hand.lm_digit, None],
-                                          hats.reshape(n_frames, -1, 3)[:, hand.lm_src],
-                                          np.nan)
-        gap = np.where(digit_valid, gap[:, :, hand.cor_groups].max(axis=2), np.nan)
-        return q, Q, skel_d, cors15, cor_frames, hat_bh, digit_valid, gap
+        hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
+        gap = gap.max(axis=2)
+        if not digit_valid.all():
+            invalid = ~digit_valid
+            qQ[invalid[:, hand.qQ_digit]] = np.nan
+            skel_d[invalid[:, hand.joint_digit]] = 0.0
+            cor_bad = invalid[:, hand.cor_digit]
+            cor_frames[cor_bad] = np.nan
+            cors15[cor_bad] = np.nan
+            hat_bh[(invalid[:, :, None] & hand.lm_of_digit).any(axis=1)] = np.nan
+            gap[invalid] = np.nan
+        n_joints = len(JOINTS)
+        return (qQ[:, :n_joints], qQ[:, n_joints:], skel_d, cors15, cor_frames, hat_bh,
+                digit_valid, gap)
