@@ -34,34 +34,39 @@ Rotations are 3x3 (columns = frame axes in the chain's base frame) plus an origi
 not 4x4: a point v in the base frame has local coordinates ``(v - o) @ R`` (a transpose, not an
 inverse). Arrays are batch-first with a chain axis: ``(N, C, ...)``.
 
-The inverse carries the chain's remaining points and the rows of the current rotation as one
-stack of row vectors in the current frame, so that each rotation step is one matrix product
-for all of them (few numpy calls per group: the single-frame cost is call overhead).
+Both passes carry row vectors (the chain's remaining points, the rows of the current rotation)
+in the current frame and turn them one elementary rotation at a time. ``v @ Rz(t)`` turns the
+pair (x, y) of v, ``v @ Rx(t)`` the pair (y, z): each is one complex multiplication by
+``exp(-i t)`` of a complex view of the stack (x + iy, resp. y + iz), for all rows and chains at
+once. Inside, the stack is row-first, ``(rows, N, C, 3)``, and a single frame drops its batch
+axis (``(rows, C, 3)``): the single-frame cost is numpy's per-call overhead, lowest for
+one-dimensional operands (hence also constants tiled over the rows, and the scratch stack with
+its views built once per thread for one frame), and a batch runs long inner loops.
 """
 
 from collections import namedtuple
+import threading
 
 import numpy as np
 
-#: Rz(theta) = cos(theta) * _EC + sin(theta) * _ES + _EI.
-_EC = np.diag([1.0, 1.0, 0.0])
-_ES = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-_EI = np.diag([0.0, 0.0, 1.0])
-#: cos(theta - _SHIFT) = (cos(theta), sin(theta)).
-_SHIFT = np.array([0.0, np.pi / 2])
 _EYE = np.eye(3)
 
 #: Outputs ``StackedChains.inverse`` can return.
 INVERSE_OUTPUTS = ('a', 'b', 'L', 'd', 'flex_R', 'joint_R', 'origin')
 
 
-class AngleRules(namedtuple('AngleRules', 'free_a fixed_a free_b fixed_b flags locked')):
+class AngleRules(namedtuple('AngleRules',
+                            'free_a fixed_a free_b fixed_b flags locked negated',
+                            defaults=(None,))):
     """
     Raw angle rules of ``StackedChains.inverse`` (from ``angle_rules``), (C, G) each.
 
     ``flags`` is ``(scale_a, shift_a, scale_b, shift_b)``: per group, whether any chain needs
-    the multiplication by ``free`` / the addition of ``fixed`` (the others are skipped);
+    the multiplication by ``free`` / the addition of ``fixed`` (``inverse`` skips the additions
+    no chain needs; its multiplication by ``-free`` also negates, so it always runs);
     ``locked`` (tuple of bool per group) whether any chain has a locked angle there.
+    ``negated`` holds ``-free_a``, ``-fixed_a``, ``-free_b``, ``-fixed_b`` per group (tuples of
+    G arrays (C,)), the form ``inverse`` uses (it derives them when ``negated`` is None).
     """
 
     __slots__ = ()
@@ -72,7 +77,13 @@ class AngleRules(namedtuple('AngleRules', 'free_a fixed_a free_b fixed_b flags l
         arrays = (free_a, fixed_a, free_b, fixed_b)
         flags = tuple(tuple(bool(v) for v in (x != ref).any(axis=0))
                       for x, ref in zip(arrays, (1.0, 0.0, 1.0, 0.0)))
-        return cls(*arrays, flags, tuple(bool(v) for v in np.asarray(locked).any(axis=0)))
+        return cls(*arrays, flags, tuple(bool(v) for v in np.asarray(locked).any(axis=0)),
+                   _negated(arrays))
+
+
+def _negated(arrays):
+    """Return ``-x.T`` of each (C, G) array as a tuple of its G rows (C,)."""
+    return tuple(tuple(np.ascontiguousarray(-np.asarray(x, dtype=float).T)) for x in arrays)
 
 
 def rx(alpha):
@@ -81,9 +92,9 @@ def rx(alpha):
     return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
 
 
-def _cs(theta):
-    """Return cos and sin of ``theta`` (N, C) shaped (N, C, 1, 1), to scale 3x3 templates."""
-    return np.cos(theta)[..., None, None], np.sin(theta)[..., None, None]
+def _turn(alpha):
+    """Return ``exp(-i alpha)`` with the entries of ``rx(alpha)``: ``v @ Rx`` on (y + iz)."""
+    return np.cos(alpha) - 1j * np.sin(alpha)
 
 
 class StackedChains:
@@ -119,8 +130,8 @@ class StackedChains:
         self.pads = np.array([n_groups - len(lay.dofs) for lay in self.layouts])
         self.two_dof = np.zeros((n_chains, n_groups), dtype=bool)
         self.one_dof = np.zeros((n_chains, n_groups), dtype=bool)
-        first_twist = np.broadcast_to(np.eye(3), (n_chains, n_groups, 3, 3)).copy()
-        self._after = first_twist.copy()   # Rx(alpha) closing each group
+        alpha_first = np.zeros((n_chains, n_groups))    # W = Rx(alpha_first), 0: W = I
+        alpha_after = np.zeros((n_chains, n_groups))    # Rx(alpha) closing each group
         self.row_group, self.row_is_first = [], []
         for c, lay in enumerate(self.layouts):
             groups, firsts = [], []
@@ -129,41 +140,131 @@ class StackedChains:
                 g = self.pads[c] + k
                 if dof == 2:
                     self.two_dof[c, g] = True
-                    first_twist[c, g] = rx(lay.alphas[row])
+                    alpha_first[c, g] = lay.alphas[row]
                     groups += [g, g]
                     firsts += [True, False]
                 else:
                     self.one_dof[c, g] = True
                     groups.append(g)
                     firsts.append(False)
-                self._after[c, g] = rx(lay.alphas[row + dof - 1])
+                alpha_after[c, g] = lay.alphas[row + dof - 1]
                 row += dof
             self.row_group.append(np.array(groups, dtype=int))
             self.row_is_first.append(np.array(firsts, dtype=bool))
-        # Rz(a) . W = cos(a) * _ka_c + sin(a) * _ka_s + _ka_1 (per chain and group).
-        self._ka_c = _EC @ first_twist
-        self._ka_s = _ES @ first_twist
-        self._ka_1 = _EI @ first_twist
-        # The bone's translation in the joint frame is (L, 0, d); d only for one-DoF groups.
-        self._tmask = np.zeros((n_chains, n_groups, 1, 3))
-        self._tmask[..., 0, 0] = 1.0
-        self._tmask[..., 0, 2] = self.one_dof
         self._one = self.one_dof.astype(float)
-        # The same as (C, G, 3, 9) templates for one product with (cos, sin, 1): Rz(a) . W,
-        # and Rz(b) . Rx(alpha), the group's second step with its closing twist folded in.
-        self._ka = np.stack([self._ka_c, self._ka_s, self._ka_1], axis=2).reshape(
-            n_chains, n_groups, 3, 9)
-        self._kb = np.stack([_EC @ self._after, _ES @ self._after, _EI @ self._after],
-                            axis=2).reshape(n_chains, n_groups, 3, 9)
-        self._after_t = np.ascontiguousarray(self._after.swapaxes(-1, -2))
-        # The bone's translation (L, 0, d) in the joint frame, from the next point's
-        # coordinates v' in the frame after the closing twist: v' @ _tproj, in that frame.
-        tproj = self._after_t * self._tmask @ self._after
-        diagonal = (tproj == tproj * np.eye(3)).all()
-        self._tdiag = np.diagonal(tproj, axis1=-2, axis2=-1)[:, :, None] if diagonal else None
-        self._tproj = tproj
-        # d = the joint-frame z of the next point, from v': v' . _dvec (0 for two-DoF groups).
-        self._dvec = self._after[..., 2, :] * self._one[..., None]
+        # The twists as complex factors on (y + iz), group-first (G, C), broadcast over a
+        # stack's rows; for one frame also tiled over the rows the inverse turns (W: g ...,
+        # the closing twist: g + 1 ..., of G + 3) and the forward's 3 rows, to multiply a flat
+        # view without broadcasting.
+        self._turn_a = np.ascontiguousarray(_turn(alpha_first).T)
+        self._turn_b = np.ascontiguousarray(_turn(alpha_after).T)
+        n_rows = n_groups + 3
+        self._turn_a_rows = [np.tile(t, n_rows - g) for g, t in enumerate(self._turn_a)]
+        self._turn_b_rows = [np.tile(t, n_rows - g - 1) for g, t in enumerate(self._turn_b)]
+        self._turn_a_3 = [np.tile(t, 3) for t in self._turn_a]
+        self._turn_b_3 = [np.tile(t, 3) for t in self._turn_b]
+        # The bone's translation in the joint frame is (L, 0, d) of the next point's
+        # coordinates u there: u * _tmask (d only for one-DoF groups), group-first (G, C, 3).
+        self._tmask = np.zeros((n_groups, n_chains, 3))
+        self._tmask[..., 0] = 1.0
+        self._tmask[..., 2] = self._one.T
+        self._one_t = np.ascontiguousarray(self._one.T)
+        self._scratch = threading.local()
+
+    def __getstate__(self):
+        """Return the state without the per-thread scratch arrays."""
+        state = self.__dict__.copy()
+        del state['_scratch']
+        return state
+
+    def __setstate__(self, state):
+        """Restore the state, with empty scratch arrays."""
+        self.__dict__.update(state)
+        self._scratch = threading.local()
+
+    def _workspace(self, kind, n):
+        """
+        Return the scratch arrays and views of ``inverse`` or ``forward`` for N frames.
+
+        Those of one frame are built once per thread and reused (building the views costs
+        about as much as the math); the outputs are always new arrays.
+        """
+        if n == 1:
+            cached = getattr(self._scratch, kind, None)
+            if cached is None:
+                cached = self._build_inverse(1) if kind == 'inverse' else self._build_forward(1)
+                setattr(self._scratch, kind, cached)
+            return cached
+        return self._build_inverse(n) if kind == 'inverse' else self._build_forward(n)
+
+    def _build_inverse(self, n):
+        """Scratch stack of ``inverse`` and its per-group views (see ``_workspace``)."""
+        c, g_count = self.n_chains, self.n_groups
+        single = n == 1
+        lead = (c,) if single else (n, c)
+        ws = _Scratch()
+        # Rows: point 1 (relative to the origin), the bones 1-2 ... (G-1)-G, the rows of R.
+        ws.stack = stack = np.empty((g_count + 3,) + lead + (3,))
+        ws.first, ws.bones = stack[0], stack[1:g_count]
+        xs, ys = stack[..., 0], stack[..., 1]
+        z01 = stack[..., :2].view(complex)[..., 0]                  # x + iy, (rows, N, C)
+        z12 = stack[..., 1:].view(complex)[..., 0]                  # y + iz
+        if single:                                                  # flat: rows g ... at g * C
+            z12, cut, turn_a, turn_b = z12.reshape(-1), c, self._turn_a_rows, self._turn_b_rows
+            ws.eye = stack[g_count:].reshape(-1)
+            ws.eye_src = np.tile(_EYE[:, None], (1, c, 1)).ravel()
+        else:
+            cut, turn_a, turn_b = 1, self._turn_a, self._turn_b
+            ws.eye, ws.eye_src = stack[g_count:], _EYE[:, None, None, :]
+        ws.rot = stack[g_count:].view('V24')[..., 0]                # the rows of R, (3, N, C)
+        ws.rot12 = z12[g_count * cut:]
+        # -a, -b (N, C, G): negated raw angles, flipped once at the end.
+        ws.angles = np.empty((2, n, c, g_count))
+        ang_a, ang_b = ws.angles[:, 0] if single else ws.angles
+        ws.turn = turn = np.empty(lead, dtype=complex)              # exp(-i angle)
+        ws.turn_re, ws.turn_im = turn.real, turn.imag
+        ws.steps = [(ys[g], xs[g], ang_a[..., g], ang_b[..., g], z01[g:], z12[g * cut:],
+                     z12[(g + 1) * cut:], turn_a[g], turn_b[g], stack[g], stack[g + 1])
+                    for g in range(g_count)]
+        ws.tip_x, ws.tip_z = xs[:g_count], stack[:g_count, ..., 2]
+        ws.one = self._one_t if single else self._one_t[:, None]
+        ws.single = single
+        return ws
+
+    def _build_forward(self, n):
+        """Scratch rows of ``forward`` and its per-group views (see ``_workspace``)."""
+        c, g_count = self.n_chains, self.n_groups
+        single = n == 1
+        lead = (c,) if single else (n, c)
+        ws = _Scratch()
+        ws.rows = rows = np.empty((3,) + lead + (3,))               # the rows of R
+        z01 = rows[..., :2].view(complex)[..., 0]                   # x + iy, (3, N, C)
+        z12 = rows[..., 1:].view(complex)[..., 0]                   # y + iz
+        # -a + 0 b (NaN where b is) and -b, (N, C, G), and their exp(-i ...) per group: one
+        # frame spreads them over the 3 rows of R, (G, 3 * C), to turn flat views of the rows
+        # (one-dimensional products); a batch broadcasts them over the rows, (G, N, C).
+        ws.angles = np.empty((2, n, c, g_count))
+        ws.turns = turns = np.empty((2, n, c, g_count), dtype=complex)
+        flat = turns.reshape(-1)
+        ws.angles_flat, ws.turns_re, ws.turns_im = ws.angles.reshape(-1), flat.real, flat.imag
+        if single:
+            ws.z01, ws.z12 = z01.reshape(-1), z12.reshape(-1)
+            ws.eye, ws.eye_src = rows.reshape(-1), np.tile(_EYE[:, None], (1, c, 1)).ravel()
+            spread = np.empty((2, g_count, 3, c), dtype=complex)
+            ws.spread, ws.spread_src = spread, turns[:, 0].transpose(0, 2, 1)[:, :, None]
+            per_group = spread.reshape(2, g_count, 3 * c)
+            twist_a, twist_b = self._turn_a_3, self._turn_b_3
+        else:
+            ws.z01, ws.z12 = z01, z12
+            ws.eye, ws.eye_src = rows, _EYE[:, None, None, :]
+            ws.spread = None
+            per_group = turns.transpose(0, 3, 1, 2)
+            twist_a, twist_b = self._turn_a, self._turn_b
+        ws.rot = rows.view('V24')[..., 0]
+        ws.steps = [(per_group[0, g], twist_a[g], per_group[1, g],
+                     twist_b[g] if g + 1 < g_count else None) for g in range(g_count)]
+        ws.single = single
+        return ws
 
     # ---------------------------------------------------------------- row bookkeeping
 
@@ -240,10 +341,14 @@ class StackedChains:
 
         The next point relative to the current origin, the remaining bones (point-to-point
         differences) and the rows of the current rotation are one stack of row vectors in the
-        current frame, rotated by one product per step; the next point is always the stack's
-        first row. The bone then ends at the next point (its translation in the joint frame
-        is (L, 0, d), the next point's coordinates (L, ~0, d) with free angles), except where
-        an angle is locked: the dropped part is then carried into the next bone.
+        current frame; each elementary rotation (Rz(a), W, Rz(b), the closing twist) turns
+        the stack by one complex multiplication; the next point is always the stack's first
+        remaining row. The closing twist turns only the rows after it, so the next point u
+        stays in the joint frame: the bone ends there (its translation in the joint frame is
+        (L, 0, d), u = (L, ~0, d) with free angles), except where an angle is locked: the
+        dropped part of u is then carried into the next bone. The last group's closing twist
+        is not needed. Angles are solved negated (the turn by t is
+        ``exp(-i t) = cos(-t) + i sin(-t)``) and flipped once at the end.
 
         Parameters
         ----------
@@ -253,7 +358,8 @@ class StackedChains:
         rules : AngleRules
             From ``angle_rules``.
         outputs : collection of str
-            The outputs wanted (``INVERSE_OUTPUTS``); the others are not computed.
+            The outputs wanted (``INVERSE_OUTPUTS``); the others are not computed (``a``
+            and ``b`` are always returned).
 
         Returns
         -------
@@ -266,66 +372,77 @@ class StackedChains:
 
         """
         n, c, g_count = points.shape[0], self.n_chains, self.n_groups
-        free_a, fixed_a, free_b, fixed_b, (scale_a, shift_a, scale_b, shift_b), _ = rules
-        a_out, b_out = np.empty((n, c, g_count)), np.empty((n, c, g_count))
-        out = {'a': a_out, 'b': b_out}
+        *_, (_, shift_a, _, shift_b), locked, negated = rules
+        nfree_a, nfixed_a, nfree_b, nfixed_b = negated or _negated(rules[:4])
         want_flex, want_joint = 'flex_R' in outputs, 'joint_R' in outputs or 'origin' in outputs
-        if want_flex:
-            out['flex_R'] = flex = np.empty((n, c, g_count, 3, 3))
-        if want_joint:
-            joint = np.empty((n, c, g_count, 3, 3))             # joint frame . Rx(alpha)
         want_L, want_d, want_o = 'L' in outputs, 'd' in outputs, 'origin' in outputs
-        if want_L or want_d or want_o:
-            nxt = np.empty((n, c, g_count, 3))                   # next point, v'
-        # Rows: point 1 (relative to the origin), the bones 1-2 ... (G-1)-G, the rows of R.
-        T = np.empty((n, c, g_count + 3, 3))
-        np.subtract(points[:, :, 2:], points[:, :, 1:-1], out=T[:, :, 1:g_count])
-        T[:, :, 0] = points[:, :, 1]
-        T[:, :, g_count:] = _EYE
-        cs = np.empty((n, c, 1, 3))                              # (cos, sin, 1)
-        cs[..., 2] = 1.0
-        csv = cs[:, :, 0, :2]
-        tdiag = self._tdiag
-        for g in range(g_count):
-            p = T[:, :, 0]
-            a = np.arctan2(p[..., 1], p[..., 0], out=a_out[:, :, g])
-            if scale_a[g]:
-                a *= free_a[:, g]
-            if shift_a[g]:
-                a += fixed_a[:, g]
-            np.cos(a[..., None] - _SHIFT, out=csv)
-            T = T @ (cs @ self._ka[:, g]).reshape(n, c, 3, 3)   # flexion frame
-            if want_flex:
-                flex[:, :, g] = T[:, :, -3:]
-            p = T[:, :, 0]
-            b = np.arctan2(p[..., 1], p[..., 0], out=b_out[:, :, g])
-            if scale_b[g]:
-                b *= free_b[:, g]
-            if shift_b[g]:
-                b += fixed_b[:, g]
-            np.cos(b[..., None] - _SHIFT, out=csv)
-            T = T @ (cs @ self._kb[:, g]).reshape(n, c, 3, 3)   # joint frame . Rx(alpha)
-            if want_joint:
-                joint[:, :, g] = T[:, :, -3:]
-            if want_L or want_d or want_o:
-                nxt[:, :, g] = T[:, :, 0]
-            if g + 1 < g_count:
-                if rules.locked[g]:
-                    # The part of the next point the bone does not reach starts the next bone.
-                    v = T[:, :, 0]
-                    T[:, :, 1] += v - (v * tdiag[:, g, 0] if tdiag is not None
-                                       else (v[..., None, :] @ self._tproj[:, g])[..., 0, :])
-                T = T[:, :, 1:]
-        if want_L:
-            out['L'] = nxt[..., 0]
-        if want_d:
-            out['d'] = (nxt[..., None, :] @ self._dvec[..., None])[..., 0, 0]
+        ws = self._workspace('inverse', n)
+        single = ws.single
+        src = points.transpose(2, 0, 1, 3)
+        if single:
+            src = src[:, 0]
+        ws.first[...] = src[1]
+        np.subtract(src[2:], src[1:-1], out=ws.bones)
+        ws.eye[...] = ws.eye_src
+        rot, turn, turn_re, turn_im = ws.rot, ws.turn, ws.turn_re, ws.turn_im
+        if want_flex:
+            out_flex = np.empty((n, c, g_count, 3, 3))
+            flex = _blocks(out_flex, single)
         if want_joint:
-            out['joint_R'] = joint @ self._after_t
+            out_joint = np.empty((n, c, g_count, 3, 3))
+            joint = _blocks(out_joint, single)
+        for g, (y, x, ang_a, ang_b, rows01, rows12, rows12_next, twist_a, twist_b, u,
+                u_next) in enumerate(ws.steps):
+            t = np.arctan2(y, x, out=ang_a)
+            t *= nfree_a[g]
+            if shift_a[g]:
+                t += nfixed_a[g]
+            np.cos(t, out=turn_re)
+            np.sin(t, out=turn_im)
+            rows01 *= turn                                          # Rz(a)
+            rows12 *= twist_a                                       # W: flexion frame
+            if want_flex:
+                flex[g] = rot
+            t = np.arctan2(y, x, out=ang_b)
+            t *= nfree_b[g]
+            if shift_b[g]:
+                t += nfixed_b[g]
+            np.cos(t, out=turn_re)
+            np.sin(t, out=turn_im)
+            rows01 *= turn                                          # Rz(b): joint frame
+            if want_joint:
+                if not g:
+                    # A NaN in a first point's z alone leaves a but not b finite: spread the
+                    # NaN (x, y) of the rows of R to their z, as the full 3x3 step does.
+                    ws.rot12 *= 1.0
+                joint[g] = rot
+            if g + 1 < g_count:
+                if locked[g]:
+                    # The part of the next point u the bone does not reach starts the next bone.
+                    u_next += u - u * self._tmask[g]
+                rows12_next *= twist_b                              # closing twist
+        angles = np.negative(ws.angles)
+        out = {'a': angles[0], 'b': angles[1]}
+        if want_flex:
+            out['flex_R'] = out_flex
+        if want_joint:
+            out['joint_R'] = out_joint
+        by_group = (slice(None), 0) if single else (slice(None),)
+        if want_L or want_o:
+            L = np.empty((n, c, g_count))
+            L.transpose(2, 0, 1)[by_group] = ws.tip_x
+            if want_L:
+                out['L'] = L
+        if want_d or want_o:
+            d = np.empty((n, c, g_count))
+            np.multiply(ws.tip_z, ws.one, out=d.transpose(2, 0, 1)[by_group])
+            if want_d:
+                out['d'] = d
         if want_o:
-            step = (nxt[..., None, :] @ self._tproj @ joint.swapaxes(-1, -2))[..., 0, :]
-            origin = out['origin'] = np.zeros((n, c, g_count, 3))
-            np.cumsum(step[:, :, :-1], axis=2, out=origin[:, :, 1:])
+            origin = out['origin'] = np.empty((n, c, g_count, 3))
+            origin[:, :, 0] = 0.0
+            np.add.accumulate(_steps(out_joint[:, :, :-1], L[..., :-1], d[..., :-1]), axis=2,
+                              out=origin[:, :, 1:])
         return out
 
     # ------------------------------------------------------------------------ forward
@@ -333,6 +450,11 @@ class StackedChains:
     def forward(self, a, b, lengths, offsets):
         """
         Forward kinematics of all chains, base frames = identity.
+
+        The rows of the rotation are turned group by group by Rz(a), W, Rz(b) and the closing
+        twist (complex multiplications, as in ``inverse``); each joint frame is stored before
+        its closing twist. A NaN ``b`` is carried into that group's ``a`` so that it voids
+        the whole frame, as a full 3x3 step would.
 
         Parameters
         ----------
@@ -350,24 +472,45 @@ class StackedChains:
 
         """
         n, c, g_count = a.shape
-        # Each group's whole step with its closing twist, M = Rz(a) W . Rz(b) Rx(alpha).
-        cs = np.empty((n, c, g_count, 1, 3))
-        cs[..., 2] = 1.0
-        np.cos(a[..., None] - _SHIFT, out=cs[..., 0, :2])
-        Ka = (cs @ self._ka).reshape(n, c, g_count, 3, 3)
-        np.cos(b[..., None] - _SHIFT, out=cs[..., 0, :2])
-        M = Ka @ (cs @ self._kb).reshape(n, c, g_count, 3, 3)
-        # R[g] = joint frame g . Rx(alpha_g), the frame the next group starts from.
-        R = np.empty((n, c, g_count, 3, 3))
-        R[:, :, 0] = M[:, :, 0]
-        for g in range(1, g_count):
-            np.matmul(R[:, :, g - 1], M[:, :, g], out=R[:, :, g])
-        # The bone (L, 0, d) in joint frame g is (L, 0, d) . Rx(alpha_g) in R[g].
-        t = np.zeros((n, c, g_count, 1, 3))
-        t[..., 0, 0] = lengths
-        t[..., 0, 2] = offsets * self._one
-        points = np.zeros((n, c, g_count + 1, 3))
-        np.cumsum(((t @ self._after) @ R.swapaxes(-1, -2))[..., 0, :], axis=2,
-                  out=points[:, :, 1:])
-        joint_R = R @ self._after_t
+        ws = self._workspace('forward', n)
+        angles = ws.angles
+        np.multiply(b, 0.0, out=angles[0])
+        angles[0] -= a
+        np.negative(b, out=angles[1])
+        np.cos(ws.angles_flat, out=ws.turns_re)
+        np.sin(ws.angles_flat, out=ws.turns_im)
+        if ws.spread is not None:
+            ws.spread[...] = ws.spread_src
+        ws.eye[...] = ws.eye_src
+        z01, z12, rot = ws.z01, ws.z12, ws.rot
+        joint_R = np.empty((n, c, g_count, 3, 3))
+        joint = _blocks(joint_R, ws.single)
+        for g, (turn_a, twist_a, turn_b, twist_b) in enumerate(ws.steps):
+            z01 *= turn_a                                           # Rz(a)
+            z12 *= twist_a                                          # W
+            z01 *= turn_b                                           # Rz(b)
+            joint[g] = rot
+            if twist_b is not None:
+                z12 *= twist_b                                      # closing twist
+        points = np.empty((n, c, g_count + 1, 3))
+        points[:, :, 0] = 0.0
+        np.add.accumulate(_steps(joint_R, lengths, offsets * self._one), axis=2,
+                          out=points[:, :, 1:])
         return points, joint_R
+
+
+class _Scratch:
+    """Scratch arrays and views of one ``StackedChains`` pass (attributes)."""
+
+
+def _blocks(frames, single):
+    """View frames (N, C, G, 3, 3) as their rows, (G, 3, N, C) blocks of 3 (N = 1: (G, 3, C))."""
+    blocks = frames.view('V24')[..., 0].transpose(2, 3, 0, 1)
+    return blocks[:, :, 0] if single else blocks
+
+
+def _steps(joint_R, lengths, offsets):
+    """Return each bone (L, 0, d) in the base frame, ``joint_R @ (L, 0, d)`` (N, C, G, 3)."""
+    step = joint_R[..., 0] * lengths[..., None]
+    step += joint_R[..., 2] * offsets[..., None]
+    return step
