@@ -117,6 +117,59 @@ def bh_from_markers(markers):
 PALM_LANDMARKS = ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')
 _PALM = [landmark_index(n) for n in PALM_LANDMARKS]
 
+_ONE = np.ones(())
+#: The validity rules of ``frame_from_cluster`` on the Gram matrix of the two cluster edges:
+#: squared edges above ``MIN_CLUSTER_EDGE**2``, and ``sin^2 > MIN_CLUSTER_SINE**2``, i.e.
+#: ``(ex . ey)^2 < (1 - MIN_CLUSTER_SINE**2) |ex|^2 |ey|^2``.
+_MIN_EDGE2 = np.full((), MIN_CLUSTER_EDGE ** 2)
+_MAX_COS2 = np.full((), 1.0 - MIN_CLUSTER_SINE ** 2)
+
+
+def _horn_maps():
+    """
+    Return the linear maps H (9) -> Horn's N (16) and q q^T (16) -> [R 0; 0 q.q] (16).
+
+    H is the cross-covariance ``sum (t - t_mean)(p - p_mean)^T`` (rows template, columns
+    markers); the unit eigenvector q = (w, x, y, z) of the largest eigenvalue of the
+    symmetric N is the rotation R(q) that maximises ``trace(R H)`` (Horn 1987).
+    """
+    h2n = np.zeros((3, 3, 4, 4))
+    x, y, z = 0, 1, 2
+    for i, j, terms in (
+            (0, 0, ((x, x, 1), (y, y, 1), (z, z, 1))),
+            (0, 1, ((y, z, 1), (z, y, -1))),
+            (0, 2, ((z, x, 1), (x, z, -1))),
+            (0, 3, ((x, y, 1), (y, x, -1))),
+            (1, 1, ((x, x, 1), (y, y, -1), (z, z, -1))),
+            (1, 2, ((x, y, 1), (y, x, 1))),
+            (1, 3, ((z, x, 1), (x, z, 1))),
+            (2, 2, ((x, x, -1), (y, y, 1), (z, z, -1))),
+            (2, 3, ((y, z, 1), (z, y, 1))),
+            (3, 3, ((x, x, -1), (y, y, -1), (z, z, 1)))):
+        for a, b, sign in terms:
+            h2n[a, b, i, j] += sign
+            if i != j:
+                h2n[a, b, j, i] += sign
+    qq2t = np.zeros((4, 4, 4, 4))
+    w, x, y, z = 0, 1, 2, 3
+    for (i, j), terms in {
+            (0, 0): ((w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)),
+            (0, 1): ((x, y, 2), (w, z, -2)),
+            (0, 2): ((x, z, 2), (w, y, 2)),
+            (1, 0): ((x, y, 2), (w, z, 2)),
+            (1, 1): ((w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)),
+            (1, 2): ((y, z, 2), (w, x, -2)),
+            (2, 0): ((x, z, 2), (w, y, -2)),
+            (2, 1): ((y, z, 2), (w, x, 2)),
+            (2, 2): ((w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)),
+            (3, 3): ((w, w, 1), (x, x, 1), (y, y, 1), (z, z, 1))}.items():
+        for a, b, sign in terms:
+            qq2t[a, b, i, j] += sign
+    return h2n.reshape(9, 16), qq2t.reshape(16, 16)
+
+
+_H2N, _QQ2T = _horn_maps()
+
 
 def bh_from_palm(markers, template):
     """
@@ -126,9 +179,15 @@ def bh_from_palm(markers, template):
     cluster edges into a frame jitter that the whole hand inherits. The BH cluster and the
     index and middle MCP markers are rigid with the hand base (CMC2/3 are static), so once
     their positions in {BH} are identified (S1), the frame is better found as the rigid
-    transform that best maps that template onto the markers (Kabsch, SVD). In S1 it is the
-    cluster frame. A missing MCP marker drops out of the fit; the BH cluster itself must be
-    present and not degenerate (as for ``bh_from_markers``).
+    transform that best maps that template onto the markers. In S1 it is the cluster frame.
+    A missing MCP marker drops out of the fit; the BH cluster itself must be present and not
+    degenerate (the validity rules of ``bh_from_markers``).
+
+    The rotation is the least-squares proper rotation: Kabsch's ``V diag(1, 1, d) U^T`` of
+    the cross-covariance ``H = U S V^T`` with the reflection fix ``d = det(V U^T)``. It is
+    computed as Horn's unit quaternion (the eigenvector of the largest eigenvalue of a
+    symmetric 4x4 matrix linear in H), which is that rotation, a proper one by construction,
+    for one small ``eigh`` instead of an SVD and a determinant.
 
     Parameters
     ----------
@@ -145,25 +204,48 @@ def bh_from_palm(markers, template):
 
     """
     m = np.asarray(markers, dtype=float)
-    _, valid = bh_from_markers(m)
-    pts = m[:, _PALM]
-    w = (np.isfinite(pts).all(axis=-1) & valid[:, None]).astype(float)
-    pts = np.where(w[..., None] > 0, pts, 0.0)
-    total = np.maximum(w.sum(axis=1), 1.0)[:, None]
-    p_mean = (w[..., None] * pts).sum(axis=1) / total
-    t_mean = (w[..., None] * template).sum(axis=1) / total
-    t_c = (template[None] - t_mean[:, None]) * w[..., None]
-    H = t_c.swapaxes(-1, -2) @ (pts - p_mean[:, None])
-    u, _, vt = np.linalg.svd(H)
-    v = vt.swapaxes(-1, -2)
-    d = np.sign(np.linalg.det(v @ u.swapaxes(-1, -2)))
-    v[..., :, 2] *= d[:, None]
-    R = v @ u.swapaxes(-1, -2)
-    out = np.zeros((len(m), 4, 4))
-    out[:, :3, :3] = R
-    out[:, :3, 3] = p_mean - (R @ t_mean[..., None])[..., 0]
-    out[:, 3, 3] = 1.0
-    out[~valid] = np.nan
+    n = len(m)
+    # Palm markers relative to BH0 (small numbers: H below loses nothing to the {W} offset).
+    rel = np.take(m, _PALM, axis=1)
+    rel -= m[:, _PALM[0]:_PALM[0] + 1]
+    edges = rel[:, 1:3]                                 # BHx - BH0, BHy - BH0
+    gram = edges @ edges.swapaxes(1, 2)
+    nx2 = gram[:, 0, 0]
+    ny2 = gram[:, 1, 1]
+    dot = gram[:, 0, 1]
+    valid = np.minimum(nx2, ny2) > _MIN_EDGE2          # False where a marker is missing
+    limit = nx2 * ny2
+    limit *= _MAX_COS2
+    valid &= dot * dot < limit
+    # Weighted sums in one product: rows [t; 1] of the template against columns [w p, w],
+    # w = 1 for a present marker (a missing one is zero); BH0 always counts, so count >= 1.
+    finite = np.isfinite(rel)
+    w = finite[..., 0] & finite[..., 1] & finite[..., 2]
+    p1 = np.zeros((n, 5, 4))
+    np.copyto(p1[..., :3], rel, where=w[..., None])
+    p1[..., 3] = w
+    p1[:, 0, 3] = _ONE
+    t1 = np.empty((4, 5))
+    t1[:3] = template.T
+    t1[3] = _ONE
+    sums = t1 @ p1                # [[sum w t p^T, sum w t], [sum w p^T, count]]
+    count = sums[:, 3:, 3:]
+    t_sum = sums[:, :3, 3:]
+    p_sum = sums[:, 3:, :3]
+    # count * H = count * sum w t p^T - (sum w t)(sum w p)^T: same rotation as H.
+    H = sums[:, :3, :3] * count
+    H -= t_sum * p_sum
+    _, vec = np.linalg.eigh((H.reshape(n, 9) @ _H2N).reshape(n, 4, 4))
+    q = vec[:, :, 3]
+    out = ((q[:, :, None] * q[:, None, :]).reshape(n, 16) @ _QQ2T).reshape(n, 4, 4)
+    out[:, 3, 3] = _ONE
+    # Translation p_mean - R t_mean, back from BH0-relative coordinates.
+    t = p_sum - t_sum.swapaxes(1, 2) @ out[:, :3, :3].swapaxes(1, 2)
+    t /= count
+    t += m[:, _PALM[0]:_PALM[0] + 1]
+    out[:, :3, 3] = t[:, 0]
+    if np.count_nonzero(valid) < n:
+        out[~valid] = np.nan
     return out, valid
 
 

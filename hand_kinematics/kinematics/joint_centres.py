@@ -34,27 +34,40 @@ whatever the flexion.
 
 import numpy as np
 
+_ZERO = np.zeros(())
+_HALF = np.full((), 0.5)
 
-def _volar_intersection(centre, radius_a, radius_b):
-    """
-    Circle intersection on complex plane coordinates (the one implementation).
+#: From this many rows on, ``cor_in_plane`` works per coordinate: the stacked 2x3 matrix
+#: products it uses for fewer rows (fewest numpy calls) cost per matrix, which dominates
+#: large batches.
+_BATCH_ROWS = 256
 
-    ``centre`` (complex, any shape) is the second circle's centre; the first is about 0.
-    Returns the volar intersection (complex: the one with the larger imaginary part, i.e.
-    larger y) and the gap (m) where the circles miss (the point is then the nearest
-    tangency). Written with complex numbers so that the rotation onto the centre's direction,
-    ``u * (along +/- i across)``, is one product.
+
+def _volar_intersection(dist, sign, radius_a, radius_b):
     """
-    dist = np.abs(centre)
-    along = (radius_a * radius_a - radius_b * radius_b + dist * dist) / (2.0 * dist)
-    across2 = radius_a * radius_a - along * along
+    Circle intersection in the frame of the centre line (the one implementation).
+
+    The first circle is about 0, the second about a centre at distance ``dist`` (any shape)
+    whose x coordinate has the sign of ``sign``. Returns ``along``, ``across`` and the gap
+    (m): the volar intersection is ``(along * u + across * perp(u))`` with u the unit vector
+    to the centre and ``perp(u) = (-u_y, u_x)``; ``across`` carries the sign of u_x, which
+    makes that point the one with the larger y (the two intersections differ in y by
+    ``2 |across| u_x``). The gap is how far the circles miss (the point is then the nearest
+    tangency, ``across = 0``).
+    """
+    ra2 = radius_a * radius_a
+    along = (ra2 - radius_b * radius_b) / dist
+    along += dist
+    along *= _HALF                      # (ra^2 - rb^2 + dist^2) / (2 dist)
+    across = ra2 - along * along        # across^2, negative where the circles miss
+    gap = -across
     # fmax ignores NaN, as the original where/clip pair did for the gap.
-    gap = np.sqrt(np.fmax(-across2, 0.0))
-    across = np.sqrt(np.fmax(across2, 0.0))
-    u = centre / dist
-    # u * (along + i across) and u * (along - i across) differ in y by 2 across Re(u): keep
-    # the one with the larger y.
-    return u * (along + 1j * np.copysign(across, u.real)), gap
+    np.fmax(gap, _ZERO, gap)
+    np.sqrt(gap, gap)
+    np.fmax(across, _ZERO, across)
+    np.sqrt(across, across)
+    np.copysign(across, sign, across)
+    return along, across, gap
 
 
 def circle_intersection_volar(centre_b, radius_a, radius_b):
@@ -81,9 +94,13 @@ def circle_intersection_volar(centre_b, radius_a, radius_b):
 
     """
     b = np.asarray(centre_b, dtype=float)
+    bx, by = b[:, 0], b[:, 1]
     with np.errstate(invalid='ignore', divide='ignore'):
-        w, gap = _volar_intersection(b[:, 0] + 1j * b[:, 1], radius_a, radius_b)
-    return np.stack([w.real, w.imag], axis=-1), gap
+        dist = np.hypot(bx, by)
+        along, across, gap = _volar_intersection(dist, bx, radius_a, radius_b)
+        along /= dist
+        across /= dist
+        return np.stack([bx * along - by * across, by * along + bx * across], axis=-1), gap
 
 
 def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
@@ -108,11 +125,47 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
     gap : ndarray, shape (...)
 
     """
-    # Plane coordinates (x, y) as one complex number: a contiguous (..., 2) float view.
-    b = (plane @ (next_point - origin)[..., None])[..., 0]
-    w, gap = _volar_intersection(b.view(np.complex128)[..., 0], radius_marker, radius_bone)
-    xy = w[..., None].view(np.float64)
-    return origin + (xy[..., None, :] @ plane)[..., 0, :], gap
+    d = next_point - origin
+    if d.size < 3 * _BATCH_ROWS:
+        # Plane coordinates (x, y) as one complex number z (a contiguous float-pair view):
+        # the point is z * (along + i across) / |z|, back in 3-D as (x, y) @ plane.
+        b = plane @ d[..., None]
+        z = b[..., 0].view(np.complex128)[..., 0]
+        dist = abs(z)
+        along, across, gap = _volar_intersection(dist, z.real, radius_marker, radius_bone)
+        w = np.empty_like(z)
+        np.divide(along, dist, w.real)
+        np.divide(across, dist, w.imag)
+        w *= z
+        cor = (w[..., None, None].view(np.float64) @ plane)[..., 0, :]
+        cor += origin
+        return cor, gap
+    # Per coordinate: the same arithmetic on (...) arrays.
+    d0, d1, d2 = d[..., 0], d[..., 1], d[..., 2]
+    px, py = plane[..., 0, :], plane[..., 1, :]
+    bx = px[..., 0] * d0
+    bx += px[..., 1] * d1
+    bx += px[..., 2] * d2
+    by = py[..., 0] * d0
+    by += py[..., 1] * d1
+    by += py[..., 2] * d2
+    dist = bx * bx
+    dist += by * by
+    np.sqrt(dist, dist)
+    along, across, gap = _volar_intersection(dist, bx, radius_marker, radius_bone)
+    along /= dist
+    across /= dist
+    wx = bx * along                     # (wx, wy) = (along u + across perp(u)), u = b / dist
+    wx -= by * across
+    wy = by * along
+    wy += bx * across
+    cor = np.empty(d.shape)
+    for k in range(3):
+        c = cor[..., k]
+        np.multiply(wx, px[..., k], c)
+        c += wy * py[..., k]
+        c += origin[..., k]
+    return cor, gap
 
 
 def cors_from_markers(points, flexion_frames, has_cor, offsets, bone_lengths):
