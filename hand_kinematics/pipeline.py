@@ -449,7 +449,7 @@ class _StackedHand:
         Surface inverse and CoRs of all digits from {BH} markers (N, 25, 3).
 
         Returns the surface points and CoRs in {BH} (N, 5, G + 1, 3), raw surface angles a, b
-        (N, 5, G) and the gap (N, 5, K) of the K CoR-carrying groups.
+        (N, 5, G) and the gap (K, N, 5) of the K CoR-carrying groups.
         """
         pts = X[:, self.point_landmark]
         pts[:, self.marker_less, 0] = self.surface_origin
@@ -466,9 +466,9 @@ class _StackedHand:
     def _cors(self, points, planes, origins):
         """Run the CoR recursion, distal to proximal, in the planes of the CoR-carrying groups."""
         cors = points.copy()
-        gap = np.empty(points.shape[:2] + (len(self.cor_steps),))
+        gap = np.empty((len(self.cor_steps),) + points.shape[:2])
         for k, (g, radius_marker, radius_bone) in enumerate(self.cor_steps):
-            cors[:, :, g], gap[:, :, k] = cor_in_plane(
+            cors[:, :, g], gap[k] = cor_in_plane(
                 cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], radius_marker,
                 radius_bone)
         return cors, gap
@@ -513,10 +513,10 @@ class _StackedHand:
         """
         planes = self._skeletal_planes(skel['joint_R'])
         out = cors.copy()
-        gap = np.zeros(cors.shape[:2] + (len(self.proximal_steps),))
+        gap = np.zeros((len(self.proximal_steps),) + cors.shape[:2])
         out[:, self.skeletal_from_cor, self.cor_groups_up[0]] = self.o_fixed_first
         for k, (g, rows, radius_marker, radius_bone) in enumerate(self.proximal_steps):
-            out[:, rows, g], gap[:, rows, k] = cor_in_plane(
+            out[:, rows, g], gap[k][:, rows] = cor_in_plane(
                 out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radius_marker,
                 radius_bone)
         return out, gap
@@ -629,10 +629,20 @@ class HandPipeline:
         check_marker_units(m)
         if len(m) <= self.CHUNK:
             return self._process(m)
-        # Long batches run in chunks: the arrays of one chunk stay in the CPU cache.
-        parts = [self._process(m[i:i + self.CHUNK]) for i in range(0, len(m), self.CHUNK)]
-        return HandResult(**{f.name: np.concatenate([getattr(r, f.name) for r in parts])
-                             for f in dataclasses.fields(HandResult)})
+        # Long batches run in chunks: the arrays of one chunk stay in the CPU cache, and each
+        # chunk's results are copied out at once, so that its memory is reused (still hot)
+        # by the next chunk instead of all chunks' results being held until the end.
+        out = None
+        for start in range(0, len(m), self.CHUNK):
+            part = self._process(m[start:start + self.CHUNK])
+            if out is None:
+                out = {f.name: np.empty((len(m),) + getattr(part, f.name).shape[1:],
+                                        dtype=getattr(part, f.name).dtype)
+                       for f in dataclasses.fields(HandResult)}
+            stop = start + len(part.q)
+            for name, array in out.items():
+                array[start:stop] = getattr(part, name)
+        return HandResult(**out)
 
     def _process(self, m):
         """Process validated marker frames (N, 25, 3); see ``process``."""
@@ -676,18 +686,18 @@ class HandPipeline:
                           skel['d'].reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
         # CoRs and their joint frames in the real {BH}.
         cors15 = cors.reshape(n_frames, -1, 3)[:, hand.cor_point]
-        rot = hand.cor_rotation @ skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
+        rot = skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
         cor_frames = np.empty((n_frames, len(CORS), 4, 4))
         if hand.reflected:
-            cor_frames[..., :3, :3] = rot @ hand.refl
+            np.matmul(hand.cor_rotation @ rot, hand.refl, out=cor_frames[..., :3, :3])
             cor_frames[..., :3, 3] = cors15 @ hand.refl
         else:
-            cor_frames[..., :3, :3] = rot
+            np.matmul(hand.cor_rotation, rot, out=cor_frames[..., :3, :3])
             cor_frames[..., :3, 3] = cors15
         cor_frames[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
         hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
         hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
-        gap = gap.max(axis=2)
+        gap = gap.max(axis=0)
         if not digit_valid.all():
             invalid = ~digit_valid
             qQ[invalid[:, hand.qQ_digit]] = np.nan
