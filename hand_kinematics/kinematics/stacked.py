@@ -41,7 +41,8 @@ pair (x, y) of v, ``v @ Rx(t)`` the pair (y, z): each is one complex multiplicat
 once. Inside, the stack is row-first, ``(rows, N, C, 3)``, and a single frame drops its batch
 axis (``(rows, C, 3)``): the single-frame cost is numpy's per-call overhead, lowest for
 one-dimensional operands (hence also constants tiled over the rows, and the scratch stack with
-its views built once per thread for one frame), and a batch runs long inner loops.
+its views built once per thread for one frame), and a batch runs long inner loops (hence
+per-chain constants tiled over the frames, and the bones summed in a point-first scratch).
 """
 
 from collections import namedtuple
@@ -186,16 +187,16 @@ class StackedChains:
         """
         Return the scratch arrays and views of ``inverse`` or ``forward`` for N frames.
 
-        Those of one frame are built once per thread and reused (building the views costs
-        about as much as the math); the outputs are always new arrays.
+        Those of one frame and of the last batch size are built once per thread and reused
+        (building the views costs about as much as the math at one frame); the outputs are
+        always new arrays.
         """
-        if n == 1:
-            cached = getattr(self._scratch, kind, None)
-            if cached is None:
-                cached = self._build_inverse(1) if kind == 'inverse' else self._build_forward(1)
-                setattr(self._scratch, kind, cached)
-            return cached
-        return self._build_inverse(n) if kind == 'inverse' else self._build_forward(n)
+        key = kind if n == 1 else kind + '_batch'
+        cached = getattr(self._scratch, key, None)
+        if cached is None or cached.n != n:
+            cached = self._build_inverse(n) if kind == 'inverse' else self._build_forward(n)
+            setattr(self._scratch, key, cached)
+        return cached
 
     def _build_inverse(self, n):
         """Scratch stack of ``inverse`` and its per-group views (see ``_workspace``)."""
@@ -205,7 +206,10 @@ class StackedChains:
         ws = _Scratch()
         # Rows: point 1 (relative to the origin), the bones 1-2 ... (G-1)-G, the rows of R.
         ws.stack = stack = np.empty((g_count + 3,) + lead + (3,))
-        ws.first, ws.bones = stack[0], stack[1:g_count]
+        # The chain points 1 ... G as 24-byte items (a copy with long inner loops), then each
+        # but the first minus its predecessor, in place.
+        ws.points = stack[:g_count].view('V24')[..., 0]
+        ws.bones, ws.before = stack[1:g_count], stack[:g_count - 1]
         xs, ys = stack[..., 0], stack[..., 1]
         z01 = stack[..., :2].view(complex)[..., 0]                  # x + iy, (rows, N, C)
         z12 = stack[..., 1:].view(complex)[..., 0]                  # y + iz
@@ -214,7 +218,7 @@ class StackedChains:
             ws.eye = stack[g_count:].reshape(-1)
             ws.eye_src = np.tile(_EYE[:, None], (1, c, 1)).ravel()
         else:
-            cut, turn_a, turn_b = 1, self._turn_a, self._turn_b
+            cut, turn_a, turn_b = 1, _tiled(self._turn_a, n), _tiled(self._turn_b, n)
             ws.eye, ws.eye_src = stack[g_count:], _EYE[:, None, None, :]
         ws.rot = stack[g_count:].view('V24')[..., 0]                # the rows of R, (3, N, C)
         ws.rot12 = z12[g_count * cut:]
@@ -228,7 +232,7 @@ class StackedChains:
                     for g in range(g_count)]
         ws.tip_x, ws.tip_z = xs[:g_count], stack[:g_count, ..., 2]
         ws.one = self._one_t if single else self._one_t[:, None]
-        ws.single = single
+        ws.single, ws.n = single, n
         return ws
 
     def _build_forward(self, n):
@@ -259,11 +263,18 @@ class StackedChains:
             ws.eye, ws.eye_src = rows, _EYE[:, None, None, :]
             ws.spread = None
             per_group = turns.transpose(0, 3, 1, 2)
-            twist_a, twist_b = self._turn_a, self._turn_b
+            twist_a, twist_b = _tiled(self._turn_a, n), _tiled(self._turn_b, n)
+            # A batch sums the bones group by group in a point-first scratch (G + 1, 3, N, C)
+            # (point 0 stays zero), from L and d * one per group (G, N, C).
+            ws.sums = np.zeros((g_count + 1, 3, n, c))
+            ws.length, ws.offset = np.empty((2, g_count, n, c))
+            ws.term = np.empty((3, n, c))
+            ws.rows_x, ws.rows_z = rows[..., 0], rows[..., 2]
+            ws.one = self._one_t[:, None]
         ws.rot = rows.view('V24')[..., 0]
         ws.steps = [(per_group[0, g], twist_a[g], per_group[1, g],
                      twist_b[g] if g + 1 < g_count else None) for g in range(g_count)]
-        ws.single = single
+        ws.single, ws.n = single, n
         return ws
 
     # ---------------------------------------------------------------- row bookkeeping
@@ -378,11 +389,11 @@ class StackedChains:
         want_L, want_d, want_o = 'L' in outputs, 'd' in outputs, 'origin' in outputs
         ws = self._workspace('inverse', n)
         single = ws.single
-        src = points.transpose(2, 0, 1, 3)
-        if single:
-            src = src[:, 0]
-        ws.first[...] = src[1]
-        np.subtract(src[2:], src[1:-1], out=ws.bones)
+        if points.dtype != float or points.strides[-1] != points.itemsize:
+            points = np.ascontiguousarray(points, dtype=float)
+        src = points.view('V24')[..., 0].transpose(2, 0, 1)[1:]
+        ws.points[...] = src[:, 0] if single else src
+        np.subtract(ws.bones, ws.before, out=ws.bones)              # overlap: numpy buffers
         ws.eye[...] = ws.eye_src
         rot, turn, turn_re, turn_im = ws.rot, ws.turn, ws.turn_re, ws.turn_im
         if want_flex:
@@ -485,17 +496,31 @@ class StackedChains:
         z01, z12, rot = ws.z01, ws.z12, ws.rot
         joint_R = np.empty((n, c, g_count, 3, 3))
         joint = _blocks(joint_R, ws.single)
+        points = np.empty((n, c, g_count + 1, 3))
+        if ws.single:
+            sums = None
+        else:
+            sums, term, length, offset = ws.sums, ws.term, ws.length, ws.offset
+            shape = (n, c, g_count)
+            np.copyto(length, np.broadcast_to(lengths, shape).transpose(2, 0, 1))
+            np.multiply(np.broadcast_to(offsets, shape).transpose(2, 0, 1), ws.one, out=offset)
         for g, (turn_a, twist_a, turn_b, twist_b) in enumerate(ws.steps):
             z01 *= turn_a                                           # Rz(a)
             z12 *= twist_a                                          # W
             z01 *= turn_b                                           # Rz(b)
             joint[g] = rot
+            if sums is not None:                                    # x L + z d, summed
+                step = np.multiply(ws.rows_x, length[g], out=sums[g + 1])
+                step += np.multiply(ws.rows_z, offset[g], out=term)
+                step += sums[g]
             if twist_b is not None:
                 z12 *= twist_b                                      # closing twist
-        points = np.empty((n, c, g_count + 1, 3))
-        points[:, :, 0] = 0.0
-        np.add.accumulate(_steps(joint_R, lengths, offsets * self._one), axis=2,
-                          out=points[:, :, 1:])
+        if sums is None:
+            points[:, :, 0] = 0.0
+            np.add.accumulate(_steps(joint_R, lengths, offsets * self._one), axis=2,
+                              out=points[:, :, 1:])
+        else:
+            points.transpose(2, 3, 0, 1)[...] = sums
         return points, joint_R
 
 
@@ -507,6 +532,12 @@ def _blocks(frames, single):
     """View frames (N, C, G, 3, 3) as their rows, (G, 3, N, C) blocks of 3 (N = 1: (G, 3, C))."""
     blocks = frames.view('V24')[..., 0].transpose(2, 3, 0, 1)
     return blocks[:, :, 0] if single else blocks
+
+
+def _tiled(turns, n):
+    """Return group-first factors (G, C) tiled over N frames, (G, N, C) (long inner loops)."""
+    return np.ascontiguousarray(np.broadcast_to(turns[:, None], (turns.shape[0], n)
+                                                + turns.shape[1:]))
 
 
 def _steps(joint_R, lengths, offsets):
