@@ -15,7 +15,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """CoRs by intersecting the ||h|| circle about a marker with the bone circle (Appendix 3)."""
 
-from hand_kinematics.kinematics.joint_centres import circle_intersection_volar
+from hand_kinematics.kinematics.joint_centres import circle_intersection_volar, cor_in_plane
 import numpy as np
 
 
@@ -48,3 +48,32 @@ def test_circles_that_miss_report_the_gap():
     p, gap = circle_intersection_volar(np.array([[0.1, 0.0]]), 0.01, 0.03)
     np.testing.assert_allclose(gap[0], 0.1 - 0.04, atol=0.03)
     assert gap[0] > 0 and np.isfinite(p).all()
+
+
+def test_cor_in_plane_same_for_one_point_small_and_large_batches():
+    """One point, a small batch and a large (per-coordinate) batch give the same CoRs."""
+    rng = np.random.default_rng(11)
+    n = 600                                     # above the per-coordinate threshold
+    angle = rng.uniform(-1.0, 1.0, n)
+    plane = np.zeros((n, 2, 3))
+    plane[:, 0, 0], plane[:, 0, 1] = np.cos(angle), np.sin(angle)
+    plane[:, 1, 0], plane[:, 1, 1] = -np.sin(angle), np.cos(angle)
+    origin = rng.normal(scale=0.01, size=(n, 3))
+    origin[:, 2] = 0.0
+    nxt = origin + 0.03 * plane[:, 0] + rng.normal(scale=0.002, size=(n, 3)) * [1, 1, 0]
+    cor, gap = cor_in_plane(nxt, plane, origin, 0.01, 0.03)
+    # Each CoR is at ||h|| from the marker and l from the next point where the circles meet.
+    meet = gap == 0.0
+    assert meet.sum() > n // 2
+    np.testing.assert_allclose(np.linalg.norm(cor - origin, axis=1)[meet], 0.01, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(cor - nxt, axis=1)[meet], 0.03, atol=1e-12)
+    small, small_gap = cor_in_plane(nxt[:5], plane[:5], origin[:5], 0.01, 0.03)
+    np.testing.assert_allclose(small, cor[:5], atol=1e-15)
+    np.testing.assert_allclose(small_gap, gap[:5], atol=1e-15)
+    one, one_gap = cor_in_plane(nxt[3], plane[3], origin[3], 0.01, 0.03)
+    assert one.shape == (3,) and np.shape(one_gap) == ()
+    np.testing.assert_allclose(one, cor[3], atol=1e-15)
+    # A plane stack that broadcasts against the points works on both paths.
+    wide, _ = cor_in_plane(nxt, np.broadcast_to(plane, (2, n, 2, 3)), origin, 0.01, 0.03)
+    assert wide.shape == (2, n, 3)
+    np.testing.assert_allclose(wide[1], cor, atol=1e-15)

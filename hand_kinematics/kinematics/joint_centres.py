@@ -126,6 +126,11 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
 
     """
     d = next_point - origin
+    if np.ndim(d) == 1 and np.ndim(plane) == 2:
+        # One point: the in-place steps below need arrays, not numpy scalars.
+        cor, gap = cor_in_plane(next_point[None], plane[None], origin[None],
+                                radius_marker, radius_bone)
+        return cor[0], gap[0]
     if d.size < 3 * _BATCH_ROWS:
         # Plane coordinates (x, y) as one complex number z (a contiguous float-pair view):
         # the point is z * (along + i across) / |z|, back in 3-D as (x, y) @ plane.
@@ -159,7 +164,7 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
     wx -= by * across
     wy = by * along
     wy += bx * across
-    cor = np.empty(d.shape)
+    cor = np.empty(np.broadcast_shapes(wx.shape + (3,), np.shape(origin)))
     for k in range(3):
         c = cor[..., k]
         np.multiply(wx, px[..., k], c)

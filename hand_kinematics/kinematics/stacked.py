@@ -41,8 +41,9 @@ pair (x, y) of v, ``v @ Rx(t)`` the pair (y, z): each is one complex multiplicat
 once. Inside, the stack is row-first, ``(rows, N, C, 3)``, and a single frame drops its batch
 axis (``(rows, C, 3)``): the single-frame cost is numpy's per-call overhead, lowest for
 one-dimensional operands (hence also constants tiled over the rows, and the scratch stack with
-its views built once per thread for one frame), and a batch runs long inner loops (hence
-per-chain constants tiled over the frames, and the bones summed in a point-first scratch).
+its views built once per thread for one frame and for the last batch size), and a batch runs
+long inner loops (hence per-chain constants tiled over the frames, and the bones summed in a
+point-first scratch).
 """
 
 from collections import namedtuple
@@ -51,6 +52,10 @@ import threading
 import numpy as np
 
 _EYE = np.eye(3)
+
+#: Largest batch (frames) whose scratch arrays are kept for the next call (per thread); the
+#: pipeline's chunks are 1024 frames.
+MAX_CACHED_FRAMES = 4096
 
 #: Outputs ``StackedChains.inverse`` can return.
 INVERSE_OUTPUTS = ('a', 'b', 'L', 'd', 'flex_R', 'joint_R', 'origin')
@@ -187,14 +192,18 @@ class StackedChains:
         """
         Return the scratch arrays and views of ``inverse`` or ``forward`` for N frames.
 
-        Those of one frame and of the last batch size are built once per thread and reused
-        (building the views costs about as much as the math at one frame); the outputs are
-        always new arrays.
+        Those of one frame and of the last batch size up to ``MAX_CACHED_FRAMES`` are built
+        once per thread and reused (building the views costs about as much as the math at
+        one frame); larger batches get scratch that is freed after the call, so a long
+        recording leaves no memory behind. The outputs are always new arrays.
         """
+        build = self._build_inverse if kind == 'inverse' else self._build_forward
+        if n > MAX_CACHED_FRAMES:
+            return build(n)
         key = kind if n == 1 else kind + '_batch'
         cached = getattr(self._scratch, key, None)
         if cached is None or cached.n != n:
-            cached = self._build_inverse(n) if kind == 'inverse' else self._build_forward(n)
+            cached = build(n)
             setattr(self._scratch, key, cached)
         return cached
 
