@@ -83,11 +83,14 @@ def check_marker_units(markers):
 
     """
     m = np.asarray(markers, dtype=float)
-    edge = norm3(m[:, _BHX] - m[:, _BH0])
-    edge = edge[np.isfinite(edge)]
-    # The median only matters when some edge is implausible (np.median is slow on one frame).
-    if (len(edge) and edge.max() > MAX_PLAUSIBLE_CLUSTER_EDGE
-            and np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE):
+    edge = m[:, _BHX] - m[:, _BH0]
+    edge = (edge * edge).sum(axis=-1)
+    # The median only matters when some edge is implausible (NaN compares False; np.median
+    # is slow on one frame).
+    if not (edge > MAX_PLAUSIBLE_CLUSTER_EDGE ** 2).any():
+        return
+    edge = np.sqrt(edge[np.isfinite(edge)])
+    if np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE:
         raise ValueError(
             f'markers: the BH cluster edge BH0-BHx is {np.median(edge):.1f} "m"; the data '
             'look like millimetres given as metres (scale them by 0.001)')
@@ -311,6 +314,14 @@ class HandResult:
     skeletal_d: np.ndarray
 
 
+def _as_slice(rows):
+    """Return sorted row indices (1-D int array) as an equivalent slice if contiguous."""
+    rows = np.asarray(rows, dtype=int)
+    if len(rows) and (np.diff(rows) == 1).all():
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
 class _StackedHand:
     """
     Constants of the all-digit pass: the five chains padded to one (5, G) group layout.
@@ -354,6 +365,11 @@ class _StackedHand:
         self.skeletal_from_cor = np.array([d not in ('ring', 'little') for d in DIGITS])
         self.o_fixed_first = self.o_skeletal[self.skeletal_from_cor]
         self.found_first = np.flatnonzero(~self.skeletal_from_cor)
+        self.o_found_first = self.o_skeletal[self.found_first]
+        # The same row sets as slices where they are contiguous (views, not copies).
+        self.rows_fixed = _as_slice(np.flatnonzero(self.skeletal_from_cor))
+        self.rows_found = _as_slice(self.found_first)
+        self.rows_marker_less = _as_slice(self.marker_less)
         self.base_point = pads
         self.surface_rules = chains.angle_rules([dc.surface_theta_offset for dc in dcs])
         self.skeletal_rules = chains.angle_rules([dc.skeletal_theta_offset for dc in dcs],
@@ -384,7 +400,7 @@ class _StackedHand:
                           for g in self.cor_groups]
         self.proximal_steps = []
         for g in self.cor_groups_up:
-            rows = slice(None) if g != self.cor_groups_up[0] else self.found_first
+            rows = slice(None) if g != self.cor_groups_up[0] else self.rows_found
             self.proximal_steps.append((g, rows, offsets[rows, g].copy(),
                                         bones[rows, g - 1].copy()))
         # Marker offset vectors h of points 1 ... G - 1, and the group whose joint frame
@@ -452,7 +468,7 @@ class _StackedHand:
         (N, 5, G) and the gap (K, N, 5) of the K CoR-carrying groups.
         """
         pts = X[:, self.point_landmark]
-        pts[:, self.marker_less, 0] = self.surface_origin
+        pts[:, self.rows_marker_less, 0] = self.surface_origin
         origin = pts[:, :, :1]                      # base point (repeated in the pads)
         local = (pts - origin) @ self.R_surface
         inv = self.chains.inverse(local, self.surface_rules, ('a', 'b', 'flex_R'))
@@ -476,7 +492,7 @@ class _StackedHand:
     def skeletal(self, cors, outputs=('a', 'b', 'd', 'joint_R')):
         """Skeletal inverse of all digits from a CoR chain (N, 5, G + 1, 3) in {BH}."""
         origin = cors[:, self.digit_rows, self.base_point, None]
-        origin[:, self.found_first, 0] = self.o_skeletal[self.found_first]
+        origin[:, self.rows_found, 0] = self.o_found_first
         local = (cors - origin) @ self.R_skeletal
         return self.chains.inverse(local, self.skeletal_rules, outputs)
 
@@ -514,7 +530,7 @@ class _StackedHand:
         planes = self._skeletal_planes(skel['joint_R'])
         out = cors.copy()
         gap = np.zeros((len(self.proximal_steps),) + cors.shape[:2])
-        out[:, self.skeletal_from_cor, self.cor_groups_up[0]] = self.o_fixed_first
+        out[:, self.rows_fixed, self.cor_groups_up[0]] = self.o_fixed_first
         for k, (g, rows, radius_marker, radius_bone) in enumerate(self.proximal_steps):
             out[:, rows, g], gap[k][:, rows] = cor_in_plane(
                 out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radius_marker,

@@ -85,6 +85,17 @@ def test_dynamic_trials_fit_d_and_regression(s1):
     assert np.nanmax(res.errors) < 0.5e-3
 
 
+def test_pipeline_rejects_millimetres_for_one_frame_and_a_batch(s1):
+    pipe = HandPipeline(identify(s1.markers, s1.hand_length, offsets=s1.offsets))
+    for markers in (s1.markers[0] * 1000.0, s1.markers[:3] * 1000.0):
+        with pytest.raises(ValueError, match='millimetres'):
+            pipe.process(markers)
+    # One missing BH marker and metres are fine (NaN edges are ignored).
+    frames = s1.markers[:3].copy()
+    frames[1, landmark_index('BHx')] = np.nan
+    assert pipe.process(frames).bh_valid.tolist() == [True, False, True]
+
+
 def test_bad_reference_inputs_are_named(s1):
     m = s1.markers
     with pytest.raises(ValueError, match='shape'):
