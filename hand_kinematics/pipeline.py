@@ -41,6 +41,7 @@ import numpy as np
 #: A BH cluster edge longer than this (m) means the data are not in metres.
 MAX_PLAUSIBLE_CLUSTER_EDGE = 0.5
 _BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 @dataclass
@@ -539,7 +540,7 @@ class _StackedHand:
 
     def forward(self, raw_a, raw_b):
         """
-        Run the validation path of all digits: raw skeletal angles -> x-hat and X-hat in {BH}.
+        Run the validation path of all digits: raw skeletal angles -> X-hat in {BH}.
 
         Parameters
         ----------
@@ -549,30 +550,24 @@ class _StackedHand:
 
         Returns
         -------
-        cors_hat : ndarray, shape (N, 5, G + 1, 3)
-            Model chain points in {BH}.
         hats : ndarray, shape (N, 5, G, 3)
-            Model markers of points 1 ... G in {BH}, NaN where a point has no marker.
+            Model markers of points 1 ... G in {BH}: chain point + its h vector, the tip
+            itself, NaN where a point has no marker.
 
         """
-        chains = self.chains
-        n_g = chains.n_groups
         if self.d_constant:
             d = self.d_poly[-1]
         else:
             d = _poly(self.d_poly, raw_b - self.skeletal_off_b)
-        pts, joint_R = chains.forward(raw_a, raw_b, self.bones, d)
-        # Chain points and markers (point + its h, NaN where none) in the skeletal base
-        # frames, then into {BH} with one product.
-        local = np.empty(pts.shape[:2] + (2 * n_g + 1, 3))
-        local[:, :, :n_g + 1] = pts
-        np.add(pts[:, :, 1:-1],
-               (joint_R[:, self.digit_rows[:, None], self.seg_group] @ self.h_column)[..., 0],
-               out=local[:, :, n_g + 1:-1])
-        local[:, :, -1] = pts[:, :, -1]
-        out = local @ self.R_skeletal_t
-        out += self.o_skeletal[:, None]
-        return out[:, :, :n_g + 1], out[:, :, n_g + 1:]
+        pts, joint_R = self.chains.forward(raw_a, raw_b, self.bones, d)
+        # Markers (point + its h, NaN where none; the tip is the end point) in the skeletal
+        # base frames, then into {BH} with one product.
+        local = pts[:, :, 1:].copy()
+        local[:, :, :-1] += (joint_R[:, self.digit_rows[:, None], self.seg_group]
+                             @ self.h_column)[..., 0]
+        hats = local @ self.R_skeletal_t
+        hats += self.o_skeletal[:, None]
+        return hats
 
 
 class HandPipeline:
@@ -692,7 +687,7 @@ class HandPipeline:
             cors, gap = step(pts, cors, skel)
             skel = hand.skeletal(cors, final if i + 1 == self.refinements else (
                 ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
-        _, hats = hand.forward(skel['a'], skel['b'])
+        hats = hand.forward(skel['a'], skel['b'])
         # Joint-space outputs, gathered from the padded groups to the 26 JOINTS columns (q
         # and Q in one gather).
         qQ = np.concatenate((skel['a'], skel['b'], Q_a, Q_b), axis=1).reshape(n_frames, -1)
@@ -710,7 +705,7 @@ class HandPipeline:
         else:
             np.matmul(hand.cor_rotation, rot, out=cor_frames[..., :3, :3])
             cor_frames[..., :3, 3] = cors15
-        cor_frames[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        cor_frames[..., 3, :] = _BOTTOM_ROW
         hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
         hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
         gap = gap.max(axis=0)
