@@ -100,3 +100,36 @@ def test_palm_fit_is_the_cluster_frame_without_noise_and_steadier_with_it():
     m[1, landmark_index('BHx')] = np.nan
     frames, ok = bh_from_palm(m, cal.palm_template)
     assert ok[0] and not ok[1] and np.isnan(frames[1]).all()
+
+
+def test_palm_fit_of_one_frame_matches_the_batch():
+    from hand_kinematics.kinematics.frames import _PALM, bh_from_palm
+    rng = np.random.default_rng(3)
+    template = np.array([[0, 0, 0], [0.035, 0, 0], [0.004, 0.03, 0],
+                         [0.07, 0.012, 0.004], [0.075, -0.01, 0.003]])
+    n = 120
+    R = Rotation.random(n, random_state=4).as_matrix()
+    m = rng.normal(size=(n, 25, 3))
+    m[:, _PALM] = (np.einsum('nij,kj->nki', R, template) + rng.normal(size=(n, 1, 3))
+                   + rng.normal(size=(n, 5, 3)) * 1e-3)
+    kind = np.arange(n) % 12
+    m[kind == 1, landmark_index('MCP2')] = np.nan
+    m[kind == 2, landmark_index('MCP3'), 1] = np.nan
+    m[kind == 3, landmark_index('MCP2')] = np.nan
+    m[kind == 3, landmark_index('MCP3')] = np.inf
+    m[kind == 4, landmark_index('BHy')] = np.nan
+    m[kind == 5, landmark_index('BHx')] = m[kind == 5, landmark_index('BH0')] + 1e-3
+    m[kind == 6, landmark_index('BHy')] = (
+        3 * m[kind == 6, landmark_index('BHx')] - 2 * m[kind == 6, landmark_index('BH0')])
+    m[kind == 7, landmark_index('MCP3')] = (   # mirrored: a reflection fits best
+        2 * m[kind == 7, landmark_index('BH0')] - m[kind == 7, landmark_index('MCP3')])
+    m[kind == 8, landmark_index('MCP2')] += rng.normal(size=(n // 12, 3)) * 0.05
+    batch, ok = bh_from_palm(m, template)
+    assert ok.sum() == n - 3 * (n // 12)
+    for i in range(n):
+        one, ok1 = bh_from_palm(m[i:i + 1], template)
+        assert one.shape == (1, 4, 4) and ok1.tolist() == [ok[i]]
+        np.testing.assert_array_equal(np.isnan(one[0]), np.isnan(batch[i]))
+        if ok[i]:
+            np.testing.assert_allclose(one[0], batch[i], rtol=0, atol=1e-12)
+            assert np.linalg.det(one[0, :3, :3]) > 0.999999
