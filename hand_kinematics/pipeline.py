@@ -32,7 +32,8 @@ from hand_kinematics.calibration import COR_ORDERS
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
 from hand_kinematics.kinematics.frames import (
     bh_from_markers, bh_from_palm, norm3, SIDE_REFLECTION)
-from hand_kinematics.kinematics.joint_centres import cor_in_plane, cors_from_markers
+from hand_kinematics.kinematics.joint_centres import (
+    cor_in_plane, CorRadii, cors_from_markers)
 from hand_kinematics.kinematics.stacked import StackedChains
 from hand_kinematics.model.names import (
     CORS, DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS)
@@ -397,13 +398,15 @@ class _StackedHand:
         self.R_surface_t = np.ascontiguousarray(self.R_surface.swapaxes(-1, -2))
         self.R_skeletal_t = np.ascontiguousarray(self.R_skeletal.swapaxes(-1, -2))
         # Per CoR step: the group and its constant radii (||h||, bone), sliced once here.
-        self.cor_steps = [(int(g), offsets[:, g].copy(), bones[:, g].copy())
+        self.cor_steps = [(int(g), CorRadii(offsets[:, g], bones[:, g]))
                           for g in self.cor_groups]
         self.proximal_steps = []
         for g in self.cor_groups_up:
             rows = slice(None) if g != self.cor_groups_up[0] else self.rows_found
-            self.proximal_steps.append((g, rows, offsets[rows, g].copy(),
-                                        bones[rows, g - 1].copy()))
+            # rows must be a slice: the results are written into views of the chain.
+            if not isinstance(rows, slice):
+                raise RuntimeError('the digits whose first CoR is found must be adjacent')
+            self.proximal_steps.append((g, rows, CorRadii(offsets[rows, g], bones[rows, g - 1])))
         # Marker offset vectors h of points 1 ... G - 1, and the group whose joint frame
         # each rides (segment_rotations): point P rides joint P - 1, the thumb's base point
         # (BT0) rides its own first joint; a pad's joint frame is the identity.
@@ -484,10 +487,9 @@ class _StackedHand:
         """Run the CoR recursion, distal to proximal, in the planes of the CoR-carrying groups."""
         cors = points.copy()
         gap = np.empty((len(self.cor_steps),) + points.shape[:2])
-        for k, (g, radius_marker, radius_bone) in enumerate(self.cor_steps):
-            cors[:, :, g], gap[k] = cor_in_plane(
-                cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], radius_marker,
-                radius_bone)
+        for k, (g, radii) in enumerate(self.cor_steps):
+            cor_in_plane(cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], radii,
+                         out=(cors[:, :, g], gap[k]))
         return cors, gap
 
     def skeletal(self, cors, outputs=('a', 'b', 'd', 'joint_R')):
@@ -532,10 +534,9 @@ class _StackedHand:
         out = cors.copy()
         gap = np.zeros((len(self.proximal_steps),) + cors.shape[:2])
         out[:, self.rows_fixed, self.cor_groups_up[0]] = self.o_fixed_first
-        for k, (g, rows, radius_marker, radius_bone) in enumerate(self.proximal_steps):
-            out[:, rows, g], gap[k][:, rows] = cor_in_plane(
-                out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radius_marker,
-                radius_bone)
+        for k, (g, rows, radii) in enumerate(self.proximal_steps):
+            cor_in_plane(out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radii,
+                         out=(out[:, rows, g], gap[k][:, rows]))
         return out, gap
 
     def forward(self, raw_a, raw_b):

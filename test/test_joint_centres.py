@@ -15,7 +15,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """CoRs by intersecting the ||h|| circle about a marker with the bone circle (Appendix 3)."""
 
-from hand_kinematics.kinematics.joint_centres import circle_intersection_volar, cor_in_plane
+from hand_kinematics.kinematics.joint_centres import (
+    circle_intersection_volar, cor_in_plane, CorRadii)
 import numpy as np
 
 
@@ -77,3 +78,39 @@ def test_cor_in_plane_same_for_one_point_small_and_large_batches():
     wide, _ = cor_in_plane(nxt, np.broadcast_to(plane, (2, n, 2, 3)), origin, 0.01, 0.03)
     assert wide.shape == (2, n, 3)
     np.testing.assert_allclose(wide[1], cor, atol=1e-15)
+
+
+def test_cor_in_plane_precomputed_radii_and_out_match_plain_radii():
+    """Precomputed radii and out= match plain radii (strided views, NaN, miss, coincident)."""
+    rng = np.random.default_rng(3)
+    np_err = np.errstate(invalid='ignore', divide='ignore')   # coincident points
+    with np_err:
+        for n in (5, 2, 600):                       # small path twice, then per coordinate
+            angle = rng.uniform(-2.0, 2.0, (1, n))
+            planes = np.zeros((1, n, 4, 2, 3))
+            plane = planes[:, :, 1]                 # a non-contiguous view, as the pipeline's
+            plane[..., 0, 0], plane[..., 0, 1] = np.cos(angle), np.sin(angle)
+            plane[..., 1, 0], plane[..., 1, 1] = -np.sin(angle), np.cos(angle)
+            points = np.zeros((1, n, 5, 3))
+            origin, nxt = points[:, :, 1], points[:, :, 2]
+            origin[...] = rng.normal(scale=0.01, size=(1, n, 3))
+            nxt[...] = origin + rng.normal(scale=0.03, size=(1, n, 3))
+            nxt[0, 0] = np.nan                      # a missing marker
+            nxt[0, 1] = origin[0, 1] + [0.2, 0.0, 0.0]   # circles that miss
+            if n > 2:
+                plane[0, -1, 1, 2] = np.nan         # a NaN plane
+                nxt[0, 2] = origin[0, 2]            # coincident points
+            r_h, r_l = rng.uniform(0.005, 0.015, n), rng.uniform(0.02, 0.04, n)
+            cor, gap = cor_in_plane(nxt, plane, origin, r_h, r_l)
+            assert np.isnan(cor[0, 0]).all() and gap[0, 0] == 0.0
+            assert gap[0, 1] > 0.05 and np.isfinite(cor[0, 1]).all()
+            radii = CorRadii(r_h, r_l)
+            for _ in range(2):                      # the second call reuses the scratch arrays
+                cor2, gap2 = cor_in_plane(nxt, plane, origin, radii)
+                np.testing.assert_allclose(cor2, cor, atol=1e-15, rtol=0)
+                np.testing.assert_array_equal(gap2, gap)
+            out = np.full((1, n, 5, 3), 7.0)[:, :, 3], np.full((2, 1, n), 7.0)[1]
+            cor3, gap3 = cor_in_plane(nxt, plane, origin, radii, out=out)
+            assert cor3 is out[0] and gap3 is out[1]
+            np.testing.assert_allclose(cor3, cor, atol=1e-15, rtol=0)
+            np.testing.assert_array_equal(gap3, gap)

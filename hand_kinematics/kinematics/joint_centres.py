@@ -32,6 +32,8 @@ its mirror image about the line through the two circle centres can only have a s
 whatever the flexion.
 """
 
+import threading
+
 import numpy as np
 
 _ZERO = np.zeros(())
@@ -42,24 +44,35 @@ _HALF = np.full((), 0.5)
 #: large batches.
 _BATCH_ROWS = 256
 
+#: Scratch arrays of the small-batch path of ``cor_in_plane``, by argument shapes and thread
+#: (one set per thread, so that threads do not share scratch memory).
+_WORKSPACES = {}
+_MAX_WORKSPACES = 64
+_thread_id = threading.get_ident
+_subtract, _add, _multiply, _divide = np.subtract, np.add, np.multiply, np.divide
+_absolute, _sqrt, _fmax = np.absolute, np.sqrt, np.fmax
+#: Stacked matrix-vector products (numpy >= 2.2; otherwise matmul on column/row views).
+_MATVEC, _VECMAT = getattr(np, 'matvec', None), getattr(np, 'vecmat', None)
 
-def _volar_intersection(dist, sign, radius_a, radius_b):
+
+def _volar_intersection(dist, sign, marker_sq, difference):
     """
     Circle intersection in the frame of the centre line (the one implementation).
 
-    The first circle is about 0, the second about a centre at distance ``dist`` (any shape)
-    whose x coordinate has the sign of ``sign``. Returns ``along``, ``across`` and the gap
-    (m): the volar intersection is ``(along * u + across * perp(u))`` with u the unit vector
-    to the centre and ``perp(u) = (-u_y, u_x)``; ``across`` carries the sign of u_x, which
-    makes that point the one with the larger y (the two intersections differ in y by
-    ``2 |across| u_x``). The gap is how far the circles miss (the point is then the nearest
-    tangency, ``across = 0``).
+    The first circle, of radius r_a, is about 0, the second, of radius r_b, about a centre at
+    distance ``dist`` (any shape) whose x coordinate has the sign of ``sign``;
+    ``marker_sq = r_a^2`` and ``difference = r_a^2 - r_b^2``. Returns ``along``, ``across``
+    and the gap (m): the volar intersection is ``(along * u + across * perp(u))`` with u the
+    unit vector to the centre and ``perp(u) = (-u_y, u_x)``; ``across`` carries the sign of
+    u_x, which makes that point the one with the larger y (the two intersections differ in y
+    by ``2 |across| u_x``). The gap is how far the circles miss (the point is then the
+    nearest tangency, ``across = 0``). The small-batch path of ``cor_in_plane`` does the same
+    arithmetic, in the same order, on its scratch arrays.
     """
-    ra2 = radius_a * radius_a
-    along = (ra2 - radius_b * radius_b) / dist
+    along = difference / dist
     along += dist
     along *= _HALF                      # (ra^2 - rb^2 + dist^2) / (2 dist)
-    across = ra2 - along * along        # across^2, negative where the circles miss
+    across = marker_sq - along * along  # across^2, negative where the circles miss
     gap = -across
     # fmax ignores NaN, as the original where/clip pair did for the gap.
     np.fmax(gap, _ZERO, gap)
@@ -68,6 +81,101 @@ def _volar_intersection(dist, sign, radius_a, radius_b):
     np.sqrt(across, across)
     np.copysign(across, sign, across)
     return along, across, gap
+
+
+class CorRadii:
+    """
+    The radius constants of one CoR step, computed once for many ``cor_in_plane`` calls.
+
+    Pass an instance as ``cor_in_plane``'s ``radius_marker`` (and no ``radius_bone``) to save
+    the per-call squaring and broadcasting of the radii. The radii are taken as they are at
+    construction: build a new instance when they change.
+
+    Parameters
+    ----------
+    radius_marker, radius_bone : float or ndarray
+        ``||h||`` and the bone length l (m), broadcastable to the rows (...) of the calls.
+
+    Attributes
+    ----------
+    marker_sq : ndarray
+        ``radius_marker ** 2`` (m^2).
+    difference : ndarray
+        ``radius_marker ** 2 - radius_bone ** 2`` (m^2).
+
+    """
+
+    __slots__ = ('marker_sq', 'difference', '_work')
+
+    def __init__(self, radius_marker, radius_bone):
+        radius_marker = np.asarray(radius_marker, dtype=float)
+        radius_bone = np.asarray(radius_bone, dtype=float)
+        self.marker_sq = radius_marker * radius_marker
+        self.difference = self.marker_sq - radius_bone * radius_bone
+        # The last call's argument shapes and thread, its scratch arrays and the constants
+        # broadcast to its rows.
+        self._work = (None, None)
+
+    def _work_for(self, key):
+        """Return the scratch arrays and flattened constants for argument shapes ``key``."""
+        work = _WORKSPACES.get(key)
+        if work is None:
+            work = _workspace(key)
+        if work is not None and work is not _UNBATCHED:
+            shape = work[0]
+            if np.broadcast_shapes(shape, self.difference.shape, self.marker_sq.shape) != shape:
+                work = None                 # radii with more rows: per coordinate
+            else:
+                work = work + (np.broadcast_to(self.difference, shape).flatten(),
+                               np.broadcast_to(self.marker_sq, shape).flatten())
+        self._work = (key, work)
+        return work
+
+
+_UNBATCHED = ()
+
+
+def _workspace(key):
+    """
+    Build the scratch arrays of the small-batch path for argument shapes ``key[:3]``.
+
+    Returns ``_UNBATCHED`` for one point and None for the per-coordinate path (many rows, no
+    rows). All rows are flattened to one axis of n rows, where numpy's per-call cost is least;
+    the complex views pair the values that the complex steps (square root, division) take as
+    one number.
+    """
+    next_shape, origin_shape, plane_shape = key[:3]
+    if len(plane_shape) == 2 and max(len(next_shape), len(origin_shape)) == 1:
+        return _UNBATCHED
+    d_shape = np.broadcast_shapes(next_shape, origin_shape)
+    shape = np.broadcast_shapes(plane_shape[:-2], d_shape[:-1])
+    n = int(np.prod(shape, dtype=int))
+    if np.prod(d_shape, dtype=int) >= 3 * _BATCH_ROWS or n == 0:
+        return None
+    d = np.empty(d_shape)
+    b = np.empty(shape + (2,))                  # plane coordinates (x, y) of d
+    z = b.reshape(n, 2).view(np.complex128)[:, 0]
+    dist_c = np.zeros(n, dtype=np.complex128)   # dist + 0i
+    f = np.empty((n, 3))                        # e (then gap), sign (then across), along
+    g = np.empty(n, dtype=np.complex128)
+    w = g.view(np.float64).reshape(shape + (2,))[..., ::-1]     # (wx, wy) of conj(i w) = g
+    product = np.empty(shape + (3,))
+    if _MATVEC is None:
+        project, d_arg, b_out = np.matmul, d[..., None], b[..., None]
+        combine, w_arg, product_out = np.matmul, w[..., None, :], product[..., None, :]
+    else:
+        project, d_arg, b_out = _MATVEC, d, b
+        combine, w_arg, product_out = _VECMAT, w, product
+    work = (shape, d, project, d_arg, b_out, z, z.real, dist_c.real, dist_c, np.empty(n),
+            f[:, 0], f[:, 1], f[:, 2], f[:, :2].view(np.complex128)[:, 0],
+            f[:, 1:].view(np.complex128)[:, 0], f[:, 0].reshape(shape), g, combine, w_arg,
+            product_out, product)
+    for view, base in ((z, b), (work[13], f), (work[14], f), (work[15], f), (w, g)):
+        assert np.shares_memory(view, base)
+    if len(_WORKSPACES) >= _MAX_WORKSPACES:
+        _WORKSPACES.clear()
+    _WORKSPACES[key] = work
+    return work
 
 
 def circle_intersection_volar(centre_b, radius_a, radius_b):
@@ -95,15 +203,16 @@ def circle_intersection_volar(centre_b, radius_a, radius_b):
     """
     b = np.asarray(centre_b, dtype=float)
     bx, by = b[:, 0], b[:, 1]
+    radii = CorRadii(radius_a, radius_b)
     with np.errstate(invalid='ignore', divide='ignore'):
         dist = np.hypot(bx, by)
-        along, across, gap = _volar_intersection(dist, bx, radius_a, radius_b)
+        along, across, gap = _volar_intersection(dist, bx, radii.marker_sq, radii.difference)
         along /= dist
         across /= dist
         return np.stack([bx * along - by * across, by * along + bx * across], axis=-1), gap
 
 
-def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
+def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone=None, out=None):
     """
     Return one CoR per row: a circle intersection in a given plane.
 
@@ -117,7 +226,11 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
     plane : ndarray, shape (..., 2, 3)
         Unit in-plane axes x and y (+y volar), orthonormal.
     radius_marker, radius_bone : float or ndarray broadcastable to (...)
-        ``||h||`` and the bone length l (m).
+        ``||h||`` and the bone length l (m). Or ``radius_marker`` a ``CorRadii`` of both and
+        ``radius_bone`` None (faster for repeated calls).
+    out : tuple of (ndarray or None, ndarray or None), optional
+        Arrays of shapes (..., 3) and (...) (any strides) to write ``cor`` and ``gap`` into;
+        they are returned. They must not overlap ``next_point``, ``plane`` or ``origin``.
 
     Returns
     -------
@@ -125,27 +238,64 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
     gap : ndarray, shape (...)
 
     """
+    radii = radius_marker if radius_bone is None else CorRadii(radius_marker, radius_bone)
+    try:
+        key = (next_point.shape, origin.shape, plane.shape, _thread_id())
+    except AttributeError:
+        next_point, origin, plane = np.asarray(next_point), np.asarray(origin), np.asarray(plane)
+        key = (next_point.shape, origin.shape, plane.shape, _thread_id())
+    work_key, work = radii._work
+    if work_key != key:
+        work = radii._work_for(key)
+    if not work:
+        cor_out, gap_out = (None, None) if out is None else out
+        if work is None:
+            cor, gap = _cor_per_coordinate(next_point, plane, origin, radii)
+        else:
+            # One point: the in-place steps below need arrays, not numpy scalars.
+            cor, gap = cor_in_plane(next_point[None], plane[None], origin[None], radii)
+            cor, gap = cor[0], gap[0]
+        return _write(cor, cor_out), _write(gap, gap_out)
+    # Few rows: the same arithmetic as _volar_intersection, in the same order, on flattened
+    # scratch arrays (fewest numpy calls, each on contiguous or 1-D operands). The plane
+    # coordinates (x, y) of next_point - origin are one complex number z; the square root of
+    # the complex e + (0 with the sign of x) i, with e = along^2 - r_a^2, is the gap where
+    # e >= 0 and i times the signed ``across`` where e < 0. The CoR in plane coordinates is
+    # w = z (along + i across) / |z|, got as conj(i w) = (across + i along) |z| / z.
+    (shape, d, project, d_arg, b, z, bx, dist, dist_c, sq, e, sign, along, e_sign,
+     across_along, gap_view, g, combine, w_arg, product_out, product, difference,
+     marker_sq) = work
+    _subtract(next_point, origin, d)
+    project(plane, d_arg, b)
+    _absolute(z, dist)
+    _divide(difference, dist, along)
+    _add(along, dist, along)
+    _multiply(along, _HALF, along)
+    _multiply(along, along, sq)
+    _subtract(sq, marker_sq, e)
+    _multiply(bx, _ZERO, sign)
+    _sqrt(e_sign, e_sign)
+    _divide(across_along, z, g)
+    _multiply(g, dist_c, g)
+    combine(w_arg, plane, product_out)
+    # fmax ignores NaN (NaN rows get a zero gap, as in _volar_intersection); it also copies
+    # the gap out of the scratch arrays.
+    if out is None:
+        return _add(product, origin), _fmax(e, _ZERO).reshape(shape)
+    return _add(product, origin, out[0]), _fmax(gap_view, _ZERO, out[1])
+
+
+def _write(value, out):
+    """Return ``value``, copied into ``out`` unless that is None."""
+    if out is None:
+        return value
+    out[...] = value
+    return out
+
+
+def _cor_per_coordinate(next_point, plane, origin, radii):
+    """``cor_in_plane`` on (...) arrays per coordinate (many rows; any broadcasting)."""
     d = next_point - origin
-    if np.ndim(d) == 1 and np.ndim(plane) == 2:
-        # One point: the in-place steps below need arrays, not numpy scalars.
-        cor, gap = cor_in_plane(next_point[None], plane[None], origin[None],
-                                radius_marker, radius_bone)
-        return cor[0], gap[0]
-    if d.size < 3 * _BATCH_ROWS:
-        # Plane coordinates (x, y) as one complex number z (a contiguous float-pair view):
-        # the point is z * (along + i across) / |z|, back in 3-D as (x, y) @ plane.
-        b = plane @ d[..., None]
-        z = b[..., 0].view(np.complex128)[..., 0]
-        dist = abs(z)
-        along, across, gap = _volar_intersection(dist, z.real, radius_marker, radius_bone)
-        w = np.empty_like(z)
-        np.divide(along, dist, w.real)
-        np.divide(across, dist, w.imag)
-        w *= z
-        cor = (w[..., None, None].view(np.float64) @ plane)[..., 0, :]
-        cor += origin
-        return cor, gap
-    # Per coordinate: the same arithmetic on (...) arrays.
     d0, d1, d2 = d[..., 0], d[..., 1], d[..., 2]
     px, py = plane[..., 0, :], plane[..., 1, :]
     bx = px[..., 0] * d0
@@ -157,7 +307,7 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone):
     dist = bx * bx
     dist += by * by
     np.sqrt(dist, dist)
-    along, across, gap = _volar_intersection(dist, bx, radius_marker, radius_bone)
+    along, across, gap = _volar_intersection(dist, bx, radii.marker_sq, radii.difference)
     along /= dist
     across /= dist
     wx = bx * along                     # (wx, wy) = (along u + across perp(u)), u = b / dist
