@@ -15,6 +15,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """Identification from S1 (and dynamic trials), checked against the simulator's truth."""
 
+import copy
+import pickle
+
 from hand_kinematics.identification import (
     default_calibration, identify, identify_dynamic, identify_reference)
 from hand_kinematics.kinematics.frames import bh_from_markers
@@ -94,6 +97,19 @@ def test_pipeline_rejects_millimetres_for_one_frame_and_a_batch(s1):
     frames = s1.markers[:3].copy()
     frames[1, landmark_index('BHx')] = np.nan
     assert pipe.process(frames).bh_valid.tolist() == [True, False, True]
+
+
+def test_copied_pipeline_gives_the_same_results(s1):
+    """A pickled or deep-copied pipeline (scratch arrays are per object) computes the same."""
+    pipe = HandPipeline(identify(s1.markers, s1.hand_length, offsets=s1.offsets))
+    trial = simulate('D2', duration=0.2, rate=100.0, noise=0.0005, seed=3)
+    frame, batch = trial.markers[5], trial.markers[:12]
+    want_one, want_many = pipe.process(frame), pipe.process(batch)
+    for other in (pickle.loads(pickle.dumps(pipe)), copy.deepcopy(pipe)):
+        for got, want in ((other.process(frame), want_one), (other.process(batch), want_many)):
+            np.testing.assert_array_equal(got.q, want.q)
+            np.testing.assert_array_equal(got.cor2bh, want.cor2bh)
+            np.testing.assert_array_equal(got.errors, want.errors)
 
 
 def test_bad_reference_inputs_are_named(s1):

@@ -116,6 +116,16 @@ class CorRadii:
         # broadcast to its rows.
         self._work = (None, None)
 
+    def __getstate__(self):
+        """Return the constants only: the scratch views would not survive a copy."""
+        return {'marker_sq': self.marker_sq, 'difference': self.difference}
+
+    def __setstate__(self, state):
+        """Restore the constants, with no scratch arrays (built again on first use)."""
+        self.marker_sq = state['marker_sq']
+        self.difference = state['difference']
+        self._work = (None, None)
+
     def _work_for(self, key):
         """Return the scratch arrays and flattened constants for argument shapes ``key``."""
         work = _WORKSPACES.get(key)
