@@ -104,7 +104,8 @@ def test_copied_pipeline_gives_the_same_results(s1):
     pipe = HandPipeline(identify(s1.markers, s1.hand_length, offsets=s1.offsets))
     trial = simulate('D2', duration=0.2, rate=100.0, noise=0.0005, seed=3)
     frame, batch = trial.markers[5], trial.markers[:12]
-    want_one, want_many = pipe.process(frame), pipe.process(batch)
+    want_many = pipe.process(batch)
+    want_one = pipe.process(frame)      # copied right after a call of the shape used next
     for other in (pickle.loads(pickle.dumps(pipe)), copy.deepcopy(pipe)):
         for got, want in ((other.process(frame), want_one), (other.process(batch), want_many)):
             np.testing.assert_array_equal(got.q, want.q)
