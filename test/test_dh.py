@@ -118,3 +118,32 @@ def test_chain_links_are_explicit_rows():
     assert [lk.name for lk in links] == list(layout.names)
     assert links[1].a == 0.06 and links[1].alpha == pytest.approx(-np.pi / 2)
     assert links[4].d == 0.001 and links[5].theta_offset == pytest.approx(0.5)
+
+
+def test_single_frame_pass_matches_the_batch_pass():
+    from hand_kinematics.kinematics.stacked import INVERSE_OUTPUTS, StackedChains
+    chains = StackedChains([LAYOUTS[name] for name in ('thumb', 'index', 'ring')])
+    rng = np.random.default_rng(5)
+    n, shape = 8, (8, chains.n_chains, chains.n_groups)
+    real = chains.two_dof | chains.one_dof
+    a, b = (rng.uniform(-0.6, 0.6, shape) * m for m in (chains.two_dof, real))
+    lengths = rng.uniform(0.02, 0.05, shape[1:]) * real
+    offsets = rng.uniform(-0.003, 0.003, shape[1:]) * chains.one_dof
+    a[1, 0, 2] = b[2, 1, 1] = np.nan
+    points, _ = chains.forward(a, b, lengths, offsets)
+    points[3, 2, 2] = np.nan
+    points[4, 0, 3, 2] = np.nan
+    offsets_list = [np.full(len(chains.row_group[c]), 0.1) for c in range(chains.n_chains)]
+    for rules in (chains.angle_rules(offsets_list),
+                  chains.angle_rules(offsets_list, [(0, 4), (1,), ()])):
+        for outputs in (INVERSE_OUTPUTS, ('a', 'b', 'flex_R'), ('joint_R',)):
+            batch = chains.inverse(points, rules, outputs)
+            for i in range(n):
+                one = chains.inverse(points[i:i + 1], rules, outputs)
+                assert one.keys() == batch.keys()
+                for key, value in one.items():
+                    np.testing.assert_allclose(value, batch[key][i:i + 1], rtol=0, atol=1e-12)
+    for i in range(n):
+        for one, batch in zip(chains.forward(a[i:i + 1], b[i:i + 1], lengths, offsets),
+                              chains.forward(a, b, lengths, offsets)):
+            np.testing.assert_allclose(one, batch[i:i + 1], rtol=0, atol=1e-12)

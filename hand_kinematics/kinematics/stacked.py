@@ -40,10 +40,14 @@ pair (x, y) of v, ``v @ Rx(t)`` the pair (y, z): each is one complex multiplicat
 ``exp(-i t)`` of a complex view of the stack (x + iy, resp. y + iz), for all rows and chains at
 once. Inside, the stack is row-first, ``(rows, N, C, 3)``, and a single frame drops its batch
 axis (``(rows, C, 3)``): the single-frame cost is numpy's per-call overhead, lowest for
-one-dimensional operands (hence also constants tiled over the rows, and the scratch stack with
-its views built once per thread for one frame and for the last batch size), and a batch runs
-long inner loops (hence per-chain constants tiled over the frames, and the bones summed in a
-point-first scratch).
+one-dimensional operands, and a batch runs long inner loops (hence per-chain constants tiled
+over the frames, and the bones summed in a point-first scratch). The scratch stack and its
+views are built once per thread for one frame and for the last batch size.
+
+A single frame has its own passes (``_inverse_single``, ``_forward_single``), the same steps
+in fewer calls: every product is of flat views (turns tiled over the rows they turn, one
+``exp`` per inverse turn), and the stack holds one copy of the rows of R per frame it returns,
+each turned only as far as its frame, so no frame is stored in the loop.
 """
 
 from collections import namedtuple
@@ -62,8 +66,8 @@ INVERSE_OUTPUTS = ('a', 'b', 'L', 'd', 'flex_R', 'joint_R', 'origin')
 
 
 class AngleRules(namedtuple('AngleRules',
-                            'free_a fixed_a free_b fixed_b flags locked negated',
-                            defaults=(None,))):
+                            'free_a fixed_a free_b fixed_b flags locked negated imaginary',
+                            defaults=(None, None))):
     """
     Raw angle rules of ``StackedChains.inverse`` (from ``angle_rules``), (C, G) each.
 
@@ -72,7 +76,9 @@ class AngleRules(namedtuple('AngleRules',
     no chain needs; its multiplication by ``-free`` also negates, so it always runs);
     ``locked`` (tuple of bool per group) whether any chain has a locked angle there.
     ``negated`` holds ``-free_a``, ``-fixed_a``, ``-free_b``, ``-fixed_b`` per group (tuples of
-    G arrays (C,)), the form ``inverse`` uses (it derives them when ``negated`` is None).
+    G arrays (C,)), the form ``inverse`` uses for a batch; ``imaginary`` the same times i
+    (complex) per group, ``(-i free_a, -i fixed_a or None, -i free_b, -i fixed_b or None)``
+    (None: no addition), the form it uses for one frame (it derives either when None).
     """
 
     __slots__ = ()
@@ -83,13 +89,21 @@ class AngleRules(namedtuple('AngleRules',
         arrays = (free_a, fixed_a, free_b, fixed_b)
         flags = tuple(tuple(bool(v) for v in (x != ref).any(axis=0))
                       for x, ref in zip(arrays, (1.0, 0.0, 1.0, 0.0)))
+        negated = _negated(arrays)
         return cls(*arrays, flags, tuple(bool(v) for v in np.asarray(locked).any(axis=0)),
-                   _negated(arrays))
+                   negated, _imaginary(negated, flags))
 
 
 def _negated(arrays):
     """Return ``-x.T`` of each (C, G) array as a tuple of its G rows (C,)."""
     return tuple(tuple(np.ascontiguousarray(-np.asarray(x, dtype=float).T)) for x in arrays)
+
+
+def _imaginary(negated, flags):
+    """Return ``AngleRules.imaginary`` from ``negated`` and ``flags``."""
+    (free_a, fixed_a, free_b, fixed_b), shift_a, shift_b = negated, flags[1], flags[3]
+    return tuple((1j * free_a[g], 1j * fixed_a[g] if shift_a[g] else None, 1j * free_b[g],
+                  1j * fixed_b[g] if shift_b[g] else None) for g in range(len(free_a)))
 
 
 def rx(alpha):
@@ -159,16 +173,9 @@ class StackedChains:
             self.row_is_first.append(np.array(firsts, dtype=bool))
         self._one = self.one_dof.astype(float)
         # The twists as complex factors on (y + iz), group-first (G, C), broadcast over a
-        # stack's rows; for one frame also tiled over the rows the inverse turns (W: g ...,
-        # the closing twist: g + 1 ..., of G + 3) and the forward's 3 rows, to multiply a flat
-        # view without broadcasting.
+        # stack's rows (one frame tiles them over the rows it turns, to multiply flat views).
         self._turn_a = np.ascontiguousarray(_turn(alpha_first).T)
         self._turn_b = np.ascontiguousarray(_turn(alpha_after).T)
-        n_rows = n_groups + 3
-        self._turn_a_rows = [np.tile(t, n_rows - g) for g, t in enumerate(self._turn_a)]
-        self._turn_b_rows = [np.tile(t, n_rows - g - 1) for g, t in enumerate(self._turn_b)]
-        self._turn_a_3 = [np.tile(t, 3) for t in self._turn_a]
-        self._turn_b_3 = [np.tile(t, 3) for t in self._turn_b]
         # The bone's translation in the joint frame is (L, 0, d) of the next point's
         # coordinates u there: u * _tmask (d only for one-DoF groups), group-first (G, C, 3).
         self._tmask = np.zeros((n_groups, n_chains, 3))
@@ -194,8 +201,9 @@ class StackedChains:
 
         Those of one frame and of the last batch size up to ``MAX_CACHED_FRAMES`` are built
         once per thread and reused (building the views costs about as much as the math at
-        one frame); larger batches get scratch that is freed after the call, so a long
-        recording leaves no memory behind. The outputs are always new arrays.
+        one frame; the one-frame ``inverse`` keeps its own, per kind of frames wanted, see
+        ``_inverse_single``); larger batches get scratch that is freed after the call, so a
+        long recording leaves no memory behind. The outputs are always new arrays.
         """
         build = self._build_inverse if kind == 'inverse' else self._build_forward
         if n > MAX_CACHED_FRAMES:
@@ -208,10 +216,9 @@ class StackedChains:
         return cached
 
     def _build_inverse(self, n):
-        """Scratch stack of ``inverse`` and its per-group views (see ``_workspace``)."""
+        """Scratch stack of a batch's ``inverse`` and its per-group views (``_workspace``)."""
         c, g_count = self.n_chains, self.n_groups
-        single = n == 1
-        lead = (c,) if single else (n, c)
+        lead = (n, c)
         ws = _Scratch()
         # Rows: point 1 (relative to the origin), the bones 1-2 ... (G-1)-G, the rows of R.
         ws.stack = stack = np.empty((g_count + 3,) + lead + (3,))
@@ -222,68 +229,154 @@ class StackedChains:
         xs, ys = stack[..., 0], stack[..., 1]
         z01 = stack[..., :2].view(complex)[..., 0]                  # x + iy, (rows, N, C)
         z12 = stack[..., 1:].view(complex)[..., 0]                  # y + iz
-        if single:                                                  # flat: rows g ... at g * C
-            z12, cut, turn_a, turn_b = z12.reshape(-1), c, self._turn_a_rows, self._turn_b_rows
-            ws.eye = stack[g_count:].reshape(-1)
-            ws.eye_src = np.tile(_EYE[:, None], (1, c, 1)).ravel()
-        else:
-            cut, turn_a, turn_b = 1, _tiled(self._turn_a, n), _tiled(self._turn_b, n)
-            ws.eye, ws.eye_src = stack[g_count:], _EYE[:, None, None, :]
+        turn_a, turn_b = _tiled(self._turn_a, n), _tiled(self._turn_b, n)
+        ws.eye, ws.eye_src = stack[g_count:], _EYE[:, None, None, :]
         ws.rot = stack[g_count:].view('V24')[..., 0]                # the rows of R, (3, N, C)
-        ws.rot12 = z12[g_count * cut:]
+        ws.rot12 = z12[g_count:]
         # -a, -b (N, C, G): negated raw angles, flipped once at the end.
         ws.angles = np.empty((2, n, c, g_count))
-        ang_a, ang_b = ws.angles[:, 0] if single else ws.angles
+        ang_a, ang_b = ws.angles
         ws.turn = turn = np.empty(lead, dtype=complex)              # exp(-i angle)
         ws.turn_re, ws.turn_im = turn.real, turn.imag
-        ws.steps = [(ys[g], xs[g], ang_a[..., g], ang_b[..., g], z01[g:], z12[g * cut:],
-                     z12[(g + 1) * cut:], turn_a[g], turn_b[g], stack[g], stack[g + 1])
+        ws.steps = [(ys[g], xs[g], ang_a[..., g], ang_b[..., g], z01[g:], z12[g:],
+                     z12[g + 1:], turn_a[g], turn_b[g], stack[g], stack[g + 1])
                     for g in range(g_count)]
         ws.tip_x, ws.tip_z = xs[:g_count], stack[:g_count, ..., 2]
-        ws.one = self._one_t if single else self._one_t[:, None]
-        ws.single, ws.n = single, n
+        ws.one = self._one_t[:, None]
+        ws.n = n
+        return ws
+
+    def _build_inverse_single(self, want_flex, want_joint):
+        """
+        Scratch of ``inverse`` for one frame: the rows of R once per stored frame.
+
+        The stack is the G point rows, then per group k, last group first, a copy of the rows
+        of R that ends as joint frame k and one that ends as flexion frame k (either only if
+        wanted). Group g's Rz(a) and W turn the rows g ... up to its copies, its Rz(b) the
+        same rows but its flexion copy, its closing twist the rows g + 1 ... up to group
+        g + 1's copies: each a flat view of consecutive rows.
+        """
+        c, g_count = self.n_chains, self.n_groups
+        block = 3 * (want_flex + want_joint)                        # rows of one group's copies
+        n_rows = g_count + block * g_count
+        ws = _Scratch()
+        ws.stack = stack = np.empty((n_rows, c, 3))
+        # The points 1 ... G after a zero row, (G + 1, C, 3): the first G rows of the stack
+        # are its differences (one subtraction of flat operands).
+        ws.chain = chain = np.zeros((g_count + 1, c, 3))
+        ws.load = chain[1:].transpose(1, 0, 2)[None]                # (1, C, G, 3)
+        size = g_count * c * 3
+        ws.diff = chain.reshape(-1)[c * 3:], chain.reshape(-1)[:size], stack.reshape(-1)[:size]
+        ws.eye = stack[g_count:].reshape(-1) if block else None
+        ws.eye_src = np.tile(_EYE[:, None], (block // 3 * g_count, c, 1)).ravel()
+        # The atan2 of each angle as a complex number (imaginary part 0) times -i free, plus
+        # -i fixed: exp's argument, -a, -b (negated raw angles) in its imaginary part, NaN
+        # or 0 in its real part (so that exp does not warn), (2, C, G).
+        atan = np.zeros((2, c, g_count), dtype=complex)
+        ws.args = args = np.zeros((2, c, g_count), dtype=complex)
+        imag = args.imag
+        ws.args_im_out = imag[:, None]                              # (2, 1, C, G)
+        ws.turn = np.empty(c, dtype=complex)
+        xs, ys = stack[..., 0], stack[..., 1]
+        z01 = stack[..., :2].view(complex)[..., 0]                  # x + iy, (rows, C)
+        z12 = stack[..., 1:].view(complex)[..., 0]                  # y + iz
+        ws.steps = []
+        for g in range(g_count):
+            end_a = g_count + block * (g_count - g)                 # after group g's copies
+            end_b, end_next = end_a - 3 * want_flex, end_a - block
+            tile = np.empty((end_a - g, c), dtype=complex)          # exp(-i t) over the rows
+            ws.steps.append((g, ys[g], xs[g], atan[0, :, g], atan.real[0, :, g], args[0, :, g],
+                             atan[1, :, g], atan.real[1, :, g], args[1, :, g], tile,
+                             _flat(z01[g:end_a]), _flat(tile),
+                             _flat(z01[g:end_b]), _flat(tile[:end_b - g]),
+                             _flat(z12[g:end_a]), np.tile(self._turn_a[g], end_a - g),
+                             _flat(z12[g + 1:end_next]),
+                             np.tile(self._turn_b[g], max(end_next - g - 1, 0)),
+                             stack[g], stack[g + 1] if g + 1 < g_count else None))
+        copies = stack[g_count:].reshape(g_count, block // 3, 3, c, 3)[::-1]
+        copies = copies.transpose(1, 3, 0, 2, 4)[:, None]           # (kinds, 1, C, G, 3, 3)
+        if want_joint:
+            # A NaN in a first point's z alone leaves a but not b finite: the first joint
+            # frame spreads the NaN (x, y) of the rows of R to their z, as the full 3x3 step
+            # does (all copies but the first flexion frame, stored before).
+            ws.rot12 = _flat(z12[g_count:n_rows - 3 * want_flex])
+            ws.ones = np.ones(ws.rot12.shape, dtype=complex)
+            ws.joint_out = copies[0]
+        if want_flex:
+            ws.flex_out = copies[-1]
+        ws.tip_x_out = stack[:g_count, :, 0].T[None]                # (1, C, G)
+        ws.tip_z_out = stack[:g_count, :, 2].T[None]
+        ws.one = self._one[None]
         return ws
 
     def _build_forward(self, n):
         """Scratch rows of ``forward`` and its per-group views (see ``_workspace``)."""
+        if n == 1:
+            return self._build_forward_single()
         c, g_count = self.n_chains, self.n_groups
-        single = n == 1
-        lead = (c,) if single else (n, c)
         ws = _Scratch()
-        ws.rows = rows = np.empty((3,) + lead + (3,))               # the rows of R
-        z01 = rows[..., :2].view(complex)[..., 0]                   # x + iy, (3, N, C)
-        z12 = rows[..., 1:].view(complex)[..., 0]                   # y + iz
-        # -a + 0 b (NaN where b is) and -b, (N, C, G), and their exp(-i ...) per group: one
-        # frame spreads them over the 3 rows of R, (G, 3 * C), to turn flat views of the rows
-        # (one-dimensional products); a batch broadcasts them over the rows, (G, N, C).
+        ws.rows = rows = np.empty((3, n, c, 3))                     # the rows of R
+        ws.z01 = rows[..., :2].view(complex)[..., 0]                # x + iy, (3, N, C)
+        ws.z12 = rows[..., 1:].view(complex)[..., 0]                # y + iz
+        # -a + 0 b (NaN where b is) and -b, (N, C, G), and their exp(-i ...) per group,
+        # broadcast over the rows, (G, N, C).
         ws.angles = np.empty((2, n, c, g_count))
         ws.turns = turns = np.empty((2, n, c, g_count), dtype=complex)
         flat = turns.reshape(-1)
         ws.angles_flat, ws.turns_re, ws.turns_im = ws.angles.reshape(-1), flat.real, flat.imag
-        if single:
-            ws.z01, ws.z12 = z01.reshape(-1), z12.reshape(-1)
-            ws.eye, ws.eye_src = rows.reshape(-1), np.tile(_EYE[:, None], (1, c, 1)).ravel()
-            spread = np.empty((2, g_count, 3, c), dtype=complex)
-            ws.spread, ws.spread_src = spread, turns[:, 0].transpose(0, 2, 1)[:, :, None]
-            per_group = spread.reshape(2, g_count, 3 * c)
-            twist_a, twist_b = self._turn_a_3, self._turn_b_3
-        else:
-            ws.z01, ws.z12 = z01, z12
-            ws.eye, ws.eye_src = rows, _EYE[:, None, None, :]
-            ws.spread = None
-            per_group = turns.transpose(0, 3, 1, 2)
-            twist_a, twist_b = _tiled(self._turn_a, n), _tiled(self._turn_b, n)
-            # A batch sums the bones group by group in a point-first scratch (G + 1, 3, N, C)
-            # (point 0 stays zero), from L and d * one per group (G, N, C).
-            ws.sums = np.zeros((g_count + 1, 3, n, c))
-            ws.length, ws.offset = np.empty((2, g_count, n, c))
-            ws.term = np.empty((3, n, c))
-            ws.rows_x, ws.rows_z = rows[..., 0], rows[..., 2]
-            ws.one = self._one_t[:, None]
+        ws.eye, ws.eye_src = rows, _EYE[:, None, None, :]
+        per_group = turns.transpose(0, 3, 1, 2)
+        twist_a, twist_b = _tiled(self._turn_a, n), _tiled(self._turn_b, n)
+        # The bones are summed group by group in a point-first scratch (G + 1, 3, N, C)
+        # (point 0 stays zero), from L and d * one per group (G, N, C).
+        ws.sums = np.zeros((g_count + 1, 3, n, c))
+        ws.length, ws.offset = np.empty((2, g_count, n, c))
+        ws.term = np.empty((3, n, c))
+        ws.rows_x, ws.rows_z = rows[..., 0], rows[..., 2]
+        ws.one = self._one_t[:, None]
         ws.rot = rows.view('V24')[..., 0]
         ws.steps = [(per_group[0, g], twist_a[g], per_group[1, g],
                      twist_b[g] if g + 1 < g_count else None) for g in range(g_count)]
-        ws.single, ws.n = single, n
+        ws.single, ws.n = False, n
+        return ws
+
+    def _build_forward_single(self):
+        """Scratch of ``forward`` for one frame: the rows of R once per joint frame."""
+        c, g_count = self.n_chains, self.n_groups
+        ws = _Scratch()
+        # Copy k of the rows of R, (G, 3, C, 3), ends as joint frame k: group g turns the
+        # copies g ... (flat views) and its closing twist the copies g + 1 ...
+        ws.frames = frames = np.empty((g_count, 3, c, 3))
+        z01 = frames[..., :2].view(complex)[..., 0]                 # x + iy, (G, 3, C)
+        z12 = frames[..., 1:].view(complex)[..., 0]                 # y + iz
+        ws.eye = frames.reshape(-1)
+        ws.eye_src = np.tile(_EYE[:, None], (g_count, 1, c, 1)).ravel()
+        # -a + 0 b (NaN where b is) and -b (1, C, G) and their exp(-i ...), tiled over the
+        # copies and rows (2, G, G, 3, C) (group g, copy k: used for k >= g).
+        ws.angles = np.empty((2, 1, c, g_count))
+        ws.ang_a, ws.ang_b = ws.angles
+        ws.zeros = np.zeros((1, c, g_count))
+        ws.angles_flat = ws.angles.reshape(-1)
+        turns = np.empty((2, 1, c, g_count), dtype=complex)
+        flat = turns.reshape(-1)
+        ws.turns_re, ws.turns_im = flat.real, flat.imag
+        ws.tiled = tiled = np.empty((2, g_count, g_count, 3, c), dtype=complex)
+        ws.tiled_src = turns[:, 0].transpose(0, 2, 1)[:, :, None, None]
+        ws.steps = [(_flat(z01[g:]), _flat(tiled[0, g, g:]), _flat(z12[g:]),
+                     np.tile(self._turn_a[g], 3 * (g_count - g)), _flat(tiled[1, g, g:]),
+                     _flat(z12[g + 1:]) if g + 1 < g_count else None,
+                     np.tile(self._turn_b[g], 3 * (g_count - g - 1)))
+                    for g in range(g_count)]
+        # The bones R (L, 0, d): one matmul of the joint frames and (L, 0, d) (in a scratch
+        # whose y stays 0), summed in a scratch whose point 0 stays zero.
+        ws.joint_out = frames.transpose(2, 0, 1, 3)[None]           # (1, C, G, 3, 3)
+        ws.bone_local = np.zeros((1, c, g_count, 3, 1))
+        ws.length, ws.offset = ws.bone_local[..., 0, 0], ws.bone_local[..., 2, 0]
+        ws.bone = np.empty((1, c, g_count, 3, 1))
+        ws.bone3 = ws.bone[..., 0]
+        ws.sums = np.zeros((1, c, g_count + 1, 3))
+        ws.sums_after = ws.sums[:, :, 1:]
+        ws.single, ws.n = True, 1
         return ws
 
     # ---------------------------------------------------------------- row bookkeeping
@@ -392,25 +485,25 @@ class StackedChains:
 
         """
         n, c, g_count = points.shape[0], self.n_chains, self.n_groups
-        *_, (_, shift_a, _, shift_b), locked, negated = rules
+        if n == 1:
+            return self._inverse_single(points, rules, outputs)
+        ws = self._workspace('inverse', n)
+        *_, (_, shift_a, _, shift_b), locked, negated, _ = rules
         nfree_a, nfixed_a, nfree_b, nfixed_b = negated or _negated(rules[:4])
         want_flex, want_joint = 'flex_R' in outputs, 'joint_R' in outputs or 'origin' in outputs
         want_L, want_d, want_o = 'L' in outputs, 'd' in outputs, 'origin' in outputs
-        ws = self._workspace('inverse', n)
-        single = ws.single
         if points.dtype != float or points.strides[-1] != points.itemsize:
             points = np.ascontiguousarray(points, dtype=float)
-        src = points.view('V24')[..., 0].transpose(2, 0, 1)[1:]
-        ws.points[...] = src[:, 0] if single else src
+        ws.points[...] = points.view('V24')[..., 0].transpose(2, 0, 1)[1:]
         np.subtract(ws.bones, ws.before, out=ws.bones)              # overlap: numpy buffers
         ws.eye[...] = ws.eye_src
         rot, turn, turn_re, turn_im = ws.rot, ws.turn, ws.turn_re, ws.turn_im
         if want_flex:
             out_flex = np.empty((n, c, g_count, 3, 3))
-            flex = _blocks(out_flex, single)
+            flex = _blocks(out_flex)
         if want_joint:
             out_joint = np.empty((n, c, g_count, 3, 3))
-            joint = _blocks(out_joint, single)
+            joint = _blocks(out_joint)
         for g, (y, x, ang_a, ang_b, rows01, rows12, rows12_next, twist_a, twist_b, u,
                 u_next) in enumerate(ws.steps):
             t = np.arctan2(y, x, out=ang_a)
@@ -447,15 +540,14 @@ class StackedChains:
             out['flex_R'] = out_flex
         if want_joint:
             out['joint_R'] = out_joint
-        by_group = (slice(None), 0) if single else (slice(None),)
         if want_L or want_o:
             L = np.empty((n, c, g_count))
-            L.transpose(2, 0, 1)[by_group] = ws.tip_x
+            L.transpose(2, 0, 1)[...] = ws.tip_x
             if want_L:
                 out['L'] = L
         if want_d or want_o:
             d = np.empty((n, c, g_count))
-            np.multiply(ws.tip_z, ws.one, out=d.transpose(2, 0, 1)[by_group])
+            np.multiply(ws.tip_z, ws.one, out=d.transpose(2, 0, 1))
             if want_d:
                 out['d'] = d
         if want_o:
@@ -463,6 +555,78 @@ class StackedChains:
             origin[:, :, 0] = 0.0
             np.add.accumulate(_steps(out_joint[:, :, :-1], L[..., :-1], d[..., :-1]), axis=2,
                               out=origin[:, :, 1:])
+        return out
+
+    def _inverse_single(self, points, rules, outputs):
+        """
+        Return ``inverse`` of one frame: the same steps in fewer numpy calls.
+
+        Each negated raw angle is the atan2 (as a complex number) times ``-i free`` plus
+        ``-i fixed``, so that its real part is NaN where it is and ``exp`` gives the turn
+        ``exp(-i t)`` in one call without a warning; the turn is tiled over the rows it
+        turns. The wanted frames are turned in place (see ``_build_inverse_single``) and
+        copied out at once.
+        """
+        *_, flags, locked, negated, imaginary = rules
+        imaginary = imaginary or _imaginary(negated or _negated(rules[:4]), flags)
+        want_flex, want_joint = 'flex_R' in outputs, 'joint_R' in outputs or 'origin' in outputs
+        cache = getattr(self._scratch, 'inverse_single', None)
+        if cache is None:
+            cache = self._scratch.inverse_single = [None] * 4       # per (flex, joint) wanted
+        kind = 2 * want_flex + want_joint
+        ws = cache[kind]
+        if ws is None:
+            ws = cache[kind] = self._build_inverse_single(want_flex, want_joint)
+        np.copyto(ws.load, points[:, :, 1:])
+        np.subtract(*ws.diff[:2], out=ws.diff[2])
+        if ws.eye is not None:
+            ws.eye[...] = ws.eye_src
+        turn = ws.turn
+        for (g, y, x, atan_a, real_a, arg_a, atan_b, real_b, arg_b, tile, rows_a, tiled_a,
+             rows_b, tiled_b, rows12, twist_a, rows12_next, twist_b, u, u_next), (
+                free_a, fixed_a, free_b, fixed_b) in zip(ws.steps, imaginary):
+            np.arctan2(y, x, out=real_a)
+            np.multiply(atan_a, free_a, out=arg_a)
+            if fixed_a is not None:
+                arg_a += fixed_a
+            np.exp(arg_a, out=turn)
+            tile[...] = turn
+            rows_a *= tiled_a                                       # Rz(a)
+            rows12 *= twist_a                                       # W: flexion frame
+            np.arctan2(y, x, out=real_b)
+            np.multiply(atan_b, free_b, out=arg_b)
+            if fixed_b is not None:
+                arg_b += fixed_b
+            np.exp(arg_b, out=turn)
+            tile[...] = turn
+            rows_b *= tiled_b                                       # Rz(b): joint frame
+            if want_joint and not g:
+                ws.rot12 *= ws.ones                                 # spread NaN (x, y) to z
+            if u_next is not None:
+                if locked[g]:
+                    # The part of the next point u the bone does not reach starts the next bone.
+                    u_next += u - u * self._tmask[g]
+                rows12_next *= twist_b                              # closing twist
+        a, b = np.negative(ws.args_im_out)
+        out = {'a': a, 'b': b}
+        if want_flex:
+            out['flex_R'] = ws.flex_out.copy()
+        if want_joint:
+            out_joint = out['joint_R'] = ws.joint_out.copy()
+        want_o = 'origin' in outputs
+        if want_o or 'L' in outputs:
+            L = out['L'] = ws.tip_x_out.copy()
+        if want_o or 'd' in outputs:
+            d = out['d'] = ws.tip_z_out.copy()
+            d *= ws.one
+        if want_o:
+            origin = out['origin'] = np.empty(d.shape + (3,))
+            origin[:, :, 0] = 0.0
+            np.add.accumulate(_steps(out_joint[:, :, :-1], L[..., :-1], d[..., :-1]), axis=2,
+                              out=origin[:, :, 1:])
+        for key in ('L', 'd'):
+            if key not in outputs:
+                out.pop(key, None)
         return out
 
     # ------------------------------------------------------------------------ forward
@@ -493,54 +657,77 @@ class StackedChains:
         """
         n, c, g_count = a.shape
         ws = self._workspace('forward', n)
+        if ws.single:
+            return self._forward_single(ws, a, b, lengths, offsets)
         angles = ws.angles
         np.multiply(b, 0.0, out=angles[0])
         angles[0] -= a
         np.negative(b, out=angles[1])
         np.cos(ws.angles_flat, out=ws.turns_re)
         np.sin(ws.angles_flat, out=ws.turns_im)
-        if ws.spread is not None:
-            ws.spread[...] = ws.spread_src
         ws.eye[...] = ws.eye_src
         z01, z12, rot = ws.z01, ws.z12, ws.rot
         joint_R = np.empty((n, c, g_count, 3, 3))
-        joint = _blocks(joint_R, ws.single)
+        joint = _blocks(joint_R)
         points = np.empty((n, c, g_count + 1, 3))
-        if ws.single:
-            sums = None
-        else:
-            sums, term, length, offset = ws.sums, ws.term, ws.length, ws.offset
-            shape = (n, c, g_count)
-            np.copyto(length, np.broadcast_to(lengths, shape).transpose(2, 0, 1))
-            np.multiply(np.broadcast_to(offsets, shape).transpose(2, 0, 1), ws.one, out=offset)
+        sums, term, length, offset = ws.sums, ws.term, ws.length, ws.offset
+        shape = (n, c, g_count)
+        np.copyto(length, np.broadcast_to(lengths, shape).transpose(2, 0, 1))
+        np.multiply(np.broadcast_to(offsets, shape).transpose(2, 0, 1), ws.one, out=offset)
         for g, (turn_a, twist_a, turn_b, twist_b) in enumerate(ws.steps):
             z01 *= turn_a                                           # Rz(a)
             z12 *= twist_a                                          # W
             z01 *= turn_b                                           # Rz(b)
             joint[g] = rot
-            if sums is not None:                                    # x L + z d, summed
-                step = np.multiply(ws.rows_x, length[g], out=sums[g + 1])
-                step += np.multiply(ws.rows_z, offset[g], out=term)
-                step += sums[g]
+            step = np.multiply(ws.rows_x, length[g], out=sums[g + 1])     # x L + z d, summed
+            step += np.multiply(ws.rows_z, offset[g], out=term)
+            step += sums[g]
             if twist_b is not None:
                 z12 *= twist_b                                      # closing twist
-        if sums is None:
-            points[:, :, 0] = 0.0
-            np.add.accumulate(_steps(joint_R, lengths, offsets * self._one), axis=2,
-                              out=points[:, :, 1:])
-        else:
-            points.transpose(2, 3, 0, 1)[...] = sums
+        points.transpose(2, 3, 0, 1)[...] = sums
         return points, joint_R
+
+    def _forward_single(self, ws, a, b, lengths, offsets):
+        """
+        Return ``forward`` of one frame: the same steps in fewer numpy calls.
+
+        The rows of R are turned once per joint frame (so no frame is stored) and the bones
+        are summed in scratch.
+        """
+        ang_a = ws.ang_a
+        np.multiply(b, ws.zeros, out=ang_a)
+        ang_a -= a
+        np.negative(b, out=ws.ang_b)
+        np.cos(ws.angles_flat, out=ws.turns_re)
+        np.sin(ws.angles_flat, out=ws.turns_im)
+        ws.tiled[...] = ws.tiled_src
+        ws.eye[...] = ws.eye_src
+        for z01, turn_a, z12, twist_a, turn_b, z12_next, twist_b in ws.steps:
+            z01 *= turn_a                                           # Rz(a)
+            z12 *= twist_a                                          # W
+            z01 *= turn_b                                           # Rz(b)
+            if z12_next is not None:
+                z12_next *= twist_b                                 # closing twist
+        joint_R = ws.joint_out.copy()
+        np.copyto(ws.length, lengths)
+        np.multiply(offsets, self._one, out=ws.offset)
+        np.matmul(joint_R, ws.bone_local, out=ws.bone)
+        np.add.accumulate(ws.bone3, axis=2, out=ws.sums_after)
+        return ws.sums.copy(), joint_R
 
 
 class _Scratch:
     """Scratch arrays and views of one ``StackedChains`` pass (attributes)."""
 
 
-def _blocks(frames, single):
-    """View frames (N, C, G, 3, 3) as their rows, (G, 3, N, C) blocks of 3 (N = 1: (G, 3, C))."""
-    blocks = frames.view('V24')[..., 0].transpose(2, 3, 0, 1)
-    return blocks[:, :, 0] if single else blocks
+def _blocks(frames):
+    """View frames (N, C, G, 3, 3) as their rows, (G, 3, N, C) blocks of 3."""
+    return frames.view('V24')[..., 0].transpose(2, 3, 0, 1)
+
+
+def _flat(view):
+    """Return a view's elements as a one-dimensional view (uniform strides; never a copy)."""
+    return np.reshape(view, -1, copy=False)
 
 
 def _tiled(turns, n):
