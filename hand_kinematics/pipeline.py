@@ -378,8 +378,6 @@ class _StackedHand:
                                                  [cal.locked_rows(d) for d in DIGITS])
         self.skeletal_off_a, self.skeletal_off_b = chains.group_values(
             [dc.skeletal_theta_offset for dc in dcs])
-        self.surface_off_a, self.surface_off_b = chains.group_values(
-            [dc.surface_theta_offset for dc in dcs])
         offsets = np.full((n_c, n_g), np.nan)
         bones = np.zeros((n_c, n_g))
         degree = max(len(p) for dc in dcs for p in dc.d_poly)
@@ -394,7 +392,7 @@ class _StackedHand:
                     coeffs = dcs[c].d_poly[k]
                     self.d_poly[degree - len(coeffs):, c, pads[c] + k] = coeffs
         self.d_constant = not self.d_poly[:-1].any()     # d_k(q_k) constant: no Horner
-        self.h_norm, self.bones = offsets, bones
+        self.bones = bones
         self.R_surface_t = np.ascontiguousarray(self.R_surface.swapaxes(-1, -2))
         self.R_skeletal_t = np.ascontiguousarray(self.R_skeletal.swapaxes(-1, -2))
         # Per CoR step: the group and its constant radii (||h||, bone), sliced once here.
@@ -603,12 +601,6 @@ class HandPipeline:
         self.calibration = calibration
         self.refinements = int(refinements)
         self.cor_order = cor_order
-        self._offsets = {}
-        for digit in DIGITS:
-            names = DIGIT_CHAINS[digit].cor_names
-            self._offsets[digit] = np.array(
-                [np.nan if c is None else calibration.offsets[c] for c in names])
-        self._locked = {d: calibration.locked_rows(d) for d in DIGITS}
         self._hand = _StackedHand(calibration)
         self._palm_template = np.asarray(calibration.palm_template, dtype=float)
 
