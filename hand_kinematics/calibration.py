@@ -33,7 +33,15 @@ from hand_kinematics.model.offsets import validate_offsets
 import numpy as np
 import yaml
 
-SCHEMA_VERSION = 1
+#: Version written. 2 added ``identification`` (the method and the identified parameters with
+#: their uncertainties); version 1 files still load (``identification`` empty: table-based).
+SCHEMA_VERSION = 2
+#: Versions read.
+READABLE_VERSIONS = (1, 2)
+#: How a calibration's bones and skin offsets were found: the anthropometric table and the
+#: given offsets (the paper), or a bundle adjustment over the recorded motion
+#: (``hand_kinematics.subject``).
+IDENTIFICATION_METHODS = ('table', 'motion')
 SIDES = ('right', 'left')
 THUMB_DOFS = (4, 5, 6)
 PALM_ARC_MODELS = ('2dof', 'static')
@@ -119,6 +127,12 @@ class Calibration:
         ``{joint: {'slope', 'intercept', 'r2', 'n'}}`` of q against Q from dynamic trials.
     info : dict
         Free-form provenance (creation time, frame counts, tool version, ...).
+    identification : dict
+        How the subject was identified: ``method`` (``IDENTIFICATION_METHODS``), and for
+        ``'motion'`` the measured ``marker_noise`` (m), ``residual_rms`` (m), ``frames`` and
+        ``parameters``: ``{name: {'value', 'sd', 'prior_sd', 'unit'}}`` (SI units), and
+        ``undetermined``: the parameter names the motion did not determine. Empty for files
+        of schema 1 (table-based).
 
     """
 
@@ -134,6 +148,12 @@ class Calibration:
     cor_order: str = 'proximal'
     bh_fit: str = 'palm'
     palm_template: np.ndarray = None
+    identification: dict = field(default_factory=dict)
+
+    @property
+    def method(self):
+        """Return how bones and offsets were found: ``'table'`` or ``'motion'``."""
+        return self.identification.get('method', 'table')
 
     def locked_rows(self, digit):
         """Return the row indices of ``digit`` held at q = 0 by the model variant."""
@@ -233,8 +253,51 @@ def calibration_to_dict(cal):
         'bt2bh': np.asarray(cal.bt2bh).tolist(),
         'digits': digits,
         'regression': {j: {k: float(v) for k, v in r.items()} for j, r in cal.regression.items()},
+        'identification': _plain(cal.identification),
         'info': dict(cal.info),
     }
+
+
+def _plain(value):
+    """Return ``value`` with numpy scalars and arrays turned into YAML-safe Python values."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _identification_from(raw, where):
+    """Check the ``identification`` mapping of a schema-2 file."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise CalibrationError(f'{where}: expected a mapping')
+    method = raw.get('method', 'table')
+    if method not in IDENTIFICATION_METHODS:
+        raise CalibrationError(f'{where}.method: must be one of {IDENTIFICATION_METHODS}, '
+                               f'got {method!r}')
+    params = raw.get('parameters', {}) or {}
+    if not isinstance(params, dict):
+        raise CalibrationError(f'{where}.parameters: expected a mapping')
+    for name, entry in params.items():
+        if not isinstance(entry, dict):
+            raise CalibrationError(f'{where}.parameters.{name}: expected a mapping')
+        for key in ('value', 'sd', 'prior_sd'):
+            try:
+                v = float(entry.get(key))
+            except (TypeError, ValueError):
+                raise CalibrationError(f'{where}.parameters.{name}.{key}: not a number') from None
+            if not np.isfinite(v) or (key != 'value' and v < 0):
+                raise CalibrationError(f'{where}.parameters.{name}.{key}: invalid ({v!r})')
+    undetermined = raw.get('undetermined', []) or []
+    if not isinstance(undetermined, list) or not all(isinstance(n, str) for n in undetermined):
+        raise CalibrationError(f'{where}.undetermined: expected a list of parameter names')
+    return dict(raw)
 
 
 def calibration_from_dict(data, source='calibration'):
@@ -250,9 +313,9 @@ def calibration_from_dict(data, source='calibration'):
     if not isinstance(data, dict):
         raise CalibrationError(f'{source}: expected a YAML mapping at the top level')
     version = _require(data, 'schema_version', source)
-    if version != SCHEMA_VERSION:
+    if version not in READABLE_VERSIONS:
         raise CalibrationError(f'{source}.schema_version: {version!r} is not supported '
-                               f'(this version reads {SCHEMA_VERSION})')
+                               f'(this version reads {READABLE_VERSIONS})')
     side = _require(data, 'side', source)
     if side not in SIDES:
         raise CalibrationError(f'{source}.side: must be one of {SIDES}, got {side!r}')
@@ -329,8 +392,11 @@ def calibration_from_dict(data, source='calibration'):
     info = data.get('info') or {}
     if not isinstance(info, dict):
         raise CalibrationError(f'{source}.info: expected a mapping')
+    identification = (_identification_from(data.get('identification'),
+                                           f'{source}.identification')
+                      if version >= 2 else {})
     return Calibration(side, hand_length, offsets, int(thumb_dof), palm_arc, bt2bh, digits,
-                       regression, info, cor_order, bh_fit, palm_template)
+                       regression, info, cor_order, bh_fit, palm_template, identification)
 
 
 def save_calibration(cal, path):

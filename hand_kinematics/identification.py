@@ -290,6 +290,30 @@ def _linear_fit(x, y):
             'n': int(len(x))}
 
 
+def q_Q_regression(q, Q):
+    """
+    Return the linear regression of q on Q per joint (the paper's Figures 9-10).
+
+    Parameters
+    ----------
+    q, Q : ndarray, shape (N, 26)
+        Skeletal and surface joint angles (rad) of dynamic frames.
+
+    Returns
+    -------
+    dict
+        ``{joint: {'slope', 'intercept' (rad), 'r2', 'n'}}`` for the joints that moved at
+        least ``MIN_REGRESSION_RANGE``.
+
+    """
+    regression = {}
+    for j, name in enumerate(JOINTS):
+        fit = _linear_fit(Q[:, j], q[:, j])
+        if fit is not None:
+            regression[name] = fit
+    return regression
+
+
 def identify_dynamic(calibration, trials, degree=2):
     """
     Refine a calibration with dynamic trials: d_k(q_k) fits and the q-Q regression.
@@ -334,11 +358,7 @@ def identify_dynamic(calibration, trials, degree=2):
             if ok.sum() > 3 * (degree + 1) and np.ptp(q[ok, j]) > 0.05:
                 polys[b] = np.polyfit(q[ok, j], d[ok, j], degree).tolist()
         digits[digit] = dataclasses.replace(dc, d_poly=polys)
-    regression = {}
-    for j, name in enumerate(JOINTS):
-        fit = _linear_fit(Q[:, j], q[:, j])
-        if fit is not None:
-            regression[name] = fit
+    regression = q_Q_regression(q, Q)
     info = dict(calibration.info)
     info['dynamic_frames'] = int(len(q))
     info['d_degree'] = int(degree)

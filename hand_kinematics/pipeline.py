@@ -300,6 +300,10 @@ class HandResult:
         Largest circle-intersection gap (m) per digit (0 when the geometry is consistent).
     skeletal_d : ndarray, shape (N, 26)
         Measured skeletal out-of-plane offset of each one-DoF row (m; 0 elsewhere).
+    cor_gap : ndarray, shape (N, 15)
+        Circle-intersection gap (m) of each CoR's last pass, ``CORS`` order: how far the
+        marker circle and the bone circle miss each other where they do not meet (the CoR is
+        then their nearest tangency); 0 where they meet, NaN for invalid digits.
 
     """
 
@@ -314,6 +318,7 @@ class HandResult:
     digit_valid: np.ndarray
     gap: np.ndarray
     skeletal_d: np.ndarray
+    cor_gap: np.ndarray = None
 
 
 def _as_slice(rows):
@@ -438,6 +443,15 @@ class _StackedHand:
                     cor_src.append(c * (n_g + 1) + pads[c] + p)
                     cor_digit.append(c)
         self.cor_point = np.array(cor_src)                           # into (5 * (G + 1))
+        # Gap rows (K steps x 5 digits) of each CoR, for both pass orders.
+        self.gap_slot = {}
+        for order, groups in (('distal', [int(g) for g in self.cor_groups]),
+                              ('proximal', self.cor_groups_up)):
+            slot = []
+            for p_index in cor_src:
+                c, point = divmod(p_index, n_g + 1)
+                slot.append(groups.index(point) * n_c + c)
+            self.gap_slot[order] = np.array(slot)
         self.cor_group = np.array([i - i // (n_g + 1) for i in cor_src])   # into (5 * G)
         self.cor_digit = np.array(cor_digit)
         #: CoR frame rotations in the real {BH}: refl . R_skeletal . R_joint (. refl).
@@ -658,12 +672,12 @@ class HandPipeline:
         with np.errstate(invalid='ignore', divide='ignore'):
             X = to_bh(m, bh2w, side)
             out = self._solve(m, X, bh_valid)
-        q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap = out
+        q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap, cor_gap = out
         errors = norm3(hat_bh - X)
         return HandResult(q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
                           markers_hat=from_bh(hat_bh, bh2w, side), errors=errors, bh2w=bh2w,
                           bh_valid=bh_valid, digit_valid=digit_valid, gap=gap,
-                          skeletal_d=skel_d)
+                          skeletal_d=skel_d, cor_gap=cor_gap)
 
     def _solve(self, m, X, bh_valid):
         """All digits of all frames at once; invalid digits are computed, then masked."""
@@ -701,6 +715,8 @@ class HandPipeline:
         cor_frames[..., 3, :] = _BOTTOM_ROW
         hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
         hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
+        order = self.cor_order if self.refinements else 'distal'
+        cor_gap = gap.swapaxes(0, 1).reshape(n_frames, -1)[:, hand.gap_slot[order]]
         gap = gap.max(axis=0)
         if not digit_valid.all():
             invalid = ~digit_valid
@@ -711,6 +727,7 @@ class HandPipeline:
             cors15[cor_bad] = np.nan
             hat_bh[(invalid[:, :, None] & hand.lm_of_digit).any(axis=1)] = np.nan
             gap[invalid] = np.nan
+            cor_gap[cor_bad] = np.nan
         n_joints = len(JOINTS)
         return (qQ[:, :n_joints], qQ[:, n_joints:], skel_d, cors15, cor_frames, hat_bh,
-                digit_valid, gap)
+                digit_valid, gap, cor_gap)

@@ -1,0 +1,303 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+The calibration protocol: which motions a lab records, and checks that a recording covers it.
+
+Units: radians and metres (degrees only in messages). The protocol (docs/protocol.md) is a
+still reference posture S1 and four short motions, each of which separates parameters that a
+grasp moves together:
+
+- ``MCP``: each finger flexes at the MCP with straight IPs (MCP centres, proximal phalanges,
+  MCP and PIP skin offsets);
+- ``CURL``: each finger curls its PIP and DIP with the MCP still (middle and distal
+  phalanges, PIP and DIP offsets);
+- ``SPREAD``: the fingers spread and close (ab/adduction: where each MCP centre sits across
+  the finger);
+- ``THUMB``: thumb opposition and circumduction (the thumb's CMC centre, metacarpal and
+  phalanges), with the palm cupping (ring and little CMC).
+
+Coverage is judged on the closed-form joint angles of the recording: a requirement is a
+number of frames in which some joints are past a flexion while others stay still.
+"""
+
+from dataclasses import dataclass
+from typing import Dict, List, Sequence, Tuple
+
+from hand_kinematics.model.names import DIGITS, JOINTS, landmark_index
+import numpy as np
+
+_DEG = np.pi / 180.0
+#: Frames a requirement needs (about 0.3 s at 100 Hz).
+MIN_FRAMES = 30
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """
+    One thing a recording must show.
+
+    Attributes
+    ----------
+    task : str
+        The protocol task that provides it (``PROTOCOL_TASKS``).
+    digit : str
+        The digit it concerns.
+    description : str
+        What the subject does, for messages.
+    moving : tuple of (str, float)
+        Joints that must be past these angles (rad; the sign gives the side: a negative
+        bound means below it, for ab/adduction ranges use ``span``).
+    still : tuple of (str, float)
+        Joints that must stay within +- these angles (rad) in the same frames.
+    span : tuple of (str, float)
+        Joints whose range over the whole recording must reach this (rad).
+
+    """
+
+    task: str
+    digit: str
+    description: str
+    moving: Tuple[Tuple[str, float], ...] = ()
+    still: Tuple[Tuple[str, float], ...] = ()
+    span: Tuple[Tuple[str, float], ...] = ()
+
+    def frames(self, q: np.ndarray) -> int:
+        """Return how many frames of q (N, 26) satisfy ``moving`` and ``still``."""
+        if not self.moving and not self.still:
+            return len(q)
+        ok = np.ones(len(q), dtype=bool)
+        with np.errstate(invalid='ignore'):
+            for name, bound in self.moving:
+                ok &= q[:, JOINTS.index(name)] > bound
+            for name, bound in self.still:
+                ok &= np.abs(q[:, JOINTS.index(name)]) < bound
+        return int(ok.sum())
+
+    def spans(self, q: np.ndarray) -> Dict[str, float]:
+        """Return the range (rad) of each ``span`` joint over q (N, 26)."""
+        out = {}
+        for name, _ in self.span:
+            v = q[:, JOINTS.index(name)]
+            v = v[np.isfinite(v)]
+            out[name] = float(np.ptp(v)) if len(v) else 0.0
+        return out
+
+    def met(self, q: np.ndarray) -> bool:
+        """Whether q (N, 26) covers this requirement."""
+        spans = self.spans(q)
+        return (self.frames(q) >= MIN_FRAMES
+                and all(spans[n] >= bound for n, bound in self.span))
+
+
+def _requirements():
+    out = []
+    for d in ('index', 'middle', 'ring', 'little'):
+        out.append(Requirement(
+            'MCP', d, f'{d} flexes at the MCP past 40 deg with the PIP and DIP straight',
+            moving=((f'{d}_mcp_flex', 40 * _DEG),),
+            still=((f'{d}_pip_flex', 15 * _DEG), (f'{d}_dip_flex', 15 * _DEG))))
+        out.append(Requirement(
+            'CURL', d, f'{d} curls the PIP past 45 deg with the MCP still',
+            moving=((f'{d}_pip_flex', 45 * _DEG), (f'{d}_dip_flex', 20 * _DEG)),
+            still=((f'{d}_mcp_flex', 15 * _DEG),)))
+    for d in ('index', 'ring', 'little'):
+        out.append(Requirement('SPREAD', d, f'{d} spreads and closes through 15 deg',
+                               span=((f'{d}_mcp_abd', 15 * _DEG),)))
+    out.append(Requirement(
+        'THUMB', 'thumb', 'the thumb circumducts and opposes (CMC, MCP and IP through 20 deg)',
+        span=(('thumb_cmc_abd', 20 * _DEG), ('thumb_cmc_flex', 20 * _DEG),
+              ('thumb_mcp_flex', 20 * _DEG), ('thumb_ip_flex', 20 * _DEG))))
+    return tuple(out)
+
+
+#: Everything the protocol asks for.
+REQUIREMENTS = _requirements()
+#: The protocol's dynamic tasks, in recording order.
+PROTOCOL_TASKS = ('MCP', 'CURL', 'SPREAD', 'THUMB')
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """
+    What a recording covers of the protocol.
+
+    Attributes
+    ----------
+    met : tuple of Requirement
+    missing : tuple of Requirement
+
+    """
+
+    met: Tuple[Requirement, ...]
+    missing: Tuple[Requirement, ...]
+
+    @property
+    def complete(self) -> bool:
+        """Whether every requirement is met."""
+        return not self.missing
+
+    def missing_tasks(self) -> Tuple[str, ...]:
+        """Return the protocol tasks that would supply what is missing, in protocol order."""
+        tasks = {r.task for r in self.missing}
+        return tuple(t for t in PROTOCOL_TASKS if t in tasks)
+
+    def summary(self) -> str:
+        """Return a one-paragraph account for people."""
+        if self.complete:
+            return f'the recording covers the calibration protocol ({len(self.met)} checks)'
+        return ('the recording does not cover the calibration protocol: missing '
+                + '; '.join(r.description for r in self.missing)
+                + ' (record task(s) ' + ', '.join(self.missing_tasks()) + ')')
+
+
+def coverage(q: np.ndarray) -> Coverage:
+    """
+    Judge which protocol requirements joint angles q (N, 26) (rad) cover.
+
+    Parameters
+    ----------
+    q : ndarray, shape (N, 26)
+        Closed-form joint angles of the dynamic trials (NaN where a digit is invalid).
+
+    """
+    q = np.asarray(q, dtype=float).reshape(-1, len(JOINTS))
+    met = tuple(r for r in REQUIREMENTS if r.met(q))
+    return Coverage(met, tuple(r for r in REQUIREMENTS if r not in met))
+
+
+#: Total joint motion below which a set of dynamic trials is "too little motion" (rad).
+MIN_MOTION = 10 * _DEG
+#: Fewest valid dynamic frames.
+MIN_DYNAMIC_FRAMES = 100
+
+
+def motion_amount(q: np.ndarray) -> float:
+    """Return the largest range (rad) any flexion joint covers in q (N, 26)."""
+    flex = [j for j, n in enumerate(JOINTS) if n.endswith('_flex')]
+    ranges = []
+    for j in flex:
+        v = q[:, j]
+        v = v[np.isfinite(v)]
+        ranges.append(np.ptp(v) if len(v) else 0.0)
+    return float(max(ranges)) if ranges else 0.0
+
+
+# ------------------------------------------------------------------- trial consistency
+
+#: A marker whose median closed-form error over a trial exceeds this (m) does not fit its
+#: digit (labels swapped between digits, a marker on the wrong segment).
+MAX_MEDIAN_MARKER_ERROR = 0.006
+#: The palm markers fit their reference template to within this RMS (m) on the same hand.
+MAX_PALM_MISFIT = 0.004
+#: A digit valid in less than this fraction of a trial's frames is reported as occluded.
+MIN_VALID_FRACTION = 0.8
+
+
+def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
+                   side: str) -> Tuple[List[str], List[str]]:
+    """
+    Check one dynamic trial against the reference, from its closed-form result.
+
+    Parameters
+    ----------
+    name : str
+        The trial's name, for messages.
+    markers : ndarray, shape (N, 25, 3)
+        The trial (m) in {W}.
+    result : HandResult
+        Its closed-form result with the reference calibration.
+    template : ndarray, shape (5, 3)
+        The reference's palm template (``Calibration.palm_template``).
+    side : str
+        The reference's side.
+
+    Returns
+    -------
+    errors : list of str
+        Problems that refuse identification (other hand, swapped labels, no valid frame).
+    warnings : list of str
+        Problems identification works around (occluded stretches, dropped frames).
+
+    """
+    from hand_kinematics.kinematics.frames import SIDE_REFLECTION
+    errors, warnings = [], []
+    ok = result.bh_valid
+    if not ok.any():
+        return [f'{name}: the BH cluster (BH0, BHx, BHy) is missing or degenerate in every '
+                'frame'], []
+    if ok.mean() < MIN_VALID_FRACTION:
+        warnings.append(f'{name}: the BH cluster is missing or degenerate in '
+                        f'{(~ok).sum()} of {len(ok)} frames; those frames are not used')
+    # The palm markers in {BH}: the same hand matches the template; the other hand (whose
+    # {BH} is mirrored through the palm plane) matches the template mirrored.
+    palm = [landmark_index(n) for n in ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')]
+    bh2w = result.bh2w[ok]
+    local = np.einsum('nji,nkj->nki', bh2w[:, :3, :3], markers[ok][:, palm] - bh2w[:, None, :3, 3])
+    with np.errstate(invalid='ignore'):
+        misfit = np.nanmedian(np.linalg.norm(local - template, axis=-1), axis=0)
+        mirrored = template @ SIDE_REFLECTION['left']
+        misfit_mirror = np.nanmedian(np.linalg.norm(local - mirrored, axis=-1), axis=0)
+    if np.nanmax(misfit[3:]) > MAX_PALM_MISFIT:
+        if np.nanmax(misfit_mirror[3:]) < MAX_PALM_MISFIT:
+            other = 'left' if side == 'right' else 'right'
+            errors.append(f'{name}: this trial is of a {other} hand (its palm is the mirror '
+                          f'image of the {side} reference); record it with the same hand')
+            return errors, warnings
+        worst = ('MCP2', 'MCP3')[int(np.nanargmax(misfit[3:]))]
+        errors.append(f'{name}: the palm markers do not match the reference (marker {worst} '
+                      f'is {np.nanmax(misfit[3:]) * 1e3:.1f} mm from its reference place in '
+                      '{BH}): another subject, moved markers or swapped palm labels')
+        return errors, warnings
+    for c, digit in enumerate(DIGITS):
+        valid = result.digit_valid[:, c]
+        if not valid.any():
+            errors.append(f'{name}: the {digit} has a marker missing in every frame')
+            continue
+        if valid.mean() < MIN_VALID_FRACTION:
+            warnings.append(f'{name}: the {digit} is occluded (a marker missing) in '
+                            f'{(~valid).sum()} of {len(valid)} frames; those frames are '
+                            'not used for it')
+    with np.errstate(invalid='ignore'):
+        median = np.nanmedian(result.errors, axis=0)
+    from hand_kinematics.model.names import LANDMARKS
+    bad = [(LANDMARKS[i], median[i]) for i in np.flatnonzero(
+        np.nan_to_num(median) > MAX_MEDIAN_MARKER_ERROR)]
+    if bad:
+        digits = sorted({DIGITS[_digit_of(lm)] for lm, _ in bad})
+        hint = ('markers swapped between the ' + ' and '.join(digits)
+                if len(digits) > 1 else f'a mislabelled or moved marker on the {digits[0]}')
+        errors.append(f'{name}: markers do not fit their digit: '
+                      + ', '.join(f'{lm} (median error {e * 1e3:.1f} mm)' for lm, e in bad)
+                      + f'; {hint}? Check the labels of this trial')
+    return errors, warnings
+
+
+def _digit_of(landmark: str) -> int:
+    """Return the DIGITS index a chain landmark belongs to (its trailing digit number)."""
+    if landmark.startswith('BT'):
+        return 0
+    return int(landmark[-1]) - 1
+
+
+def check_trials(names: Sequence[str], trials: Sequence[np.ndarray], results,
+                 template: np.ndarray, side: str) -> Tuple[List[str], List[str]]:
+    """Run ``trial_problems`` on every trial; return all errors and warnings."""
+    errors, warnings = [], []
+    for name, markers, result in zip(names, trials, results):
+        e, w = trial_problems(name, markers, result, template, side)
+        errors += e
+        warnings += w
+    return errors, warnings
