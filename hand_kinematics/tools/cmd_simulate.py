@@ -28,7 +28,8 @@ MAX_PLAUSIBLE_NOISE = 0.01
 def add_arguments(parser):
     """Add the ``simulate`` options to ``parser``."""
     parser.add_argument('--task', required=True, choices=TASKS,
-                        help="task of the paper's Figure 5")
+                        help="task: the paper's Figure 5 (S1 S2 D1 D2 D3), the calibration "
+                             'protocol (MCP CURL SPREAD THUMB) or free range of motion (ROM)')
     parser.add_argument('--side', default='right', choices=('right', 'left'))
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help="trial duration (s); default the task's own")
