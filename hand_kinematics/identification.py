@@ -52,8 +52,8 @@ from hand_kinematics.model.names import (
     DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS)
 from hand_kinematics.model.offsets import validate_offsets
 from hand_kinematics.pipeline import (
-    check_marker_units, DIGIT_INDEX, HandPipeline, segment_rotations, skeletal_pass,
-    surface_pass, to_bh)
+    check_marker_units, DIGIT_INDEX, forward_model, HandPipeline, segment_rotations,
+    skeletal_pass, surface_pass, to_bh)
 import numpy as np
 
 #: Volar normal of the palm in right-hand-normalised {BH} coordinates.
@@ -265,11 +265,59 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
             'created': datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec='seconds'),
             'reference_frames': n_frames, 'dynamic_frames': 0}
-    return Calibration(side=side, hand_length=float(hand_length), offsets=offsets,
-                       thumb_dof=int(thumb_dof), palm_arc=palm_arc, bt2bh=bt2bh,
-                       digits=digits, regression={}, info=info, cor_order=cor_order,
-                       bh_fit=bh_fit,
-                       palm_template=real[[landmark_index(n) for n in PALM_LANDMARKS]])
+    cal = Calibration(side=side, hand_length=float(hand_length), offsets=offsets,
+                      thumb_dof=int(thumb_dof), palm_arc=palm_arc, bt2bh=bt2bh,
+                      digits=digits, regression={}, info=info, cor_order=cor_order,
+                      bh_fit=bh_fit,
+                      palm_template=real[[landmark_index(n) for n in PALM_LANDMARKS]],
+                      identification={'method': 'table'})
+    return reanchor(cal, reference, Xm)
+
+
+def reanchor(cal, reference, Xm):
+    """
+    Make the reference posture zero for the pass ``HandPipeline`` runs, and X-hat exact there.
+
+    The digit records above come from the paper's first CoR pass; ``HandPipeline`` runs a
+    second pass (``cor_order``), whose CoRs differ wherever the assumed lengths and offsets do
+    not fit the subject. Processing the reference then gave non-zero angles (the thumb most)
+    and a validation error on the reference itself. Here the reference is processed as any
+    trial would be; the theta offsets absorb its mean angles, and the h vectors are taken
+    from the model at q = 0, so that the model reproduces the mean reference markers.
+    What still does not fit (circles that miss) is reported by ``subject.reference_check``.
+
+    Parameters
+    ----------
+    cal : Calibration
+        The record to correct (changed in place and returned).
+    reference : ndarray, shape (N, 25, 3)
+        The reference trial (m) in {W}.
+    Xm : ndarray, shape (25, 3)
+        Its mean markers in right-hand-normalised {BH}.
+
+    """
+    result = HandPipeline(cal).process(reference)
+    with np.errstate(invalid='ignore'):
+        q_mean = np.nanmean(result.q, axis=0)
+        Q_mean = np.nanmean(result.Q, axis=0)
+    for digit in DIGITS:
+        dc = cal.digits[digit]
+        idx = DIGIT_INDEX[digit]
+        if not (np.isfinite(q_mean[idx.joint_slice]).all()
+                and np.isfinite(Q_mean[idx.joint_slice]).all()):
+            continue
+        dc.skeletal_theta_offset = dc.skeletal_theta_offset + q_mean[idx.joint_slice]
+        dc.surface_theta_offset = dc.surface_theta_offset + Q_mean[idx.joint_slice]
+        zero = np.zeros((1, len(dc.skeletal_theta_offset)))
+        cors_hat, _, frames = forward_model(zero, digit, dc)
+        R = dc.skeletal_base[:3, :3]
+        seg = segment_rotations(digit, R, R.T @ frames[..., :3, :3])[0]
+        h = np.full_like(dc.marker_offsets, np.nan)
+        for p, i in enumerate(idx.marker_idx[:-1]):
+            if idx.has_cor[p] and i >= 0:
+                h[p] = seg[p].T @ (Xm[i] - cors_hat[0, p])
+        dc.marker_offsets = h
+    return cal
 
 
 #: A joint must move through at least this range (rad) in the dynamic trials for its q-Q

@@ -37,6 +37,7 @@ from hand_kinematics.kinematics.joint_centres import (
 from hand_kinematics.kinematics.stacked import StackedChains
 from hand_kinematics.model.names import (
     CORS, DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS)
+from hand_kinematics.refinement import Refiner
 import numpy as np
 
 #: A BH cluster edge longer than this (m) means the data are not in metres.
@@ -304,6 +305,9 @@ class HandResult:
         Circle-intersection gap (m) of each CoR's last pass, ``CORS`` order: how far the
         marker circle and the bone circle miss each other where they do not meet (the CoR is
         then their nearest tangency); 0 where they meet, NaN for invalid digits.
+    fitted : bool
+        True when the per-frame refinement ran: q, CoRs, {BH} and X-hat were fitted to the
+        markers, so ``errors`` is a fitted residual, not the independent validation.
 
     """
 
@@ -319,6 +323,7 @@ class HandResult:
     gap: np.ndarray
     skeletal_d: np.ndarray
     cor_gap: np.ndarray = None
+    fitted: bool = False
 
 
 def _as_slice(rows):
@@ -600,14 +605,23 @@ class HandPipeline:
         Order of those passes: ``'proximal'`` (proximal to distal, better conditioned under
         noise) or ``'distal'`` (the paper's order, in skeletal planes); default the
         calibration's ``cor_order``. See docs/method.md.
+    refine_steps : int
+        Gauss-Newton steps per frame on the marker residual after the closed form
+        (``hand_kinematics.refinement``); 0 (the default) returns the closed form and its
+        independent validation. With refinement the joint angles, CoRs, {BH} and X-hat are
+        the fitted ones, and ``errors`` is a fitted residual (``HandResult.fitted``).
 
     """
 
     #: Frames per chunk of a long batch (results do not depend on it).
     CHUNK = 1024
 
-    def __init__(self, calibration, refinements=1, cor_order=None):
+    def __init__(self, calibration, refinements=1, cor_order=None, refine_steps=0):
         cor_order = calibration.cor_order if cor_order is None else cor_order
+        if int(refine_steps) != refine_steps or not 0 <= refine_steps <= 50:
+            raise ValueError(f'refine_steps must be an integer in [0, 50], got {refine_steps!r}')
+        self.refine_steps = int(refine_steps)
+        self._refiner = Refiner(calibration) if self.refine_steps else None
         if cor_order not in COR_ORDERS:
             raise ValueError(f'cor_order must be one of {COR_ORDERS}, got {cor_order!r}')
         if int(refinements) != refinements or refinements < 0:
@@ -656,11 +670,11 @@ class HandPipeline:
             if out is None:
                 out = {f.name: np.empty((len(m),) + getattr(part, f.name).shape[1:],
                                         dtype=getattr(part, f.name).dtype)
-                       for f in dataclasses.fields(HandResult)}
+                       for f in dataclasses.fields(HandResult) if f.name != 'fitted'}
             stop = start + len(part.q)
             for name, array in out.items():
                 array[start:stop] = getattr(part, name)
-        return HandResult(**out)
+        return HandResult(fitted=self._refiner is not None, **out)
 
     def _process(self, m):
         """Process validated marker frames (N, 25, 3); see ``process``."""
@@ -673,8 +687,13 @@ class HandPipeline:
             X = to_bh(m, bh2w, side)
             out = self._solve(m, X, bh_valid)
         q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap, cor_gap = out
+        if self._refiner is not None:
+            with np.errstate(invalid='ignore', divide='ignore'):
+                q, cors_bh, cor_frames, hat_bh, skel_d, bh2w, X = self._refiner.refine(
+                    X, q, digit_valid, bh2w, self.refine_steps)
         errors = norm3(hat_bh - X)
-        return HandResult(q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
+        return HandResult(fitted=self._refiner is not None,
+                          q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
                           markers_hat=from_bh(hat_bh, bh2w, side), errors=errors, bh2w=bh2w,
                           bh_valid=bh_valid, digit_valid=digit_valid, gap=gap,
                           skeletal_d=skel_d, cor_gap=cor_gap)

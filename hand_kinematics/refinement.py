@@ -178,3 +178,115 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
         else:
             ev, r, cost = evaluate(theta, E_R, E_t)
     return FrameFit(theta, ev, cost)
+
+
+class Refiner:
+    """
+    The refinement step of ``pipeline.HandPipeline``: closed-form results in, fitted out.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        The identified model.
+
+    """
+
+    def __init__(self, calibration):
+        from hand_kinematics.pipeline import DIGIT_INDEX
+        self.calibration = calibration
+        self.side = calibration.side
+        self.refl = SIDE_REFLECTION[calibration.side]
+        self.theta_offset = np.concatenate(
+            [np.asarray(calibration.digits[d].skeletal_theta_offset, dtype=float)
+             for d in DIGITS])
+        self.locked = {d: calibration.locked_rows(d) for d in DIGITS}
+        self.cluster = cluster_template(calibration)
+        self.constant_d = all(len(c) == 1 or not np.any(c[:-1])
+                              for d in DIGITS for c in calibration.digits[d].d_poly)
+        self.model = HandModel(geometries_from_calibration(calibration), self.cluster,
+                               self.locked)
+        # Per digit: (digit column in DIGITS, joint slice, [(chain point, CoR slot)], rows).
+        self.index = [(c, DIGIT_INDEX[d]) for c, d in enumerate(DIGITS)]
+
+    def refine(self, X, q, digit_valid, bh2w, steps):
+        """
+        Refine closed-form frames.
+
+        Parameters
+        ----------
+        X : ndarray, shape (N, 25, 3)
+            Markers in the closed form's normalised {BH} (m).
+        q : ndarray, shape (N, 26)
+            Closed-form joint angles (rad); NaN for invalid digits.
+        digit_valid : ndarray of bool, shape (N, 5)
+            Digits the closed form found valid (all their markers present).
+        bh2w : ndarray, shape (N, 4, 4)
+            The closed form's {BH} in {W}.
+        steps : int
+            Gauss-Newton steps.
+
+        Returns
+        -------
+        q, cors (N, 15, 3), cor2bh (N, 15, 4, 4), markers_hat (N, 25, 3), skeletal_d
+        (N, 26), bh2w (N, 4, 4), X (N, 25, 3)
+            As ``pipeline._solve`` returns them, every one relative to the corrected {BH}
+            (markers and CoRs in normalised {BH}, cor2bh in the real corrected {BH}).
+
+        """
+        from hand_kinematics.model.names import CORS, JOINTS, LANDMARKS
+        n = len(q)
+        theta0 = q + self.theta_offset
+        theta0 = np.where(np.isfinite(theta0), theta0, self.theta_offset)
+        model = self.model
+        if not self.constant_d:
+            model = HandModel(geometries_from_calibration(self.calibration, q),
+                              self.cluster, self.locked)
+        measured = X.copy()
+        for c, idx in self.index:
+            rows = ~digit_valid[:, c]
+            if rows.any():
+                for i in idx.marker_idx:
+                    if i >= 0:
+                        measured[rows, i] = np.nan
+        fit = fit_frames(model, measured, theta0, steps)
+        ev = fit.evaluation
+        q_out = fit.theta - self.theta_offset
+        cors = np.full((n, len(CORS), 3), np.nan)
+        cor_frames = np.full((n, len(CORS), 4, 4), np.nan)
+        skel_d = np.zeros((n, len(JOINTS)))
+        hat = np.full((n, len(LANDMARKS), 3), np.nan)
+        # Everything in the corrected {BH}: the local model (before E).
+        for c, idx in self.index:
+            pose = ev.poses[DIGITS[c]]
+            bad = ~digit_valid[:, c]
+            q_out[bad, idx.joint_slice] = np.nan
+            for point, slot in enumerate(idx.cor_slots):
+                if slot < 0:
+                    continue
+                cors[:, slot] = pose.points[:, point]
+                R = self.refl @ pose.joint_R[:, point] @ self.refl
+                cor_frames[:, slot, :3, :3] = R
+                cor_frames[:, slot, :3, 3] = pose.points[:, point] @ self.refl
+                cor_frames[:, slot, 3] = (0.0, 0.0, 0.0, 1.0)
+                cors[bad, slot] = np.nan
+                cor_frames[bad, slot] = np.nan
+            for point, i in enumerate(idx.marker_idx):
+                if i >= 0:
+                    hat[:, i] = pose.markers[:, point]
+                    hat[bad, i] = np.nan
+            geometry = model.geometries[DIGITS[c]]
+            d = np.broadcast_to(geometry.offsets, (n, len(geometry.lengths)))
+            row = idx.joint_slice.start
+            for g, dof in enumerate(LAYOUTS[DIGITS[c]].dofs):
+                row += dof
+                if dof == 1:
+                    skel_d[:, row - 1] = np.where(bad, 0.0, d[:, g])
+        # The corrected {BH}: bh2w . E (E mapped to real {BH} coordinates).
+        E = np.zeros((n, 4, 4))
+        E[:, :3, :3] = self.refl @ ev.E_R @ self.refl
+        E[:, :3, 3] = ev.E_t @ self.refl
+        E[:, 3, 3] = 1.0
+        bh2w_new = bh2w @ E
+        # The measured markers in the corrected {BH}: E^-1 (X).
+        X_new = (X - ev.E_t[:, None]) @ ev.E_R
+        return q_out, cors, cor_frames, hat, skel_d, bh2w_new, X_new

@@ -39,11 +39,11 @@ scaled by the measured residual variance. A parameter whose posterior standard d
 close to its prior's was not determined by the motion (``ParameterEstimate.determined``).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
 from hand_kinematics.kinematics.dh import LAYOUTS
+from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
 from hand_kinematics.kinematics.hand_model import (
     cross_columns, DigitGeometry, HandModel, rotation_from_vector)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS
@@ -161,9 +161,7 @@ class DigitParameters:
                              g.marker_offsets)
 
     def jacobian_p(self, pose, points):
-        """
-        Return d markers / d p for the chain points ``points`` (int array), (N, K, 3, P).
-        """
+        """Return d markers / d p of the chain points ``points`` (ints), (N, K, 3, P)."""
         N = pose.markers.shape[0]
         J = np.zeros((N, len(points), 3, self.size))
         origin = pose.points[:, :1]
@@ -896,8 +894,8 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
         if valid[:, c].sum() < MIN_DIGIT_FRAMES:
             raise IdentificationError(
                 f'the {digit} is valid (every marker present) in only {valid[:, c].sum()} '
-                f'frames of the trials; need {MIN_DIGIT_FRAMES}: check its markers\' '
-                'labels and occlusions')
+                f'frames of the trials; need {MIN_DIGIT_FRAMES}: check the labels and '
+                'occlusions of its markers')
         off = dc.skeletal_theta_offset
         th = q0[:, idx.joint_slice] + off
         # An invalid digit's markers do not enter the fit in that frame.
@@ -949,7 +947,7 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
 
 
 def _regression(calibration, trials):
-    """The q-Q regression of the paper's Figures 9-10 over the dynamic trials."""
+    """Return the q-Q regression of the paper's Figures 9-10 over the dynamic trials."""
     from hand_kinematics.identification import q_Q_regression
     from hand_kinematics.pipeline import HandPipeline
     pipe = HandPipeline(calibration)

@@ -297,22 +297,39 @@ def test_default_calibrations_are_default(reference):
 
 
 def test_default_identify_unchanged(reference):
+    """
+    Check identify = the frozen default calibration + ``reanchor`` (the intended change).
+
+    ``identification.reanchor`` (added after the freeze) makes the reference posture zero for
+    the pass ``HandPipeline`` runs and the model exact there; it changes the theta offsets
+    and h vectors only. Re-anchoring the frozen static calibrations must give today's
+    ``identify``. The dynamic calibration's d(q) fits and regression are fitted to the
+    re-anchored q, so for it only the parts ``reanchor`` leaves alone are compared.
+    """
+    import copy
+    from hand_kinematics.identification import _mean_reference, reanchor
     for key, side, kwargs, _ in DEFAULT_CALIBRATIONS:
         kwargs = dict(kwargs)
+        ref = reference[f'default/cal_{key}_reference']
         dyn = reference.get(f'default/cal_{key}_dynamic')
         if dyn is not None:
             kwargs['dynamic'] = [dyn]
-        cal = identify(reference[f'default/cal_{key}_reference'],
-                       float(reference['hand_length']), side=side,
+        cal = identify(ref, float(reference['hand_length']), side=side,
                        offsets=json.loads(str(reference['offsets'])), **kwargs)
         frozen = _default_calibration(reference, key)
-        _assert_close(_digits_arrays(cal), _digits_arrays(frozen), f'default identify {key}')
         _assert_close(cal.palm_template, frozen.palm_template, f'default identify {key} palm')
+        if dyn is not None:
+            for digit in DIGITS:
+                for name in ('surface_base', 'skeletal_base', 'surface_offsets',
+                             'bone_lengths'):
+                    _assert_close(getattr(cal.digits[digit], name),
+                                  getattr(frozen.digits[digit], name),
+                                  f'default identify {key} {digit}.{name}')
+            assert set(cal.regression) == set(frozen.regression)
+            continue
+        expected = reanchor(copy.deepcopy(frozen), ref, _mean_reference(ref, side)[0])
+        _assert_close(_digits_arrays(cal), _digits_arrays(expected), f'default identify {key}')
         assert set(cal.regression) == set(frozen.regression)
-        for joint, fit in cal.regression.items():
-            for name, value in fit.items():
-                _assert_close(value, frozen.regression[joint][name],
-                              f'default identify {key} regression {joint}.{name}')
 
 
 def test_default_process_batch_unchanged(reference):

@@ -219,9 +219,7 @@ class HandModel:
         return HandEvaluation(markers, local, poses, E_R, E_t)
 
     def jacobian(self, ev: HandEvaluation) -> np.ndarray:
-        """
-        Return d markers / d u of every frame, shape (T, 25, 3, U) (zero where not modelled).
-        """
+        """Return d markers / d u of every frame, (T, 25, 3, U) (zero where not modelled)."""
         n = ev.markers.shape[0]
         J = np.zeros((n, len(LANDMARKS), 3, self.size))
         moved = np.where(self.modelled[None, :, None], ev.markers - ev.E_t[:, None], 0.0)
