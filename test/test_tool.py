@@ -48,12 +48,15 @@ def run_tool(capsys, *argv):
 
 @pytest.fixture(scope='module')
 def work(tmp_path_factory):
-    """Simulate S1 and D2 (noise-free, seeded) and identify; return the folder."""
+    """Simulate S1 and D2 (noise-free and noisy, seeded) and identify; return the folder."""
     d = tmp_path_factory.mktemp('tool')
     assert main(['simulate', '--task', 'S1', '--duration', '0.5', '--rate', '50', '--seed', '4',
                  '--output', str(d / 's1.csv')]) == 0
     assert main(['simulate', '--task', 'D2', '--duration', '4', '--rate', '50', '--seed', '4',
                  '--output', str(d / 'd2.csv'), '--truth', str(d / 'd2_truth.csv')]) == 0
+    assert main(['simulate', '--task', 'D2', '--duration', '4', '--rate', '50', '--seed', '6',
+                 '--noise', '0.0005', '--output', str(d / 'd2_noisy.csv'),
+                 '--truth', str(d / 'd2_noisy_truth.csv')]) == 0
     assert main(['identify', '--reference', str(d / 's1.csv'), '--hand-length', HL,
                  '--output', str(d / 'cal.yaml')]) == 0
     return d
@@ -76,6 +79,8 @@ def test_process_matches_simulator_truth(work, capsys):
                                 '--input', work / 'd2.csv', '--output', out_csv)
     assert status == 0, err
     assert 'frames: 201' in out and 'marker error' in out
+    assert 'estimate: refined (1 Gauss-Newton step(s)' in out  # the default
+    assert 'circles (closed form): the circles met at every CoR in every frame' in out
     header = out_csv.read_text().splitlines()[0].split(',')
     assert tuple(header) == RESULT_COLUMNS
     result = read_result_csv(out_csv)
@@ -92,8 +97,10 @@ def test_process_matches_simulator_truth(work, capsys):
 def test_identify_with_dynamic_prints_regression(work, capsys):
     status, out, err = run_tool(capsys, 'identify', '--reference', work / 's1.csv',
                                 '--dynamic', work / 'd2.csv', '--hand-length', HL,
-                                '--degree', '1', '--output', work / 'cal_dyn.yaml')
+                                '--method', 'table', '--degree', '1',
+                                '--output', work / 'cal_dyn.yaml')
     assert status == 0, err
+    assert 'method table' in out and 'warning: table-based identification' in out
     assert 'q-Q regression' in out and 'intercept (deg)' in out and 'R^2' in out
     assert 'index_pip_flex' in out
     assert 'BH_R_BT' in out and 'ring' in out and 'little' in out and '(mm)' in out
@@ -110,6 +117,71 @@ def test_evaluate_tables_and_json(work, capsys):
     assert set(doc['markers']) == set(RECONSTRUCTED) | {'overall'}
     assert doc['cors']['overall']['max_mm'] < 0.5
     assert doc['joints']['index_pip_flex']['max_deg'] < 0.5
+
+
+def test_process_refine_steps(work, capsys):
+    """--refine-steps 0 is the closed form, the default refines: both run, same CSV columns."""
+    results = {}
+    for steps in ('0', None):
+        out_csv = work / f'noisy_{steps}.csv'
+        extra = [] if steps is None else ['--refine-steps', steps]
+        status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                    '--input', work / 'd2_noisy.csv', '--output', out_csv,
+                                    *extra)
+        assert status == 0, err
+        assert tuple(out_csv.read_text().splitlines()[0].split(',')) == RESULT_COLUMNS
+        results[steps] = (out, read_result_csv(out_csv))
+    closed, refined = results['0'][0], results[None][0]
+    assert "estimate: closed form (the paper's method" in closed
+    assert 'independent validation of the closed form' in closed
+    assert 'fitted residual' not in closed
+    assert 'estimate: refined (1 Gauss-Newton step(s) per frame' in refined
+    assert 'a fitted residual of the refinement, not the independent validation' in refined
+    for out in (closed, refined):
+        gaps = [line for line in out.splitlines() if line.startswith('circles (closed form)')]
+        assert gaps, out
+    # Refined angles are at least as close to the simulator's truth as the closed form.
+    truth = read_truth_csv(work / 'd2_noisy_truth.csv')
+    idx = [JOINTS.index(j) for j in FINGER_FLEX]
+
+    def rms(result, columns=slice(None)):
+        err = np.degrees(result['q'][:, columns] - truth['q'][:, columns])
+        return float(np.sqrt(np.nanmean(err ** 2)))
+
+    q_closed, q_refined = results['0'][1], results[None][1]
+    assert rms(q_closed) > 0.2  # the noise matters: the comparison is not trivial
+    assert rms(q_refined) <= rms(q_closed) + 0.02
+    assert rms(q_refined, idx) <= rms(q_closed, idx) + 0.02
+
+
+def test_evaluate_refine_steps(work, capsys):
+    docs = {}
+    for steps in ('0', '3'):
+        status, out, err = run_tool(capsys, 'evaluate', '--calibration', work / 'cal.yaml',
+                                    '--input', work / 'd2_noisy.csv',
+                                    '--truth', work / 'd2_noisy_truth.csv',
+                                    '--refine-steps', steps, '--json', work / f'e{steps}.json')
+        assert status == 0, err
+        docs[steps] = (out, json.loads((work / f'e{steps}.json').read_text()))
+    assert 'estimate: closed form' in docs['0'][0]
+    assert 'estimate: refined (3 Gauss-Newton step(s)' in docs['3'][0]
+    assert 'not the independent validation' in docs['3'][0]
+    assert docs['0'][1]['estimate'] == {'refine_steps': 0, 'fitted': False}
+    assert docs['3'][1]['estimate'] == {'refine_steps': 3, 'fitted': True}
+    assert set(docs['0'][1]['cor_gaps']) == set(CORS)
+    closed = docs['0'][1]['joints']['overall']['rms_deg']
+    assert docs['3'][1]['joints']['overall']['rms_deg'] <= closed + 0.02
+
+
+@pytest.mark.parametrize('steps', ['-1', '51', 'two'])
+def test_refine_steps_out_of_range_is_a_usage_error(work, capsys, steps):
+    for command in ('process', 'evaluate'):
+        argv = [command, '--calibration', work / 'cal.yaml', '--input', work / 'd2.csv']
+        if command == 'process':
+            argv += ['--output', work / 'x.csv']
+        status, out, err = run_tool(capsys, *argv, '--refine-steps', steps)
+        assert status == 2 and '--refine-steps' in err, err
+    assert not (work / 'x.csv').exists()
 
 
 def test_c3d_end_to_end(work, capsys):

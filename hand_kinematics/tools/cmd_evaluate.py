@@ -15,6 +15,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """``hand_kinematics_tool evaluate``: accuracy tables (paper Figure 7), optionally vs truth."""
 
+import argparse
 import json
 
 from hand_kinematics.io.markers_csv import atomic_write_text
@@ -22,7 +23,9 @@ from hand_kinematics.io.results_csv import read_truth_csv
 from hand_kinematics.model.names import CORS, JOINTS, landmark_index
 from hand_kinematics.pipeline import RECONSTRUCTED
 from hand_kinematics.tools import error_stats, text_table
-from hand_kinematics.tools.cmd_process import load_and_process
+from hand_kinematics.tools.cmd_process import (
+    add_refine_argument, cor_gap_lines, cor_gaps, DEFAULT_REFINE_STEPS, estimate_line,
+    load_and_process, marker_error_caption)
 import numpy as np
 
 HELP = 'per-marker reconstruction error (mm) and, with --truth, CoR and joint angle errors'
@@ -31,7 +34,7 @@ HELP = 'per-marker reconstruction error (mm) and, with --truth, CoR and joint an
 TIME_TOLERANCE = 1e-6
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``evaluate`` options to ``parser``."""
     parser.add_argument('--calibration', required=True, metavar='YAML',
                         help='calibration file from `identify`')
@@ -44,6 +47,7 @@ def add_arguments(parser):
     parser.add_argument('--label-map', metavar='YAML',
                         help='{their_label: canonical_label} for C3D/CSV labels')
     parser.add_argument('--json', metavar='JSON', help='also write the tables as JSON')
+    add_refine_argument(parser)
 
 
 def _rows(names, stats):
@@ -59,17 +63,23 @@ def _jsonable(stats_by_name, unit):
     return out
 
 
-def evaluate(time, result, truth=None):
+def evaluate(time, result, truth=None, refine_steps: int = DEFAULT_REFINE_STEPS) -> dict:
     """
     Return the error statistics: ``{'markers', 'cors', 'joints'}`` of ``{name: stats}``.
 
     Markers and CoRs in mm, joints in degrees (absolute error); ``'overall'`` entries pool
     every sample. ``cors`` and ``joints`` only with ``truth`` (from ``read_truth_csv``).
+    Also ``'estimate'`` (``{'refine_steps', 'fitted'}``: with ``fitted`` the marker error is
+    a fitted residual, not the independent validation) and ``'cor_gaps'``
+    (``cmd_process.cor_gaps``). ``refine_steps`` is the one ``result`` was processed with.
     """
     err_mm = result.errors * 1000.0
     markers = {label: error_stats(err_mm[:, landmark_index(label)]) for label in RECONSTRUCTED}
     markers['overall'] = error_stats(err_mm[:, [landmark_index(m) for m in RECONSTRUCTED]])
-    out = {'frames': int(len(time)), 'markers': markers}
+    out = {'frames': int(len(time)), 'markers': markers,
+           'estimate': {'refine_steps': int(refine_steps) if result.fitted else 0,
+                        'fitted': bool(result.fitted)},
+           'cor_gaps': cor_gaps(result)}
     if truth is None:
         return out
     if len(truth['time']) != len(time):
@@ -87,12 +97,15 @@ def evaluate(time, result, truth=None):
     return out
 
 
-def report(stats):
+def report(stats: dict) -> str:
     """Return the text tables of ``evaluate``'s statistics."""
-    parts = [f'frames: {stats["frames"]}', '',
-             'marker error |X - X_hat| (mm):',
-             text_table(['marker', 'mean', 'RMS', 'max', 'n'],
-                        _rows(list(stats['markers']), stats['markers'].values()))]
+    estimate = stats['estimate']
+    parts = [f'frames: {stats["frames"]}',
+             estimate_line(estimate['fitted'], estimate['refine_steps'])]
+    parts += cor_gap_lines(stats['cor_gaps'])
+    parts += ['', f'{marker_error_caption(estimate["fitted"])}:',
+              text_table(['marker', 'mean', 'RMS', 'max', 'n'],
+                         _rows(list(stats['markers']), stats['markers'].values()))]
     if 'cors' in stats:
         parts += ['', 'CoR error vs truth (mm):',
                   text_table(['CoR', 'mean', 'RMS', 'max', 'n'],
@@ -103,15 +116,17 @@ def report(stats):
     return '\n'.join(parts)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Process the trial, print the tables and optionally write them as JSON; return 0."""
     truth = read_truth_csv(args.truth) if args.truth else None
     time, _, result = load_and_process(args.calibration, args.input, args.label_map,
-                                       args.topic)
-    stats = evaluate(time, result, truth)
+                                       args.topic, args.refine_steps)
+    stats = evaluate(time, result, truth, args.refine_steps)
     print(report(stats))
     if args.json:
-        doc = {'frames': stats['frames'], 'markers': _jsonable(stats['markers'], 'mm')}
+        doc = {'frames': stats['frames'], 'estimate': dict(stats['estimate']),
+               'markers': _jsonable(stats['markers'], 'mm'),
+               'cor_gaps': stats['cor_gaps']}
         if 'cors' in stats:
             doc['cors'] = _jsonable(stats['cors'], 'mm')
             doc['joints'] = _jsonable(stats['joints'], 'deg')
