@@ -261,7 +261,7 @@ class Probe:
     # -------------------------------------------------------------- publishing
 
     def publish_frames(self, markers, t0=1.0, rate=100.0, frame_id='mocap', labels=LANDMARKS,
-                       label_source='ns', pace=True, scale=1.0):
+                       label_source='ns', pace=True, scale=1.0, speed=1.0, stop=None):
         """
         Publish marker frames as MarkerArrays stamped ``t0 + i / rate``.
 
@@ -281,21 +281,27 @@ class Probe:
             Sleep so that frames go out at ``rate`` (else as fast as possible).
         scale : float
             Factor applied to positions (1000 for millimetres).
+        speed : float
+            With ``pace``, frames go out at ``speed * rate`` (stamps stay ``1 / rate`` apart).
+        stop : threading.Event, optional
+            Publishing ends early once it is set.
 
         Returns
         -------
         float
-            Stamp (s) of the last frame.
+            Stamp (s) of the last frame published.
 
         """
         start = time.monotonic()
         t = t0
         for i, frame in enumerate(np.asarray(markers, dtype=float)):
+            if stop is not None and stop.is_set():
+                break
             t = t0 + i / rate
             self.pub.publish(marker_array_from_positions(frame * scale, labels, t, frame_id,
                                                          label_source))
             if pace:
-                delay = start + (i + 1) / rate - time.monotonic()
+                delay = start + (i + 1) / (rate * speed) - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
         return t
@@ -331,6 +337,12 @@ class Probe:
     def call(self, service, timeout=TIMEOUT):
         """Call the target's ``~/<service>`` (std_srvs/Trigger); return the response."""
         return self._call(Trigger, f'/{self.target}/{service}', Trigger.Request(), timeout)
+
+    def call_async(self, service, timeout=TIMEOUT):
+        """Send a ``~/<service>`` (std_srvs/Trigger) request; return its Future at once."""
+        client = self._client(Trigger, f'/{self.target}/{service}')
+        self.wait_until(client.service_is_ready, timeout, f'service {service}')
+        return client.call_async(Trigger.Request())
 
     def set_parameters(self, timeout=TIMEOUT, **values):
         """Set parameters of the target (``offsets.x`` as ``offsets__x``); return results."""

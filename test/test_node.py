@@ -306,7 +306,8 @@ def test_frame_id_change(node, probe, trials):
 
 def test_rejects_bad_parameters(node, probe):
     cases = {'side': 'middle', 'unit_scale': 0.0, 'hand_length': 1.83, 'label_source': 'id',
-             'label_map': ['Tip2'], 'offsets__index_pip': 0.5, 'thumb_dof': 3}
+             'label_map': ['Tip2'], 'offsets__index_pip': 0.5, 'thumb_dof': 3,
+             'identification_method': 'guess', 'refine_steps': 11}
     for name, value in cases.items():
         [result] = probe.set_parameters(**{name: value})
         assert not result.successful, name
@@ -340,6 +341,9 @@ def test_flood(node, probe, trials):
 
 
 def test_recording_fits_dynamic_model(node, probe, trials, workdir):
+    # The table-based d_k(q_k) fits (identification from motion: test_node_identify.py).
+    [result] = probe.set_parameters(identification_method='table')
+    assert result.successful, result.reason
     assert probe.call('start_recording').success
     send(probe, trials['D2'].markers)
     response = probe.call('stop_recording')
@@ -359,6 +363,9 @@ def test_calibration_persists_across_restart(node, probe, trials, workdir):
     second = start_node(workdir, 'restart', probe, calibration_file=str(path))
     try:
         second.wait_for_log('loaded calibration')
+        # A loaded calibration brings no S1 frames: no identification from motion yet.
+        response = probe.call('start_recording')
+        assert not response.success and 'no reference posture S1' in response.message
         probe.clear()
         send(probe, trials['D2'].markers[:40])
         states = probe.wait_until(lambda: probe.snapshot('joint_states'), what='joint states')

@@ -21,16 +21,24 @@ Subscribes ``markers`` (visualization_msgs/MarkerArray), publishes ``joint_state
 ``{prefix}bh -> {prefix}bt``), ``~/markers_estimated`` and ``/diagnostics``; offers the
 ``~/identify``, ``~/start_recording``, ``~/stop_recording`` and ``~/reset`` services
 (std_srvs/Trigger). See ``docs/node.md``.
+
+Threads: every callback runs in the executor's one thread. The one exception is the bundle
+adjustment of ``~/stop_recording`` (``identification_method: 'motion'``, seconds to tens of
+seconds), which runs in a worker thread on copies of the frames: the service callback is a
+coroutine that awaits it (a guard condition wakes the executor when it is done), so marker
+frames keep being processed and published meanwhile, and the new calibration is installed
+by the executor thread. Services that would change the calibration answer "busy" meanwhile.
 """
 
 import math
 import os
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hand_kinematics.calibration import (
-    BH_FITS, CalibrationError, COR_ORDERS, load_calibration, PALM_ARC_MODELS, save_calibration,
-    SIDES)
+    BH_FITS, CalibrationError, COR_ORDERS, IDENTIFICATION_METHODS, load_calibration,
+    PALM_ARC_MODELS, save_calibration, SIDES)
 from hand_kinematics.identification import identify_dynamic, identify_reference
 from hand_kinematics.kinematics.frames import bh_from_markers
 from hand_kinematics.model.names import CORS, DIGITS, LANDMARKS, prefixed_joint_names
@@ -43,14 +51,19 @@ from hand_kinematics.ros.parameters import (
 from hand_kinematics.ros.templates import JointStateTemplate, TemplateCache, TFMessageTemplate
 from hand_kinematics.ros.tf import (
     serialized_sender, StaticTransformBroadcaster, TransformBroadcaster)
+from hand_kinematics.subject import (
+    GAP_TOLERANCE, IdentificationError, identify_subject, still_reference)
 import numpy as np
-from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.msg import (
+    Parameter as ParameterMsg, ParameterType, ParameterValue, SetParametersResult)
 from rcl_interfaces.srv import SetParameters
 import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -76,6 +89,12 @@ LOG_THROTTLE = 5.0
 TIME_JUMP = 1.0
 
 NOT_IDENTIFIED = 'not identified: call ~/identify with the hand still and flat (S1)'
+NO_REFERENCE = ('no reference posture S1 in this session (identification from motion needs '
+                'the frames of a ~/identify): call ~/identify with the hand still and flat, '
+                'then record')
+#: The CoRs of each digit, as (index in CORS, name).
+_DIGIT_CORS = {d: [(k, c) for k, c in enumerate(CORS) if c.startswith(d + '_')]
+               for d in DIGITS}
 
 
 _NEXT_ID = ' Takes effect at the next identification.'
@@ -113,8 +132,21 @@ PARAMETERS = [
      "(better conditioned) or 'distal' (the paper's)." + _NEXT_ID, {}),
     ('bh_fit', 'palm', "{BH} each frame: 'palm' (rigid fit of BH0/BHx/BHy/MCP2/MCP3 to S1) "
      "or 'cluster' (three-marker construction)." + _NEXT_ID, {}),
-    ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording), [0, 6].',
-     value_range(0, 6, integer=True)),
+    ('identification_method', 'motion', 'How ~/stop_recording identifies the subject: '
+     "'motion' (bundle adjustment of bone lengths, skin offsets and joint centres over the "
+     'S1 frames of the last ~/identify and the recording; takes seconds, up to about 30 s for '
+     "2 min of frames, while the marker stream keeps being processed) or 'table' (bones from "
+     'the anthropometric table and hand_length, d_k(q_k) polynomials of degree d_degree '
+     'fitted to the recording). ~/identify is always table-based.', {}),
+    ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording with '
+     "identification_method 'table'), [0, 6].", value_range(0, 6, integer=True)),
+    ('refine_steps', 0, 'Gauss-Newton steps per frame on the marker residual after the closed '
+     'form, [0, 10]; 0 = the closed form, whose marker error X - X-hat is an independent '
+     'validation. One step already converges; refinement adds about 1.5-2 ms per frame '
+     '(numpy, development machine), so it is off by default until a compiled kernel exists. '
+     'With steps > 0 the angles, CoRs and X-hat are fitted and the marker error is a fitted '
+     'residual (diagnostics key "marker error"). Applies at once.',
+     value_range(0, 10, integer=True)),
     ('qos_depth', 100, 'Depth of the markers subscription queue (messages), [1, 1000]. '
      'Read-only.', dict(value_range(1, 1000, integer=True), read_only=True)),
     ('qos_reliability', 'best_effort', 'Reliability of the markers subscription: '
@@ -143,7 +175,10 @@ _CHOICES = {
     'cor_order': COR_ORDERS,
     'bh_fit': BH_FITS,
     'qos_reliability': ('best_effort', 'reliable'),
+    'identification_method': IDENTIFICATION_METHODS,
 }
+#: Range of ``refine_steps`` (also in its descriptor).
+REFINE_STEPS_RANGE = (0, 10)
 
 
 def default_calibration_path(side):
@@ -163,6 +198,11 @@ def validate_parameter(name, value):
         return reason
     if name == 'prefix' and value and not all(c.isalnum() or c in '_/' for c in value):
         return f'prefix {value!r} may hold only letters, digits, "_" and "/"'
+    if name == 'refine_steps' and not (
+            isinstance(value, int) and not isinstance(value, bool)
+            and REFINE_STEPS_RANGE[0] <= value <= REFINE_STEPS_RANGE[1]):
+        return (f'refine_steps must be an integer in [{REFINE_STEPS_RANGE[0]}, '
+                f'{REFINE_STEPS_RANGE[1]}] (0 = the closed form), got {value!r}')
     if name == 'unit_scale' and not value > 0.0:
         return f'unit_scale must be > 0 (0.001 for millimetres), got {value!r}'
     if name == 'label_map':
@@ -202,6 +242,8 @@ class _PeriodStats:
         self.err_n = np.zeros(len(LANDMARKS), dtype=np.int64)
         self.err_max = np.zeros(len(LANDMARKS))
         self.gap_max = np.zeros(len(DIGITS))
+        self.cor_gap_frames = np.zeros(len(CORS), dtype=np.int64)
+        self.cor_gap_max = np.zeros(len(CORS))
         self.unknown = set()
         self.duplicates = set()
         self.nonfinite = set()
@@ -211,6 +253,17 @@ class _PeriodStats:
 
     def reject(self, reason):
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+class _Job:
+    """An identification from motion in progress: its worker's Future and what it uses."""
+
+    def __init__(self, reference_frames, dynamic_frames, truncated):
+        self.reference_frames = reference_frames
+        self.dynamic_frames = dynamic_frames
+        self.truncated = truncated
+        self.started = time.monotonic()
+        self.future = None
 
 
 class HandKinematicsNode(Node):
@@ -250,6 +303,10 @@ class HandKinematicsNode(Node):
         self._recording = None
         self._recording_start = None
         self._recording_truncated = False
+        # S1 frames of the last successful ~/identify (identification from motion uses them).
+        self._reference = None
+        # The identification from motion in progress (None when idle).
+        self._job = None
         self._last_markers_estimated = -math.inf
         self._stats = _PeriodStats()
         self._set_active_prefix(self._cfg['side'])
@@ -270,12 +327,21 @@ class HandKinematicsNode(Node):
         self._reader = MarkerArrayReader()
         self._sub = self.create_subscription(MarkerArray, 'markers', self.on_markers, qos,
                                              raw=self._fast)
-        self._srv_identify = self.create_service(Trigger, '~/identify', self.on_identify)
+        # The services are reentrant: ~/stop_recording awaits its worker thread while the
+        # other services (which then answer "busy") and the marker callbacks keep running.
+        self._services_group = ReentrantCallbackGroup()
+        group = self._services_group
+        self._srv_identify = self.create_service(Trigger, '~/identify', self.on_identify,
+                                                 callback_group=group)
         self._srv_start = self.create_service(Trigger, '~/start_recording',
-                                              self.on_start_recording)
+                                              self.on_start_recording, callback_group=group)
         self._srv_stop = self.create_service(Trigger, '~/stop_recording',
-                                             self.on_stop_recording)
-        self._srv_reset = self.create_service(Trigger, '~/reset', self.on_reset)
+                                             self.on_stop_recording, callback_group=group)
+        self._srv_reset = self.create_service(Trigger, '~/reset', self.on_reset,
+                                              callback_group=group)
+        # Triggered by the worker thread when an identification ends: wakes the executor so
+        # that the awaiting ~/stop_recording callback resumes at once.
+        self._wake = self.create_guard_condition(self.on_worker_done, callback_group=group)
         self._diag_timer = self.create_timer(float(self._cfg['diagnostics_period']),
                                              self.on_diagnostics_timer)
         self._ready = True
@@ -289,11 +355,20 @@ class HandKinematicsNode(Node):
 
     def on_set_parameters(self, params):
         """Validate parameter changes; apply them if all are acceptable."""
+        previous = dict(self._cfg)
         result = validated_update(params, validate_parameter, self._cfg)
         if not result.successful:
             return result
         if self._ready:
             names = {p.name for p in params}
+            if 'refine_steps' in names and self._cal is not None:
+                try:
+                    self._pipeline = self._make_pipeline(self._cal)
+                except (ValueError, TypeError) as exc:
+                    self._cfg.clear()
+                    self._cfg.update(previous)
+                    return SetParametersResult(
+                        successful=False, reason=f'refine_steps cannot be applied: {exc}')
             if names & {'label_map', 'label_prefix'}:
                 self._resolver = self._make_resolver()
             if 'diagnostics_period' in names:
@@ -365,7 +440,7 @@ class HandKinematicsNode(Node):
         self.get_logger().info(
             f'loaded calibration {path}: {cal.side} hand, hand length '
             f'{cal.hand_length * 1e3:.1f} mm, thumb {cal.thumb_dof} DoF, palm arc '
-            f'{cal.palm_arc}, created {cal.info.get("created", "?")}, '
+            f'{cal.palm_arc}, method {cal.method}, created {cal.info.get("created", "?")}, '
             f'{cal.info.get("reference_frames", "?")} reference and '
             f'{cal.info.get("dynamic_frames", 0)} dynamic frames')
         if cal.side != self._cfg['side']:
@@ -373,9 +448,12 @@ class HandKinematicsNode(Node):
                 f'the calibration is for a {cal.side} hand but side={self._cfg["side"]!r}; '
                 'using the calibration')
 
+    def _make_pipeline(self, cal):
+        return HandPipeline(cal, refine_steps=int(self._cfg['refine_steps']))
+
     def _install(self, cal):
         """Hot-swap the pipeline and re-send the static {BH} -> {BT} transform."""
-        pipeline = HandPipeline(cal)
+        pipeline = self._make_pipeline(cal)
         self._set_active_prefix(cal.side)
         self._cal = cal
         self._pipeline = pipeline
@@ -568,12 +646,26 @@ class HandKinematicsNode(Node):
         stats.err_n += finite
         np.fmax(stats.err_max, err, out=stats.err_max)
         np.fmax(stats.gap_max, result.gap[0], out=stats.gap_max)
+        cor_gap = result.cor_gap[0]
+        np.fmax(stats.cor_gap_max, cor_gap, out=stats.cor_gap_max)
+        stats.cor_gap_frames += cor_gap > GAP_TOLERANCE   # NaN (invalid digit): False
         if self._cfg['publish_markers_estimated']:
             now = time.monotonic()
             if now - self._last_markers_estimated >= 1.0 / self._cfg['markers_estimated_rate']:
                 self._last_markers_estimated = now
-                self._pub_estimated.publish(conversions.marker_array_from_result(
-                    result, markers, stamp, frame_id))
+                msg = conversions.marker_array_from_result(result, markers, stamp, frame_id)
+                # The X-hat marker says what its distance to the measured markers means.
+                msg.markers[1].text = self._marker_error_kind()
+                self._pub_estimated.publish(msg)
+
+    def _marker_error_kind(self):
+        """Return what the marker error X - X-hat is (diagnostics, ~/markers_estimated)."""
+        steps = (self._pipeline.refine_steps if self._pipeline is not None
+                 else int(self._cfg['refine_steps']))
+        if steps:
+            return (f'fitted residual (refine_steps {steps}: q, CoRs and X-hat fitted to the '
+                    'markers)')
+        return 'independent validation (closed form: X-hat from q and the model only)'
 
     def _note_labels(self, report):
         stats = self._stats
@@ -615,23 +707,42 @@ class HandKinematicsNode(Node):
         keep = idx[times >= times[0] - window]
         return self._buf[keep[::-1]].copy()
 
-    def on_identify(self, request, response):
-        """Identify the subject from the last ``reference_window`` s (hand still, S1)."""
-        return self._answer('~/identify', self._identify, response)
-
     def _answer(self, service, handler, response):
         """Fill a Trigger response from ``handler()``; log it; never let it raise."""
         try:
-            response.success, response.message = handler()
+            success, message = handler()
         except Exception as exc:  # noqa: BLE001 - a service must never take the node down
-            response.success, response.message = False, f'internal error: {exc!r}'
-            self.get_logger().error(f'{service}: {response.message}')
-            return response
-        if response.success:
-            self.get_logger().info(f'{service}: {response.message}')
+            return self._respond(service, response, False, f'internal error: {exc!r}',
+                                 error=True)
+        return self._respond(service, response, success, message)
+
+    def _respond(self, service, response, success, message, error=False):
+        """Fill and log a Trigger response."""
+        response.success, response.message = bool(success), message
+        if error:
+            self.get_logger().error(f'{service}: {message}')
+        elif success:
+            self.get_logger().info(f'{service}: {message}')
         else:
-            self.get_logger().warning(f'{service}: {response.message}')
+            self.get_logger().warning(f'{service}: {message}')
         return response
+
+    def _busy_message(self):
+        """Return the "busy" answer while an identification from motion runs (else None)."""
+        job = self._job
+        if job is None:
+            return None
+        return (f'busy: an identification from motion is running ({job.reference_frames} '
+                f'reference + {job.dynamic_frames} recorded frames, started '
+                f'{time.monotonic() - job.started:.0f} s ago); call again after '
+                '~/stop_recording has answered')
+
+    def on_identify(self, request, response):
+        """Identify the subject from the last ``reference_window`` s (hand still, S1)."""
+        busy = self._busy_message()
+        if busy is not None:
+            return self._respond('~/identify', response, False, busy)
+        return self._answer('~/identify', self._identify, response)
 
     def _identify(self):
         window = float(self._cfg['reference_window'])
@@ -650,15 +761,11 @@ class HandKinematicsNode(Node):
         if missing:
             return False, (f'markers missing in most of the last {len(frames)} frames: '
                            f'{", ".join(missing)}; check labels and occlusions')
-        with np.errstate(invalid='ignore'):
-            mean = np.nanmean(frames, axis=0)
-            spread = np.linalg.norm(frames - mean, axis=-1)
-            per_marker = np.nanmax(np.where(present, spread, np.nan), axis=0)
-        worst = int(np.nanargmax(per_marker))
         threshold = float(self._cfg['stillness_threshold'])
-        if per_marker[worst] > threshold:
-            return False, (f'the hand was not still: marker {LANDMARKS[worst]} moved '
-                           f'{per_marker[worst] * 1e3:.1f} mm from its mean in the last '
+        still, worst, spread = still_reference(frames, threshold)
+        if not still:
+            return False, (f'the hand was not still: marker {worst} moved '
+                           f'{spread * 1e3:.1f} mm from its mean in the last '
                            f'{window:g} s (stillness_threshold {threshold * 1e3:.1f} mm); hold '
                            'the hand still and flat (S1) and call again')
         try:
@@ -671,39 +778,161 @@ class HandKinematicsNode(Node):
             return False, f'identification failed: {exc}'
         cal.info['source'] = f'{NODE_NAME} ~/identify'
         self._install(cal)
+        # Kept for an identification from motion (~/stop_recording).
+        self._reference = frames
         self._cal_status = f'identified from {len(frames)} frames'
         saved, note = self._persist(cal)
         return saved, (f'identified a {cal.side} hand from {len(frames)} frames (largest '
-                       f'marker spread {per_marker[worst] * 1e3:.2f} mm); {note}')
+                       f'marker spread {spread * 1e3:.2f} mm); {note}')
 
     def on_start_recording(self, request, response):
-        """Start recording a dynamic trial (frames for the d_k(q_k) fits)."""
+        """Start recording a dynamic trial (for ~/stop_recording's identification)."""
+        service = '~/start_recording'
+        busy = self._busy_message()
+        if busy is not None:
+            return self._respond(service, response, False, busy)
+        motion = self._cfg['identification_method'] == 'motion'
         if self._cal is None:
-            response.success = False
-            response.message = f'{NOT_IDENTIFIED} before recording a dynamic trial'
-        elif self._recording is not None:
-            response.success = False
-            response.message = (f'already recording ({len(self._recording)} frames); call '
-                                '~/stop_recording')
-        else:
-            self._recording = []
-            self._recording_start = None
-            self._recording_truncated = False
-            response.success = True
-            response.message = (
-                'recording: move every finger through its flexion range (grasp and release), '
-                f'then call ~/stop_recording (at most {self._cfg["max_recording_seconds"]:g} s)')
-        self.get_logger().info(f'~/start_recording: {response.message}')
-        return response
+            return self._respond(service, response, False,
+                                 f'{NOT_IDENTIFIED} before recording a dynamic trial')
+        if motion and self._reference is None:
+            return self._respond(service, response, False,
+                                 f'{NO_REFERENCE} (or set identification_method to table)')
+        if self._recording is not None:
+            return self._respond(service, response, False,
+                                 f'already recording ({len(self._recording)} frames); call '
+                                 '~/stop_recording')
+        self._recording = []
+        self._recording_start = None
+        self._recording_truncated = False
+        what = ('through the calibration protocol (tasks MCP, CURL, SPREAD, THUMB)'
+                if motion else 'every finger through its flexion range (grasp and release)')
+        return self._respond(service, response, True, (
+            f'recording: move {what}, then call ~/stop_recording (at most '
+            f'{self._cfg["max_recording_seconds"]:g} s)'))
 
-    def on_stop_recording(self, request, response):
-        """Stop recording, fit d_k(q_k) (degree ``d_degree``) and save the calibration."""
-        return self._answer('~/stop_recording', self._stop_recording, response)
+    async def on_stop_recording(self, request, response):
+        """
+        Stop recording and identify the subject from it (``identification_method``).
+
+        ``'motion'``: the bundle adjustment runs in a worker thread; this coroutine awaits it
+        (the executor keeps processing marker frames meanwhile), then installs and saves the
+        result. ``'table'``: the d_k(q_k) fits of degree ``d_degree``.
+        """
+        service = '~/stop_recording'
+        busy = self._busy_message()
+        if busy is not None:
+            return self._respond(service, response, False, busy)
+        if self._cfg['identification_method'] != 'motion':
+            return self._answer(service, self._stop_recording, response)
+        try:
+            job = self._start_motion_identification()
+        except Exception as exc:  # noqa: BLE001 - a service must never take the node down
+            return self._respond(service, response, False, f'internal error: {exc!r}',
+                                 error=True)
+        if isinstance(job, str):
+            return self._respond(service, response, False, job)
+        self._job = job
+        try:
+            try:
+                ident = await job.future
+            except (IdentificationError, ValueError) as exc:
+                return self._respond(service, response, False, (
+                    f'identification from motion failed: {exc}. The calibration in use '
+                    f'({self._cal.method}) and {self.calibration_path()} are unchanged'))
+            success, message = self._install_motion(ident, job)
+        except Exception as exc:  # noqa: BLE001 - a service must never take the node down
+            return self._respond(service, response, False, f'internal error: {exc!r}',
+                                 error=True)
+        finally:
+            self._job = None
+        return self._respond(service, response, success, message)
+
+    def on_worker_done(self):
+        """Wake-up from the identification worker: the awaiting ~/stop_recording resumes."""
+
+    def _take_recording(self):
+        """Return the recorded frames and end the recording (None if not recording)."""
+        frames, self._recording = self._recording, None
+        return frames
+
+    def _start_motion_identification(self):
+        """Start the bundle adjustment in a worker thread; return a _Job, or why not (str)."""
+        frames = self._take_recording()
+        if frames is None:
+            return 'not recording; call ~/start_recording first'
+        if self._cal is None:
+            return f'{NOT_IDENTIFIED}; the recording is discarded'
+        if self._reference is None:
+            return f'{NO_REFERENCE}; the recording ({len(frames)} frames) is discarded'
+        if len(frames) < MIN_DYNAMIC_FRAMES:
+            return (f'only {len(frames)} frames recorded (need at least '
+                    f'{MIN_DYNAMIC_FRAMES}); the recording is discarded')
+        try:
+            offsets = self._offsets()
+        except (ValueError, OSError) as exc:
+            return f'identification from motion failed: {exc}'
+        trial = np.stack(frames)
+        cfg = self._cfg
+        job = _Job(len(self._reference), len(trial), self._recording_truncated)
+        job.future = self._run_in_worker(
+            identify_subject, self._reference, [trial], float(cfg['hand_length']),
+            cfg['side'], offsets, int(cfg['thumb_dof']), cfg['palm_arc'], cfg['cor_order'],
+            cfg['bh_fit'], names=['the recording'],
+            stillness_threshold=float(cfg['stillness_threshold']))
+        self.get_logger().info(
+            f'~/stop_recording: identifying from motion ({job.reference_frames} reference + '
+            f'{job.dynamic_frames} recorded frames) in a worker thread; the marker stream keeps '
+            'being processed with the current calibration meanwhile')
+        return job
+
+    def _run_in_worker(self, function, *args, **kwargs):
+        """Run ``function`` in a daemon thread; return a Future of its result."""
+        future = Future()
+        wake = self._wake
+
+        def work():
+            try:
+                future.set_result(function(*args, **kwargs))
+            except Exception as exc:  # noqa: BLE001 - handed to the awaiting callback
+                future.set_exception(exc)
+            try:
+                wake.trigger()
+            except Exception:  # noqa: BLE001 - the node was destroyed meanwhile
+                pass
+        threading.Thread(target=work, name='hand_kinematics identification',
+                         daemon=True).start()
+        return future
+
+    def _install_motion(self, ident, job):
+        """Install and save the result of an identification from motion; return the answer."""
+        cal = ident.calibration
+        cal.info['source'] = f'{NODE_NAME} ~/stop_recording (identification from motion)'
+        for warning in ident.warnings:
+            self.get_logger().warning(f'~/stop_recording: {warning}')
+        self._install(cal)
+        frames = ident.frames
+        self._cal_status = (f'identified from motion ({frames["reference"]} reference + '
+                            f'{frames["dynamic"]} recorded frames)')
+        saved, note = self._persist(cal)
+        missing = ident.coverage.missing_tasks()
+        elapsed = cal.info.get('identification_seconds', time.monotonic() - job.started)
+        noise = cal.identification.get('marker_noise', math.nan)
+        truncated = ' (truncated at max_recording_seconds)' if job.truncated else ''
+        coverage = (f'protocol task(s) missing: {", ".join(missing)}' if missing
+                    else 'the recording covers the calibration protocol')
+        return saved, (
+            f'identified from motion in {elapsed:.1f} s (method motion, bundle adjustment of '
+            f'{frames["reference"]} reference + {frames["dynamic"]} of '
+            f'{frames["dynamic_recorded"]} recorded frames{truncated}): marker noise '
+            f'{noise * 1e3:.2f} mm; {len(ident.undetermined)} of {len(ident.estimates)} '
+            f'parameters not determined by the motion (they stay near their priors); '
+            f'{coverage}; {len(ident.warnings)} warning(s) in the log; {note}')
 
     def _stop_recording(self):
-        if self._recording is None:
+        frames = self._take_recording()
+        if frames is None:
             return False, 'not recording; call ~/start_recording first'
-        frames, self._recording = self._recording, None
         if self._cal is None:
             return False, f'{NOT_IDENTIFIED}; the recording is discarded'
         if len(frames) < MIN_DYNAMIC_FRAMES:
@@ -720,24 +949,25 @@ class HandKinematicsNode(Node):
         saved, note = self._persist(cal)
         truncated = ' (truncated at max_recording_seconds)' if self._recording_truncated else ''
         return saved, (f'fitted d_k(q_k) of degree {degree} from {len(frames)} frames'
-                       f'{truncated}; {note}')
+                       f'{truncated} (method table); {note}')
 
     def on_reset(self, request, response):
         """Forget the in-memory calibration and buffers (the file is left untouched)."""
+        busy = self._busy_message()
+        if busy is not None:
+            return self._respond('~/reset', response, False, busy)
         self._cal = None
         self._pipeline = None
         self._recording = None
+        self._reference = None
         self._buf_count = 0
         self._set_active_prefix(self._cfg['side'])
         self._cal_status = 'reset (in memory)'
-        response.success = True
-        response.message = (
+        return self._respond('~/reset', response, True, (
             f'calibration and buffers forgotten in memory; the file {self.calibration_path()} '
             'is left untouched (it is loaded again at the next start: delete it to start '
             'fresh); the static bt transform already sent stays latched until the next '
-            'identification')
-        self.get_logger().info(f'~/reset: {response.message}')
-        return response
+            'identification'))
 
     # --------------------------------------------------------------------- diagnostics
 
@@ -793,6 +1023,11 @@ class HandKinematicsNode(Node):
         status = DiagnosticStatus(level=level, name='hand_kinematics: node',
                                   hardware_id=self.get_fully_qualified_name())
         status.message = '; '.join(problems) if problems else 'ok'
+        cal = self._cal
+        method = cal.method if cal is not None else '-'
+        undetermined = (len(cal.identification.get('undetermined', ()))
+                        if method == 'motion' else '-')
+        job = self._job
         values = [
             ('input rate (Hz)', f'{stats.received / period:.1f}'),
             ('frames received', stats.received),
@@ -803,6 +1038,14 @@ class HandKinematicsNode(Node):
             ('latency p99 (ms)', f'{p99:.2f}'),
             ('identified', 'yes' if self._cal is not None else 'no'),
             ('calibration', self._cal_status),
+            ('calibration method', method),
+            ('undetermined parameters', undetermined),
+            ('identification from motion', 'idle' if job is None else (
+                f'running ({job.reference_frames} reference + {job.dynamic_frames} recorded '
+                f'frames, {time.monotonic() - job.started:.0f} s)')),
+            ('refine_steps', self._pipeline.refine_steps if self._pipeline is not None
+             else self._cfg['refine_steps']),
+            ('marker error', self._marker_error_kind()),
             ('calibration file', self.calibration_path()),
             ('calibration save', self._save_status or '-'),
             ('marker frame', self._frame_id or '-'),
@@ -825,6 +1068,7 @@ class HandKinematicsNode(Node):
         err_max = float(stats.err_max[rows].max()) if n_err else math.nan
         gap = float(stats.gap_max[j]) if n_err else math.nan
         valid = int(stats.digit_valid[j])
+        cors = _DIGIT_CORS[digit]
         level, message = DiagnosticStatus.OK, 'ok'
         if self._cal is None:
             level, message = DiagnosticStatus.WARN, NOT_IDENTIFIED
@@ -847,11 +1091,16 @@ class HandKinematicsNode(Node):
         if self._cal is not None and valid:
             if gap > GAP_WARN:
                 level = max(level, DiagnosticStatus.WARN)
-                message = (f'circle gap {gap * 1e3:.1f} mm (offsets or bone lengths wrong)'
-                           if message == 'ok' else message + f'; circle gap {gap * 1e3:.1f} mm')
+                where = ', '.join(f'{c} in {stats.cor_gap_frames[k]} frames'
+                                  for k, c in cors if stats.cor_gap_max[k] > GAP_WARN)
+                text = f'circle gap {gap * 1e3:.1f} mm' + (f' ({where})' if where else '')
+                message = (f'{text} (offsets or bone lengths wrong)' if message == 'ok'
+                           else f'{message}; {text}')
             if err_mean > ERROR_WARN:
                 level = max(level, DiagnosticStatus.WARN)
                 text = f'marker error mean {err_mean * 1e3:.1f} mm'
+                if self._pipeline is not None and self._pipeline.refine_steps:
+                    text += ' (fitted residual)'
                 message = text if message == 'ok' else f'{message}; {text}'
         status.level = level
         status.message = message
@@ -862,7 +1111,14 @@ class HandKinematicsNode(Node):
             ('marker error mean (mm)', f'{err_mean * 1e3:.3f}'),
             ('marker error max (mm)', f'{err_max * 1e3:.3f}'),
             ('circle gap max (mm)', f'{gap * 1e3:.3f}'),
+            ('marker error', self._marker_error_kind()),
         ]
+        # Per CoR: frames of the period where its two circles did not meet (gap above
+        # subject.GAP_TOLERANCE; the CoR is then their nearest tangency), and the largest gap.
+        for k, cor in cors:
+            values.append((f'{cor} circles not meeting (frames)', int(stats.cor_gap_frames[k])))
+            values.append((f'{cor} circle gap max (mm)',
+                           f'{stats.cor_gap_max[k] * 1e3:.3f}' if n_err else 'nan'))
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
         return status
 
