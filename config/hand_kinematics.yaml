@@ -23,14 +23,16 @@ hand_kinematics_node:
     palm_arc: '2dof'             # '2dof' | 'static' (next identification)
     cor_order: 'proximal'        # 'proximal' | 'distal' (paper) (next identification)
     bh_fit: 'palm'               # 'palm' | 'cluster' (next identification)
-    d_degree: 2                  # [0, 6]: degree of the d_k(q_k) fits
+    identification_method: 'motion'  # 'motion' | 'table': what ~/stop_recording identifies
+    d_degree: 2                  # [0, 6]: degree of the d_k(q_k) fits ('table' only)
+    refine_steps: 0              # [0, 10]: Gauss-Newton steps per frame (0 = closed form)
     qos_depth: 100               # markers subscription depth (read-only); absorbs OS stalls
     qos_reliability: 'best_effort'  # 'best_effort' | 'reliable' (read-only)
     fast_reader: true            # raw CDR reader (read-only)
     publish_markers_estimated: true
     markers_estimated_rate: 30.0  # Hz, throttle of ~/markers_estimated
     diagnostics_period: 1.0      # s
-    max_recording_seconds: 60.0  # s, cap of a dynamic recording
+    max_recording_seconds: 60.0  # s, cap of a dynamic recording (the calibration protocol)
     # Marker-to-CoR distances ||h|| (m, [0.001, 0.04]); 0.0 = from offsets_file.
     offsets.thumb_cmc: 0.0
     offsets.thumb_mcp: 0.0

@@ -38,6 +38,9 @@ import yaml
 SCHEMA_VERSION = 2
 #: Versions read.
 READABLE_VERSIONS = (1, 2)
+#: Largest joint axis tilt a calibration may hold (rad): beyond it the axis is not the
+#: table's joint any more.
+MAX_AXIS_TILT = 0.5
 #: How a calibration's bones and skin offsets were found: the anthropometric table and the
 #: given offsets (the paper), or a bundle adjustment over the recorded motion
 #: (``hand_kinematics.subject``).
@@ -82,6 +85,14 @@ class DigitCalibration:
         (NaN rows where a point carries no marker).
     bone_lengths : ndarray, shape (n,)
         Bone lengths l (m).
+    axis_tilts : ndarray, shape (ndof, 2), optional
+        Tilt of each D-H row's joint axis (rad) about the x and y axes of the row's frame in
+        the reference posture (``kinematics.digit_model.digit_forward``); None (or zeros)
+        for the ideal axes of Table A2. Identified from motion (schema 2).
+    axis_tilt_reference : ndarray, shape (ndof,), optional
+        Raw D-H angle of each row (rad) at which its tilt is defined: the row turns as
+        ``Rz(o) A Rz(theta - o) A^T`` about its tilted axis from there. Default (None) the
+        skeletal theta offsets.
 
     """
 
@@ -93,6 +104,19 @@ class DigitCalibration:
     d_poly: list
     marker_offsets: np.ndarray
     bone_lengths: np.ndarray
+    axis_tilts: np.ndarray = None
+    axis_tilt_reference: np.ndarray = None
+
+    def tilt_reference(self):
+        """Return the raw angles (ndof,) where the axis tilts are defined (rad)."""
+        if self.axis_tilt_reference is None:
+            return np.asarray(self.skeletal_theta_offset, dtype=float)
+        return np.asarray(self.axis_tilt_reference, dtype=float)
+
+    @property
+    def tilted(self):
+        """Whether any joint axis is tilted from Table A2's direction."""
+        return self.axis_tilts is not None and bool(np.any(self.axis_tilts))
 
 
 @dataclass
@@ -149,6 +173,11 @@ class Calibration:
     bh_fit: str = 'palm'
     palm_template: np.ndarray = None
     identification: dict = field(default_factory=dict)
+
+    @property
+    def tilted(self):
+        """Whether any digit has tilted joint axes (identified from motion)."""
+        return any(dc.tilted for dc in self.digits.values())
 
     @property
     def method(self):
@@ -242,6 +271,9 @@ def calibration_to_dict(cal):
                                for r in np.asarray(dc.marker_offsets)],
             'bone_lengths': np.asarray(dc.bone_lengths).tolist(),
         }
+        if dc.tilted:
+            digits[digit]['axis_tilts'] = np.asarray(dc.axis_tilts, dtype=float).tolist()
+            digits[digit]['axis_tilt_reference'] = dc.tilt_reference().tolist()
     return {
         'schema_version': SCHEMA_VERSION,
         'side': cal.side,
@@ -371,6 +403,17 @@ def calibration_from_dict(data, source='calibration'):
                                  f'{where}.bone_lengths'), f'{where}.bone_lengths')
         if (lengths <= 0).any():
             raise CalibrationError(f'{where}.bone_lengths: must be positive')
+        tilts = raw.get('axis_tilts')
+        if tilts is not None:
+            tilts = _finite(_array(tilts, (ndof, 2), f'{where}.axis_tilts'),
+                            f'{where}.axis_tilts')
+            if (np.abs(tilts) > MAX_AXIS_TILT).any():
+                raise CalibrationError(f'{where}.axis_tilts: a tilt exceeds {MAX_AXIS_TILT} rad')
+        tilt_reference = raw.get('axis_tilt_reference')
+        if tilt_reference is not None:
+            tilt_reference = _finite(_array(tilt_reference, (ndof,),
+                                            f'{where}.axis_tilt_reference'),
+                                     f'{where}.axis_tilt_reference')
         digits[digit] = DigitCalibration(
             surface_base=_transform(_require(raw, 'surface_base', where),
                                     f'{where}.surface_base'),
@@ -385,7 +428,8 @@ def calibration_from_dict(data, source='calibration'):
             surface_offsets=_finite(_array(_require(raw, 'surface_offsets', where), (n,),
                                            f'{where}.surface_offsets'),
                                     f'{where}.surface_offsets'),
-            d_poly=polys, marker_offsets=h, bone_lengths=lengths)
+            d_poly=polys, marker_offsets=h, bone_lengths=lengths, axis_tilts=tilts,
+            axis_tilt_reference=tilt_reference)
     regression = data.get('regression') or {}
     if not isinstance(regression, dict) or not set(regression) <= set(JOINTS):
         raise CalibrationError(f'{source}.regression: expected a mapping of joint names')

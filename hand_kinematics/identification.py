@@ -54,6 +54,7 @@ from hand_kinematics.model.offsets import validate_offsets
 from hand_kinematics.pipeline import (
     check_marker_units, DIGIT_INDEX, forward_model, HandPipeline, segment_rotations,
     skeletal_pass, surface_pass, to_bh)
+from hand_kinematics.protocol import mirrored_fingers
 import numpy as np
 
 #: Volar normal of the palm in right-hand-normalised {BH} coordinates.
@@ -128,24 +129,6 @@ def digit_plane_normal(points, hint):
         normal = vt[0] - (vt[0] @ axis) * axis
     normal = normal / np.linalg.norm(normal)
     return normal if normal @ hint >= 0 else -normal
-
-
-def _tips_dorsal(Xm):
-    """
-    Count fingers whose tip marker lies dorsal of the line through its MCP and DIP markers.
-
-    Joint markers sit ||h|| dorsal of their CoRs and the tip marker on the skeletal end
-    point, so in S1 every tip lies volar of that line; a tip on the dorsal side means the
-    hand is mirrored (wrong ``side``).
-    """
-    count = 0
-    for digit in ('index', 'middle', 'ring', 'little'):
-        mcp, _, dip, tip = (Xm[landmark_index(f'{j}{DIGITS.index(digit) + 1}')]
-                            for j in ('MCP', 'PIP', 'DIP', 'Tip'))
-        axis = (dip - mcp) / np.linalg.norm(dip - mcp)
-        off = (tip - mcp) - ((tip - mcp) @ axis) * axis
-        count += int(off @ VOLAR < 0)
-    return count
 
 
 def _digit_reference(digit, Xm, lengths, offsets, thumb_normal):
@@ -248,7 +231,7 @@ def identify_reference(reference, hand_length, side='right', offsets=None, thumb
         raise ValueError(
             f'reference: the thumb is on the -y side of {{BH}} for side={side!r}; BHy must '
             'point toward the thumb, and side must name the hand that wears the markers')
-    if _tips_dorsal(Xm) >= 3:
+    if mirrored_fingers(Xm[None])[0] >= 3:
         raise ValueError(
             f'reference: the fingertip markers lie dorsal of the other finger markers for '
             f'side={side!r}; side must name the hand that wears the markers (or the BH '

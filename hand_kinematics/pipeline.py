@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 from hand_kinematics.calibration import COR_ORDERS
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
+from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
 from hand_kinematics.kinematics.frames import (
     bh_from_markers, bh_from_palm, norm3, SIDE_REFLECTION)
 from hand_kinematics.kinematics.joint_centres import (
@@ -210,6 +211,16 @@ def forward_model(q, digit, dc):
         if dof == 1:
             d[:, k] = _poly(dc.d_poly[k], q[:, row])
         row += dof
+    if getattr(dc, 'tilted', False):
+        # Tilted joint axes (identified from motion): the full model, digit_model.
+        pose = digit_forward(DigitStructure.of(layout), q + dc.skeletal_theta_offset,
+                             dc.skeletal_base, dc.bone_lengths, d, dc.marker_offsets,
+                             dc.axis_tilts, dc.tilt_reference())
+        frames = np.zeros(pose.joint_R.shape[:2] + (4, 4))
+        frames[..., :3, :3] = pose.joint_R
+        frames[..., :3, 3] = pose.points[:, :-1]
+        frames[..., 3, 3] = 1.0
+        return pose.points, pose.markers, frames
     pts, frames = chain_forward(q, dc.bone_lengths, d, layout, dc.skeletal_theta_offset)
     R = dc.skeletal_base[:3, :3]
     o = dc.skeletal_base[:3, 3]
@@ -622,6 +633,9 @@ class HandPipeline:
             raise ValueError(f'refine_steps must be an integer in [0, 50], got {refine_steps!r}')
         self.refine_steps = int(refine_steps)
         self._refiner = Refiner(calibration) if self.refine_steps else None
+        # Tilted joint axes (identified from motion) are not in the stacked D-H chains: the
+        # validation path then evaluates the full model (kinematics.hand_model).
+        self._tilted = (self._refiner or Refiner(calibration)) if calibration.tilted else None
         if cor_order not in COR_ORDERS:
             raise ValueError(f'cor_order must be one of {COR_ORDERS}, got {cor_order!r}')
         if int(refinements) != refinements or refinements < 0:
@@ -713,11 +727,14 @@ class HandPipeline:
             cors, gap = step(pts, cors, skel)
             skel = hand.skeletal(cors, final if i + 1 == self.refinements else (
                 ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
-        hats = hand.forward(skel['a'], skel['b'])
         # Joint-space outputs, gathered from the padded groups to the 26 JOINTS columns (q
         # and Q in one gather).
         qQ = np.concatenate((skel['a'], skel['b'], Q_a, Q_b), axis=1).reshape(n_frames, -1)
         qQ = qQ[:, hand.qQ_slot]
+        if self._tilted is None:
+            hats = hand.forward(skel['a'], skel['b'])
+        else:
+            tilted_hat = self._tilted.model_markers(qQ[:, :len(JOINTS)])
         qQ -= hand.qQ_offset
         skel_d = np.where(hand.joint_one_dof,
                           skel['d'].reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
@@ -733,7 +750,10 @@ class HandPipeline:
             cor_frames[..., :3, 3] = cors15
         cor_frames[..., 3, :] = _BOTTOM_ROW
         hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
-        hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
+        if self._tilted is None:
+            hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
+        else:
+            hat_bh[:, hand.lm_dst] = tilted_hat[:, hand.lm_dst]
         order = self.cor_order if self.refinements else 'distal'
         cor_gap = gap.swapaxes(0, 1).reshape(n_frames, -1)[:, hand.gap_slot[order]]
         gap = gap.max(axis=0)

@@ -185,29 +185,78 @@ MIN_DYNAMIC_FRAMES = 100
 
 
 def motion_amount(q: np.ndarray) -> float:
-    """Return the largest range (rad) any flexion joint covers in q (N, 26)."""
+    """
+    Return the largest range (rad) any flexion joint covers in q (N, 26).
+
+    The range is between the 5th and 95th percentiles, so that noise on a still hand (a few
+    degrees on the short distal segments, occasionally more) does not count as motion.
+    """
     flex = [j for j, n in enumerate(JOINTS) if n.endswith('_flex')]
     ranges = []
     for j in flex:
         v = q[:, j]
         v = v[np.isfinite(v)]
-        ranges.append(np.ptp(v) if len(v) else 0.0)
+        ranges.append(float(np.subtract(*np.percentile(v, [95, 5]))) if len(v) else 0.0)
     return float(max(ranges)) if ranges else 0.0
 
 
 # ------------------------------------------------------------------- trial consistency
 
-#: A marker whose median closed-form error over a trial exceeds this (m) does not fit its
-#: digit (labels swapped between digits, a marker on the wrong segment).
-MAX_MEDIAN_MARKER_ERROR = 0.006
+#: A marker whose median closed-form error over a trial, with the reference's table-based
+#: model, exceeds this (m) does not fit its digit (labels swapped between digits, a marker
+#: on the wrong segment). The table model of a real subject errs by a few mm, so the bar is
+#: high; ``MAX_MEDIAN_RESIDUAL`` checks again after the bundle adjustment.
+MAX_MEDIAN_MARKER_ERROR = 0.015
+#: After the bundle adjustment, a marker whose median residual over a trial exceeds this (m)
+#: does not fit its digit.
+MAX_MEDIAN_RESIDUAL = 0.004
 #: The palm markers fit their reference template to within this RMS (m) on the same hand.
 MAX_PALM_MISFIT = 0.004
 #: A digit valid in less than this fraction of a trial's frames is reported as occluded.
 MIN_VALID_FRACTION = 0.8
 
 
+def quiet_nanmedian(values: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Return ``np.nanmedian`` without its warning for all-NaN slices (they give NaN)."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)
+        return np.nanmedian(values, axis=axis)
+
+
+def mirrored_fingers(X: np.ndarray) -> np.ndarray:
+    """
+    Count, per frame, the fingers whose tip marker lies dorsal of its MCP-DIP marker line.
+
+    Joint markers sit on the back of the finger and the tip marker on the skeletal end
+    point, so a tip lies volar of that line in any posture of the same hand; the other hand
+    (a mirror image) puts every tip on the dorsal side.
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, 25, 3)
+        Markers in right-hand-normalised {BH} of the side the trial is processed as.
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        0 ... 4 (NaN markers count as not dorsal).
+
+    """
+    count = np.zeros(len(X), dtype=int)
+    for k in (2, 3, 4, 5):
+        mcp, dip, tip = (X[:, landmark_index(f'{j}{k}')] for j in ('MCP', 'DIP', 'Tip'))
+        axis = dip - mcp
+        axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+        off = tip - mcp
+        off = off - (off * axis).sum(axis=-1, keepdims=True) * axis
+        with np.errstate(invalid='ignore'):
+            count += np.nan_to_num(off[:, 2]) > 0.0     # volar is -z in normalised {BH}
+    return count
+
+
 def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
-                   side: str) -> Tuple[List[str], List[str]]:
+                   side: str, pipeline=None) -> Tuple[List[str], List[str]]:
     """
     Check one dynamic trial against the reference, from its closed-form result.
 
@@ -223,6 +272,9 @@ def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
         The reference's palm template (``Calibration.palm_template``).
     side : str
         The reference's side.
+    pipeline : HandPipeline, optional
+        The pipeline that made ``result``; with it, labels suspected to be swapped between
+        two digits are tried swapped back, to name the pair.
 
     Returns
     -------
@@ -241,15 +293,24 @@ def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
     if ok.mean() < MIN_VALID_FRACTION:
         warnings.append(f'{name}: the BH cluster is missing or degenerate in '
                         f'{(~ok).sum()} of {len(ok)} frames; those frames are not used')
+    from hand_kinematics.pipeline import to_bh
+    with np.errstate(invalid='ignore'):
+        mirrored = mirrored_fingers(to_bh(markers[ok], result.bh2w[ok], side))
+    if np.median(mirrored) >= 3:
+        other = 'left' if side == 'right' else 'right'
+        errors.append(f'{name}: this trial is of a {other} hand (its fingertips lie on the '
+                      f'back of the fingers for a {side} hand); record it with the same hand '
+                      'as the reference')
+        return errors, warnings
     # The palm markers in {BH}: the same hand matches the template; the other hand (whose
     # {BH} is mirrored through the palm plane) matches the template mirrored.
     palm = [landmark_index(n) for n in ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')]
     bh2w = result.bh2w[ok]
     local = np.einsum('nji,nkj->nki', bh2w[:, :3, :3], markers[ok][:, palm] - bh2w[:, None, :3, 3])
     with np.errstate(invalid='ignore'):
-        misfit = np.nanmedian(np.linalg.norm(local - template, axis=-1), axis=0)
+        misfit = quiet_nanmedian(np.linalg.norm(local - template, axis=-1), axis=0)
         mirrored = template @ SIDE_REFLECTION['left']
-        misfit_mirror = np.nanmedian(np.linalg.norm(local - mirrored, axis=-1), axis=0)
+        misfit_mirror = quiet_nanmedian(np.linalg.norm(local - mirrored, axis=-1), axis=0)
     if np.nanmax(misfit[3:]) > MAX_PALM_MISFIT:
         if np.nanmax(misfit_mirror[3:]) < MAX_PALM_MISFIT:
             other = 'left' if side == 'right' else 'right'
@@ -271,18 +332,82 @@ def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
                             f'{(~valid).sum()} of {len(valid)} frames; those frames are '
                             'not used for it')
     with np.errstate(invalid='ignore'):
-        median = np.nanmedian(result.errors, axis=0)
-    from hand_kinematics.model.names import LANDMARKS
-    bad = [(LANDMARKS[i], median[i]) for i in np.flatnonzero(
-        np.nan_to_num(median) > MAX_MEDIAN_MARKER_ERROR)]
-    if bad:
-        digits = sorted({DIGITS[_digit_of(lm)] for lm, _ in bad})
-        hint = ('markers swapped between the ' + ' and '.join(digits)
-                if len(digits) > 1 else f'a mislabelled or moved marker on the {digits[0]}')
-        errors.append(f'{name}: markers do not fit their digit: '
-                      + ', '.join(f'{lm} (median error {e * 1e3:.1f} mm)' for lm, e in bad)
-                      + f'; {hint}? Check the labels of this trial')
+        median = quiet_nanmedian(result.errors, axis=0)
+    misfit = misfitting_markers(name, median, MAX_MEDIAN_MARKER_ERROR)
+    if misfit:
+        if pipeline is not None:
+            misfit += swapped_pair(markers, median, pipeline)
+        errors.append(misfit)
     return errors, warnings
+
+
+#: The landmark kinds a label swap between two digits can exchange.
+_SWAPPABLE = {0: ('MCP', 'IP', 'Tip'), 1: ('MCP', 'PIP', 'DIP', 'Tip')}
+
+
+def _landmark(kind: str, digit: int) -> str:
+    return f'{kind}{digit + 1}'
+
+
+def swapped_pair(markers: np.ndarray, median: np.ndarray, pipeline) -> str:
+    """
+    Return ``' (X and Y look swapped)'`` if exchanging two labels makes a trial fit.
+
+    The digits with misfitting markers are tried in pairs: for each kind of marker both
+    carry (MCP, PIP, ...), the two columns are exchanged and the trial processed again; the
+    exchange that brings every marker of both digits under ``MAX_MEDIAN_MARKER_ERROR`` is
+    named. Empty when none does.
+    """
+    from hand_kinematics.model.names import LANDMARKS
+    bad = sorted({_digit_of(LANDMARKS[i]) for i in np.flatnonzero(
+        np.nan_to_num(median) > MAX_MEDIAN_MARKER_ERROR)})
+    for a_i, a in enumerate(bad):
+        for b in bad[a_i + 1:]:
+            kinds = set(_SWAPPABLE[min(a, 1)]) & set(_SWAPPABLE[min(b, 1)])
+            for kind in sorted(kinds):
+                ia = landmark_index(_landmark(kind, a))
+                ib = landmark_index(_landmark(kind, b))
+                trial = markers.copy()
+                trial[:, [ia, ib]] = trial[:, [ib, ia]]
+                with np.errstate(invalid='ignore'):
+                    med = quiet_nanmedian(pipeline.process(trial).errors, axis=0)
+                involved = [i for i in range(len(LANDMARKS))
+                            if np.isfinite(med[i]) and _digit_of(LANDMARKS[i]) in (a, b)
+                            and not LANDMARKS[i].startswith(('BH', 'BT'))]
+                if involved and np.nanmax(med[involved]) < MAX_MEDIAN_MARKER_ERROR:
+                    return f' ({LANDMARKS[ia]} and {LANDMARKS[ib]} look swapped)'
+    return ''
+
+
+def misfitting_markers(name: str, median: np.ndarray, limit: float) -> str:
+    """
+    Return the message for markers whose median error over a trial exceeds ``limit``.
+
+    Parameters
+    ----------
+    name : str
+        The trial's name.
+    median : ndarray, shape (25,)
+        Median marker error (m) per landmark over the trial (NaN where not modelled).
+    limit : float
+        Largest acceptable median (m).
+
+    Returns
+    -------
+    str
+        Empty when every marker fits.
+
+    """
+    from hand_kinematics.model.names import LANDMARKS
+    bad = [(LANDMARKS[i], median[i]) for i in np.flatnonzero(np.nan_to_num(median) > limit)]
+    if not bad:
+        return ''
+    digits = sorted({DIGITS[_digit_of(lm)] for lm, _ in bad}, key=DIGITS.index)
+    hint = ('markers swapped between the ' + ' and '.join(digits)
+            if len(digits) > 1 else f'a mislabelled or moved marker on the {digits[0]}')
+    return (f'{name}: markers do not fit their digit: '
+            + ', '.join(f'{lm} (median error {e * 1e3:.1f} mm)' for lm, e in bad)
+            + f'; {hint}? Check the labels of this trial')
 
 
 def _digit_of(landmark: str) -> int:
@@ -293,11 +418,12 @@ def _digit_of(landmark: str) -> int:
 
 
 def check_trials(names: Sequence[str], trials: Sequence[np.ndarray], results,
-                 template: np.ndarray, side: str) -> Tuple[List[str], List[str]]:
+                 template: np.ndarray, side: str,
+                 pipeline=None) -> Tuple[List[str], List[str]]:
     """Run ``trial_problems`` on every trial; return all errors and warnings."""
     errors, warnings = [], []
     for name, markers, result in zip(names, trials, results):
-        e, w = trial_problems(name, markers, result, template, side)
+        e, w = trial_problems(name, markers, result, template, side, pipeline)
         errors += e
         warnings += w
     return errors, warnings

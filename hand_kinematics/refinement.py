@@ -39,12 +39,13 @@ from typing import Dict
 
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.frames import SIDE_REFLECTION
-from hand_kinematics.kinematics.hand_model import DigitGeometry, HandEvaluation, HandModel
+from hand_kinematics.kinematics.hand_model import (
+    DigitGeometry, FrameNormal, HandEvaluation, HandModel)
 from hand_kinematics.model.names import DIGITS
 import numpy as np
 
-#: Default number of Gauss-Newton steps per frame (see docs/method.md for the measurement).
-DEFAULT_ITERATIONS = 3
+#: Most Gauss-Newton steps per frame (frames stop earlier once converged; docs/method.md).
+DEFAULT_ITERATIONS = 10
 
 
 def _poly(coeffs, x):
@@ -84,9 +85,11 @@ def geometries_from_calibration(calibration, q=None) -> Dict[str, DigitGeometry]
                 if dof == 1:
                     offsets[:, g] = _poly(dc.d_poly[g], np.nan_to_num(q[:, start + row - 1]))
         offsets = np.where(np.asarray(layout.dofs) == 1, offsets, 0.0)
-        out[digit] = DigitGeometry(np.asarray(dc.skeletal_base, dtype=float),
-                                   np.asarray(dc.bone_lengths, dtype=float), offsets,
-                                   np.asarray(dc.marker_offsets, dtype=float))
+        out[digit] = DigitGeometry(
+            np.asarray(dc.skeletal_base, dtype=float), np.asarray(dc.bone_lengths, dtype=float),
+            offsets, np.asarray(dc.marker_offsets, dtype=float),
+            None if not dc.tilted else np.asarray(dc.axis_tilts, dtype=float),
+            dc.tilt_reference())
     return out
 
 
@@ -118,9 +121,17 @@ class FrameFit:
 
 
 def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
-               iterations: int = DEFAULT_ITERATIONS, damping: float = 1e-3) -> FrameFit:
+               iterations: int = DEFAULT_ITERATIONS, damping: float = 1e-3,
+               tolerance: float = 1e-8) -> FrameFit:
     """
-    Refine frames: damped Gauss-Newton steps per frame, from the given start.
+    Refine frames: damped Gauss-Newton steps per frame, from the given start, to convergence.
+
+    Each frame iterates until its step no longer lowers its cost by more than ``tolerance``
+    (relative) or ``iterations`` steps were taken; the frames still iterating are the only
+    ones computed. A step that does not lower a frame's cost is not taken, and that frame's
+    damping grows tenfold (Levenberg-Marquardt). Most frames converge in one or two steps;
+    a frame whose closed form landed far off (noise near a degenerate circle intersection in
+    a deeply flexed finger) takes a few more.
 
     Parameters
     ----------
@@ -131,10 +142,11 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
     theta0 : ndarray, shape (T, 26)
         Start (raw D-H angles, rad), finite.
     iterations : int
-        Steps per frame. A step that does not lower a frame's cost is not taken, and that
-        frame's damping grows tenfold (Levenberg-Marquardt).
+        Most steps per frame.
     damping : float
         Initial Levenberg-Marquardt damping (relative to the normal matrix diagonal).
+    tolerance : float
+        Relative cost decrease below which a frame has converged.
 
     Returns
     -------
@@ -148,35 +160,39 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
     theta = np.array(theta0, dtype=float)
     E_R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
     E_t = np.zeros((T, 3))
+    w = observed.astype(float)
 
-    def evaluate(theta, E_R, E_t):
+    def evaluate(rows, theta, E_R, E_t):
         ev = model.evaluate(theta, E_R, E_t)
-        r = np.where(observed[..., None], ev.markers - Xz, 0.0)
+        r = np.where(observed[rows, :, None], ev.markers - Xz[rows], 0.0)
         return ev, r, (r * r).sum(axis=(1, 2))
 
-    ev, r, cost = evaluate(theta, E_R, E_t)
+    everything = np.arange(T)
+    ev, r, cost = evaluate(everything, theta, E_R, E_t)
     lam = np.full(T, damping)
-    U = model.size
-    w = np.repeat(observed, 3, axis=1).astype(float)
+    active = everything
+    # The active frames' current evaluation (a view into the whole batch at the start).
+    ev_a, r_a, cost_a = ev, r, cost
     for _ in range(iterations):
-        J = model.jacobian(ev).reshape(T, -1, U)
-        Jw = J * w[..., None]
-        A = Jw.swapaxes(1, 2) @ J
-        g = (Jw.swapaxes(1, 2) @ r.reshape(T, -1, 1))[..., 0]
-        diag = np.einsum('tuu->tu', A)
-        A = A + (lam[:, None] * diag + 1e-12)[..., None] * np.eye(U)
-        du = -np.linalg.solve(A, g[..., None])[..., 0]
-        trial = HandModel.step(theta, E_R, E_t, du, model.slots)
-        new_ev, new_r, new_cost = evaluate(*trial)
-        better = new_cost <= cost
-        theta = np.where(better[:, None], trial[0], theta)
-        E_R = np.where(better[:, None, None], trial[1], E_R)
-        E_t = np.where(better[:, None], trial[2], E_t)
-        lam = np.where(better, np.maximum(lam * 0.1, 1e-9), lam * 10.0)
-        if better.all():
-            ev, r, cost = new_ev, new_r, new_cost
-        else:
-            ev, r, cost = evaluate(theta, E_R, E_t)
+        if not len(active):
+            break
+        normal = FrameNormal(model, model.jacobian(ev_a), r_a, w[active])
+        du = normal.step(lam[active])
+        trial = HandModel.step(theta[active], E_R[active], E_t[active], du, model.slots)
+        new_ev, new_r, new_cost = evaluate(active, *trial)
+        better = new_cost <= cost_a
+        converged = better & (cost_a - new_cost <= tolerance * cost_a)
+        take = active[better]
+        theta[take], E_R[take], E_t[take] = (trial[0][better], trial[1][better],
+                                             trial[2][better])
+        cost[take] = new_cost[better]
+        lam[active] = np.where(better, np.maximum(lam[active] * 0.1, 1e-9),
+                               lam[active] * 10.0)
+        keep = ~converged & (lam[active] < 1e6)
+        active = active[keep]
+        if len(active):
+            ev_a, r_a, cost_a = evaluate(active, theta[active], E_R[active], E_t[active])
+    ev = model.evaluate(theta, E_R, E_t)
     return FrameFit(theta, ev, cost)
 
 
@@ -207,6 +223,16 @@ class Refiner:
                                self.locked)
         # Per digit: (digit column in DIGITS, joint slice, [(chain point, CoR slot)], rows).
         self.index = [(c, DIGIT_INDEX[d]) for c, d in enumerate(DIGITS)]
+
+    def model_markers(self, theta):
+        """
+        Return the model markers X-hat (N, 25, 3) in normalised {BH} of raw angles theta.
+
+        The validation path of a calibration with tilted joint axes. NaN angles give NaN.
+        """
+        n = len(theta)
+        eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+        return self.model.evaluate(theta, eye, np.zeros((n, 3))).local
 
     def refine(self, X, q, digit_valid, bh2w, steps):
         """

@@ -40,12 +40,14 @@ close to its prior's was not determined by the motion (``ParameterEstimate.deter
 """
 
 from dataclasses import dataclass
+import os
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from hand_kinematics.kinematics.dh import LAYOUTS
-from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
+from hand_kinematics.kinematics.digit_model import (
+    DigitStructure, left_jacobian, marker_jacobian_tilt)
 from hand_kinematics.kinematics.hand_model import (
-    cross_columns, DigitGeometry, HandModel, rotation_from_vector)
+    cross_columns, DigitGeometry, FrameNormal, HandModel, rotation_from_vector)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS
 import numpy as np
 
@@ -72,6 +74,9 @@ class SubjectPriors:
         Base origin (the first joint centre) about its reference-posture estimate (m).
     rotation : float
         Base rotation about its reference-posture estimate (rad).
+    tilt : float
+        Tilt of each joint axis from the D-H table's direction (rad), about 0: real finger
+        axes are oblique by a few degrees.
     marker_noise : float
         Assumed marker noise (m per coordinate) before it is measured from the residuals;
         also the scale of the robust loss.
@@ -84,12 +89,13 @@ class SubjectPriors:
     out_of_plane: float = 0.003
     origin: float = 0.008
     rotation: float = 0.15
+    tilt: float = 0.1
     marker_noise: float = 0.0005
 
     def __post_init__(self):
         """Check every standard deviation is a positive finite number."""
         for name in ('bone_fraction', 'offset', 'offset_axial', 'out_of_plane', 'origin',
-                     'rotation', 'marker_noise'):
+                     'rotation', 'tilt', 'marker_noise'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f'SubjectPriors.{name} must be a positive number, '
@@ -100,13 +106,22 @@ class DigitParameters:
     """
     The parameter vector p of one digit: names, packing, priors and the model Jacobian.
 
-    p = [w (3): base rotation increment about {BH} axes, o (3): base origin,
-    l (n): bone lengths, d (one-DoF groups), h (3 per marker with a CoR)].
+    p = [w (3): base rotation increment about the base frame's own axes, o (3): base origin,
+    l (n): bone lengths, d (one-DoF groups), h (3 per marker with a CoR), t (2 per D-H row):
+    the tilt of each row's axis (``digit_model.digit_forward``)].
+
+    Two kinds of parameter no motion can determine are held (``fixed``), so that the
+    problem has no flat direction: the base rotation about its own z axis (the first joint's
+    axis: the same as a change of that joint's angle offset), and, for the marker of a
+    one-DoF hinge (PIP, DIP), the component of h along the hinge axis (where a hinge's centre
+    lies along its axis is a convention: here the foot of the marker on the axis). The
+    along-axis offset d of the hinge is then determined. The axis tilts of locked rows
+    (model variants) are held too: those rows never turn.
     """
 
     def __init__(self, digit: str, start: DigitGeometry, prior_lengths: np.ndarray,
                  prior_offsets: np.ndarray, axial_directions: np.ndarray,
-                 priors: SubjectPriors):
+                 priors: SubjectPriors, locked: Tuple[int, ...] = ()):
         self.digit = digit
         self.structure = DigitStructure.of(LAYOUTS[digit])
         self.start = start
@@ -121,15 +136,22 @@ class DigitParameters:
         names += [f'{digit}.d_{chain.bones[g]}' for g in self.d_groups]
         cor_names = chain.cor_names
         names += [f'{cor_names[k]}.h_{a}' for k in self.h_points for a in 'xyz']
+        rows = LAYOUTS[digit].names
+        names += [f'{r}.tilt_{a}' for r in rows for a in 'xy']
         self.names = names
         self.size = len(names)
         self.sl_w, self.sl_o = slice(0, 3), slice(3, 6)
         self.sl_l = slice(6, 6 + n)
         self.sl_d = slice(6 + n, 6 + n + len(self.d_groups))
-        self.sl_h = slice(self.sl_d.stop, self.size)
+        self.sl_h = slice(self.sl_d.stop, self.sl_d.stop + 3 * len(self.h_points))
+        self.sl_t = slice(self.sl_h.stop, self.size)
+        self.n_rows = len(rows)
+        tilts = (np.zeros((self.n_rows, 2)) if start.tilts is None
+                 else np.asarray(start.tilts, dtype=float))
+        self.tilt_reference = np.asarray(start.tilt_reference, dtype=float)
         self.p0 = np.concatenate([
             np.zeros(3), start.base2bh[:3, 3], start.lengths, start.offsets[self.d_groups],
-            start.marker_offsets[self.h_points].ravel()])
+            start.marker_offsets[self.h_points].ravel(), tilts.ravel()])
         self.prior_lengths = np.asarray(prior_lengths, dtype=float)
         self.prior_offsets = np.asarray(prior_offsets, dtype=float)   # ||h|| per h point
         self.axial = np.asarray(axial_directions, dtype=float)        # (len(h_points), 3)
@@ -141,32 +163,45 @@ class DigitParameters:
         sd[self.sl_l] = priors.bone_fraction * self.prior_lengths
         sd[self.sl_d] = priors.out_of_plane
         sd[self.sl_h] = priors.offset
+        sd[self.sl_t] = priors.tilt
         self.prior_sd = sd
+        fixed = np.zeros(self.size, dtype=bool)
+        fixed[self.sl_w.start + 2] = True
+        for r in locked:
+            fixed[self.sl_t.start + 2 * r:self.sl_t.start + 2 * r + 2] = True
+        for i, k in enumerate(self.h_points):
+            if self.structure.one_dof[k]:
+                fixed[self.sl_h.start + 3 * i + 2] = True
+        #: Parameters held at their start value (see the class docstring).
+        self.fixed = fixed
+        self.p0[self.sl_h.start + 2::3][fixed[self.sl_h.start + 2::3]] = 0.0
 
     def geometry(self, p: np.ndarray) -> DigitGeometry:
         """Return the geometry of parameter vector ``p``."""
         base = np.eye(4)
-        base[:3, :3] = rotation_from_vector(p[self.sl_w]) @ self.start.base2bh[:3, :3]
+        base[:3, :3] = self.start.base2bh[:3, :3] @ rotation_from_vector(p[self.sl_w])
         base[:3, 3] = p[self.sl_o]
         offsets = np.zeros(self.n)
         offsets[self.d_groups] = p[self.sl_d]
         h = np.full((self.n, 3), np.nan)
         h[self.h_points] = p[self.sl_h].reshape(-1, 3)
-        return DigitGeometry(base, p[self.sl_l].copy(), offsets, h)
+        return DigitGeometry(base, p[self.sl_l].copy(), offsets, h,
+                             p[self.sl_t].reshape(-1, 2).copy(), self.tilt_reference)
 
     def forward(self, p, theta):
         """Return the ``DigitPose`` of ``theta`` (N, ndof) with parameters ``p``."""
-        g = self.geometry(p)
-        return digit_forward(self.structure, theta, g.base2bh, g.lengths, g.offsets,
-                             g.marker_offsets)
+        return self.geometry(p).forward(self.structure, theta)
 
-    def jacobian_p(self, pose, points):
+    def jacobian_p(self, p, pose, points):
         """Return d markers / d p of the chain points ``points`` (ints), (N, K, 3, P)."""
         N = pose.markers.shape[0]
         J = np.zeros((N, len(points), 3, self.size))
         origin = pose.points[:, :1]
         X = pose.markers[:, points]
-        J[..., self.sl_w] = cross_columns(X - origin)
+        # R = R0 exp([w]x): an increment dw turns the base by R J_r(w) dw in {BH}, with the
+        # right Jacobian J_r(w) = J_l(-w).
+        R = self.geometry(p).base2bh[:3, :3]
+        J[..., self.sl_w] = cross_columns(X - origin) @ (R @ left_jacobian(-p[self.sl_w]))
         J[..., self.sl_o] = np.eye(3)
         for g in range(self.n):
             moved = points >= g + 1
@@ -179,6 +214,9 @@ class DigitParameters:
             if len(where):
                 col = self.sl_h.start + 3 * i
                 J[:, where[0], :, col:col + 3] = pose.segment_R[:, k]
+        jt = marker_jacobian_tilt(self.structure, pose, pose.markers,
+                                  p[self.sl_t].reshape(-1, 2))[:, points]
+        J[..., self.sl_t] = jt.reshape(jt.shape[:3] + (-1,))
         return J
 
     def prior_residuals(self, p):
@@ -203,6 +241,8 @@ class DigitParameters:
         for i in range(len(self.d_groups)):
             j = self.sl_d.start + i
             add(p[j] / pr.out_of_plane, eye[j] / pr.out_of_plane)
+        for j in range(self.sl_t.start, self.sl_t.stop):
+            add(p[j] / pr.tilt, eye[j] / pr.tilt)
         h = p[self.sl_h].reshape(-1, 3)
         for i in range(len(self.h_points)):
             cols = slice(self.sl_h.start + 3 * i, self.sl_h.start + 3 * i + 3)
@@ -244,6 +284,9 @@ class HandFit:
         Whether the relative cost decrease fell below the tolerance.
     outlier_fraction : float
         Fraction of marker observations the robust loss down-weighted.
+    nominal_covariance : dict
+        ``{digit: ndarray (P_c, P_c)}``: the posterior covariance had the noise been at least
+        ``REPORT_NOISE_FLOOR`` (what decides ``ParameterEstimate.determined``).
 
     """
 
@@ -258,14 +301,31 @@ class HandFit:
     iterations: int
     converged: bool
     outlier_fraction: float
+    nominal_covariance: Dict[str, np.ndarray] = None
 
     def geometries(self) -> Dict[str, DigitGeometry]:
         """Return ``{digit: DigitGeometry}`` of the estimate."""
         return {d: self.parameters[d].geometry(self.p[d]) for d in self.p}
 
-    def standard_deviations(self) -> Dict[str, np.ndarray]:
+    def standard_deviations(self, nominal: bool = False) -> Dict[str, np.ndarray]:
         """Return ``{digit: ndarray (P_c,)}`` posterior standard deviations."""
-        return {d: np.sqrt(np.clip(np.diag(c), 0.0, None)) for d, c in self.covariance.items()}
+        cov = self.nominal_covariance if nominal else self.covariance
+        return {d: np.sqrt(np.clip(np.diag(c), 0.0, None)) for d, c in cov.items()}
+
+
+_TRACE = bool(os.environ.get('HK_TRACE'))
+#: Smallest noise (m) the data are weighted with (noise-free simulations).
+NOISE_FLOOR = 5e-5
+#: Smallest noise (m) at which determinability is judged.
+REPORT_NOISE_FLOOR = 2e-4
+#: Smallest Huber threshold (m): residuals below it always count in full.
+HUBER_FLOOR = 0.001
+#: Re-weighting rounds of the robust loss at most, and LM iterations per round at most.
+IRLS_ROUNDS = 8
+ROUND_ITERATIONS = 8
+#: The Levenberg-Marquardt loop has converged when no parameter moves by more than this
+#: fraction of its prior standard deviation in a step.
+STEP_TOLERANCE = 1e-2
 
 
 def _huber_weights(norm, threshold):
@@ -277,70 +337,116 @@ def _huber_weights(norm, threshold):
 
 
 class _Normal:
-    """The normal equations of one linearisation (per-frame blocks and the p blocks)."""
+    """The normal equations of one linearisation: per-frame blocks and the p blocks."""
 
     def __init__(self, model, parameters, ev, r, weights, sigma):
-        T, n_lm = weights.shape
-        U = model.size
-        s2 = sigma * sigma
-        self.offsets = {}
+        T = weights.shape[0]
+        w = weights / (sigma * sigma)
+        self.frames = FrameNormal(model, model.jacobian(ev), np.nan_to_num(r), w)
+        self.offsets, self.columns = {}, {}
         P = 0
         for digit in DIGITS:
             self.offsets[digit] = P
+            self.columns[digit] = slice(P, P + parameters[digit].size)
             P += parameters[digit].size
         self.P = P
-        Ju = model.jacobian(ev).reshape(T, n_lm * 3, U)
-        w3 = np.repeat(weights / s2, 3, axis=1)                     # (T, 75)
-        Jw = Ju * w3[..., None]
-        rf = np.nan_to_num(r).reshape(T, n_lm * 3)
-        self.A = Jw.swapaxes(1, 2) @ Ju                               # (T, U, U)
-        self.gu = (Jw.swapaxes(1, 2) @ rf[..., None])[..., 0]         # (T, U)
-        self.B = np.zeros((T, U, P))
+        rf = np.nan_to_num(r)
+        self.B_E = np.zeros((T, 6, P))
+        self.B_q = {}
         self.C = np.zeros((P, P))
         self.gp = np.zeros(P)
         for digit in DIGITS:
             s = model.slots[digit]
             par = parameters[digit]
-            o = self.offsets[digit]
-            cols = slice(o, o + par.size)
-            Jp = ev.E_R[:, None] @ par.jacobian_p(ev.poses[digit], s.points)   # (T, K, 3, P)
-            Jp = Jp.reshape(T, -1, par.size)
-            rows = (s.landmarks[:, None] * 3 + np.arange(3)).ravel()
-            wk = w3[:, rows][..., None]
-            self.B[:, :, cols] = Jw[:, rows].swapaxes(1, 2) @ Jp
+            cols = self.columns[digit]
+            Jp = ev.E_R[:, None] @ par.jacobian_p(par.current, ev.poses[digit], s.points)
+            Jp[..., par.fixed] = 0.0
+            Jp = Jp.reshape(T, -1, par.size)                           # (T, 3K, P_c)
+            self.B_E[:, :, cols] = self.frames.JwE[digit].swapaxes(1, 2) @ Jp
+            self.B_q[digit] = self.frames.Jwq[digit].swapaxes(1, 2) @ Jp
+            wk = w[:, s.landmarks].repeat(3, axis=1)[..., None]
             Jpw = (Jp * wk).reshape(-1, par.size)
             self.C[cols, cols] = Jpw.T @ Jp.reshape(-1, par.size)
-            self.gp[cols] = Jpw.T @ rf[:, rows].ravel()
+            self.gp[cols] = Jpw.T @ rf[:, s.landmarks].reshape(-1)
             pr, Jpr = par.prior_residuals(par.current)
+            Jpr[:, par.fixed] = 0.0
             self.C[cols, cols] += Jpr.T @ Jpr
             self.gp[cols] += Jpr.T @ pr
+            # Held parameters: unit curvature, no gradient, so their step is zero.
+            held = np.flatnonzero(par.fixed) + cols.start
+            self.C[held, :] = 0.0
+            self.C[:, held] = 0.0
+            self.C[held, held] = 1.0
+            self.gp[held] = 0.0
+
+    def _reduced(self, lam):
+        """
+        Return the reduced normal matrix S (P, P) = C - sum_t B_t^T A_t^-1 B_t (A damped).
+
+        With ``A = [[A_EE, A_Eq], [A_qE, D]]`` and D block-diagonal by digit,
+        ``B^T A^-1 B = sum_c B_qc^T D_c^-1 B_qc + V^T R^-1 V`` where
+        ``R = A_EE - sum_c A_Eqc D_c^-1 A_qEc`` and ``V = B_E - sum_c A_Eqc D_c^-1 B_qc``: small
+        per-frame inverses and a few large matrix products.
+        """
+        f = self.frames
+        A_EE, D = f.damped(lam)
+        T, P = self.B_E.shape[0], self.P
+        S = self.C.copy()
+        R = A_EE.copy()
+        V = self.B_E.copy()
+        for digit, B in self.B_q.items():
+            cols = self.columns[digit]
+            D_inv = np.linalg.inv(D[digit])
+            G = D_inv @ B                                              # (T, m, P_c)
+            m = B.shape[1]
+            S[cols, cols] -= B.reshape(T * m, -1).T @ G.reshape(T * m, -1)
+            A_Eq = f.A_Eq[digit]
+            R -= A_Eq @ (D_inv @ A_Eq.swapaxes(1, 2))
+            V[:, :, cols] -= A_Eq @ G
+        H = np.linalg.inv(R) @ V                                       # (T, 6, P)
+        S -= V.reshape(T * 6, P).T @ H.reshape(T * 6, P)
+        return S
+
+    def _B_times(self, dp):
+        """Return B dp per frame, by block: ((T, 6), {digit: (T, m)})."""
+        x_E = self.B_E @ dp
+        x_q = {d: B @ dp[self.columns[d]] for d, B in self.B_q.items()}
+        return x_E, x_q
+
+    def _Bt_times(self, y_E, y_q):
+        """Return sum_t B_t^T y_t (P,) of per-frame blocks y ((T, 6), {digit: (T, m)})."""
+        T, P = self.B_E.shape[0], self.P
+        out = self.B_E.reshape(T * 6, P).T @ y_E.reshape(-1)
+        for digit, B in self.B_q.items():
+            out[self.columns[digit]] += B.reshape(-1, B.shape[2]).T @ y_q[digit].reshape(-1)
+        return out
+
+    def _frame_solve(self, rhs_E, rhs_q, lam):
+        """Solve A_t x_t = rhs_t for one right-hand side per frame."""
+        x_E, x_q = self.frames.solve(rhs_E[..., None], {d: r[..., None]
+                                                        for d, r in rhs_q.items()}, lam)
+        return x_E[..., 0], {d: x[..., 0] for d, x in x_q.items()}
 
     def solve(self, lam):
         """Return the damped Gauss-Newton step (dp (P,), du (T, U))."""
-        T, U, P = self.B.shape
-        diag_A = np.einsum('tuu->tu', self.A)
-        A = self.A + (lam * diag_A + 1e-6)[..., None] * np.eye(U)
-        Y = np.linalg.solve(A, np.concatenate([self.B, self.gu[..., None]], axis=2))
-        YB, Yg = Y[..., :P], Y[..., P]
-        S = self.C - self.B.reshape(-1, P).T @ YB.reshape(-1, P)
-        S = S + lam * np.diag(np.diag(self.C)) + 1e-12 * np.eye(P)
-        rhs = self.gp - self.B.reshape(-1, P).T @ Yg.reshape(-1)
-        dp = -np.linalg.solve(S, rhs)
-        du = -(Yg + YB @ dp)
-        return dp, du
+        f = self.frames
+        S = self._reduced(lam)
+        y_E, y_q = self._frame_solve(f.g_E, f.g_q, lam)                # A^-1 g
+        S = S + lam * np.diag(np.diag(self.C)) + 1e-12 * np.eye(self.P)
+        dp = -np.linalg.solve(S, self.gp - self._Bt_times(y_E, y_q))
+        b_E, b_q = self._B_times(dp)
+        du_E, du_q = self._frame_solve(f.g_E + b_E, {d: g + b_q[d] for d, g in f.g_q.items()},
+                                       lam)
+        return dp, f.assemble(-du_E, {d: -x for d, x in du_q.items()})
 
     def covariance(self):
         """Return the covariance of p (P, P): the inverse of the reduced normal matrix."""
-        T, U, P = self.B.shape
-        A = self.A + 1e-9 * np.eye(U)
-        YB = np.linalg.solve(A, self.B)
-        S = self.C - self.B.reshape(-1, P).T @ YB.reshape(-1, P)
-        return np.linalg.inv(S)
+        return np.linalg.inv(self._reduced(1e-12))
 
 
 def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
              locked: Dict[str, tuple], measured: np.ndarray, theta0: np.ndarray,
-             max_iterations: int = 60, tolerance: float = 1e-6,
+             max_iterations: int = 60, tolerance: float = 1e-7,
              huber: float = 3.0) -> HandFit:
     """
     Bundle-adjust the hand model over all frames: subject parameters and per-frame unknowns.
@@ -371,6 +477,7 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
     """
     T = measured.shape[0]
     sigma = next(iter(parameters.values())).priors.marker_noise
+    state = {'sigma': sigma}
     X = np.asarray(measured, dtype=float)
     for par in parameters.values():
         par.current = par.p0.copy()
@@ -386,11 +493,12 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
     E_t = np.zeros((T, 3))
 
     def evaluate(model, theta, E_R, E_t, weights=None):
+        sigma = state['sigma']
         ev = model.evaluate(theta, E_R, E_t)
         r = np.where(observed[..., None], ev.markers - X, 0.0)
         norm = np.sqrt((r * r).sum(axis=-1))
         if weights is None:
-            weights = _huber_weights(norm / sigma, huber) * observed
+            weights = _huber_weights(norm, max(huber * sigma, HUBER_FLOOR)) * observed
         data = (weights * norm * norm).sum() / sigma ** 2
         prior = 0.0
         for par in parameters.values():
@@ -398,53 +506,98 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
             prior += pr @ pr
         return data + prior, ev, r, weights
 
+    # Iteratively re-weighted: Levenberg-Marquardt to convergence with the Huber weights and
+    # the noise held, then the noise measured and new weights at the solution, until both
+    # settle. The measured noise sets the data's weight against the priors.
+    prior_sd = {d: par.prior_sd for d, par in parameters.items()}
     cost, ev, r, w = evaluate(model, theta, E_R, E_t)
     lam = 1e-3
     converged = False
     iteration = 0
-    for iteration in range(1, max_iterations + 1):
-        normal = _Normal(model, parameters, ev, r, w, sigma)
-        saved = {d: par.current.copy() for d, par in parameters.items()}
-        while True:
-            dp, du = normal.solve(lam)
-            for d, par in parameters.items():
-                o = normal.offsets[d]
-                par.current = saved[d] + dp[o:o + par.size]
-            trial_model = model_of()
-            trial = HandModel.step(theta, E_R, E_t, du, trial_model.slots)
-            new_cost, new_ev, _, _ = evaluate(trial_model, *trial, weights=w)
-            if new_cost < cost or lam > 1e8:
+    for _ in range(IRLS_ROUNDS):
+        inner_converged = False
+        inner = 0
+        while iteration < max_iterations and inner < ROUND_ITERATIONS:
+            iteration += 1
+            inner += 1
+            normal = _Normal(model, parameters, ev, r, w, state['sigma'])
+            saved = {d: par.current.copy() for d, par in parameters.items()}
+            while True:
+                dp, du = normal.solve(lam)
+                for d, par in parameters.items():
+                    o = normal.offsets[d]
+                    par.current = saved[d] + dp[o:o + par.size]
+                trial_model = model_of()
+                trial = HandModel.step(theta, E_R, E_t, du, trial_model.slots)
+                new_cost, new_ev, new_r, _ = evaluate(trial_model, *trial, weights=w)
+                if new_cost < cost or lam > 1e8:
+                    break
+                lam *= 10.0
+            if not new_cost < cost:
+                for d, par in parameters.items():
+                    par.current = saved[d]
+                inner_converged = True
                 break
-            lam *= 10.0
-        if not new_cost < cost:
-            for d, par in parameters.items():
-                par.current = saved[d]
-            converged = True
-            break
-        decrease = (cost - new_cost) / cost
-        model = trial_model
-        theta, E_R, E_t = trial
-        lam = max(lam / 10.0, 1e-9)
+            decrease = (cost - new_cost) / cost
+            step = max(float(np.abs(dp[normal.offsets[d]:normal.offsets[d] + par.size]
+                                    / prior_sd[d]).max()) for d, par in parameters.items())
+            if _TRACE:
+                top = max(((float(abs(dp[normal.offsets[d] + i]) / prior_sd[d][i]),
+                            par.names[i]) for d, par in parameters.items()
+                           for i in range(par.size)))
+                print(f'it {iteration} cost {cost:.6g} -> {new_cost:.6g} lam {lam:.1e} '
+                      f'step/prior {step:.2e} ({top[1]}) outliers {(w < observed).mean():.4f}')
+            model, ev, r, cost = trial_model, new_ev, new_r, new_cost
+            theta, E_R, E_t = trial
+            lam = max(lam / 10.0, 1e-9)
+            if decrease < tolerance or step < STEP_TOLERANCE:
+                inner_converged = True
+                break
+        old_w, old_sigma = w, state['sigma']
+        noise = _noise(r, observed, max(huber * old_sigma, HUBER_FLOOR), model.size)
+        state['sigma'] = max(noise, NOISE_FLOOR)
         cost, ev, r, w = evaluate(model, theta, E_R, E_t)
-        if decrease < tolerance:
+        settled = (np.abs(w - old_w).max() < 0.05
+                   and abs(state['sigma'] - old_sigma) < 0.1 * old_sigma)
+        if inner_converged and settled:
             converged = True
             break
+        if iteration >= max_iterations:
+            break
+    sigma = state['sigma']
     norm = np.where(observed, np.sqrt((r * r).sum(axis=-1)), np.nan)
-    inlier = observed & (np.nan_to_num(norm) < huber * sigma)
-    # Residual degrees of freedom: observations minus per-frame unknowns (p is negligible).
-    n_obs = 3.0 * observed.sum()
-    n_unknown = float(T * model.size)
-    noise = float(np.sqrt(np.nansum(norm[inlier] ** 2) / max(n_obs - n_unknown, 1.0)
-                          * (observed.sum() / max(inlier.sum(), 1))))
-    normal = _Normal(model, parameters, ev, r, w, max(noise, 1e-6))
-    covariance_all = normal.covariance()
+    inlier = observed & (np.nan_to_num(norm) < max(huber * sigma, HUBER_FLOOR))
+    noise = _noise(r, observed, max(huber * sigma, HUBER_FLOOR), model.size)
     p = {d: par.current.copy() for d, par in parameters.items()}
-    covariance = {}
-    for d, par in parameters.items():
-        o = normal.offsets[d]
-        covariance[d] = covariance_all[o:o + par.size, o:o + par.size]
-    return HandFit(parameters, p, covariance, theta, E_R, E_t, norm, noise, iteration,
-                   converged, float(1.0 - inlier.sum() / max(observed.sum(), 1)))
+    covariance, nominal = {}, {}
+    # The posterior at the measured noise, and at a realistic noise (at least
+    # REPORT_NOISE_FLOOR) to judge what the motion determines: noise-free data would make
+    # every direction look determined.
+    for target, s in ((covariance, max(noise, 1e-6)), (nominal, max(noise, REPORT_NOISE_FLOOR))):
+        normal = _Normal(model, parameters, ev, r, w, s)
+        cov = normal.covariance()
+        for d, par in parameters.items():
+            o = normal.offsets[d]
+            target[d] = cov[o:o + par.size, o:o + par.size]
+    fit = HandFit(parameters, p, covariance, theta, E_R, E_t, norm, noise, iteration,
+                  converged, float(1.0 - inlier.sum() / max(observed.sum(), 1)))
+    fit.nominal_covariance = nominal
+    return fit
+
+
+def _noise(r, observed, threshold, unknowns_per_frame):
+    """
+    Return the marker noise per coordinate (m) measured from residuals r (T, 25, 3).
+
+    The sum of squared inlier residuals (norm below ``threshold``) over the residual degrees
+    of freedom (observations minus the per-frame unknowns; the subject parameters are few),
+    scaled up for the trimmed outliers.
+    """
+    norm = np.sqrt((r * r).sum(axis=-1))
+    inlier = observed & (norm < threshold)
+    dof = 3.0 * observed.sum() - float(r.shape[0] * unknowns_per_frame)
+    trimmed = observed.sum() / max(inlier.sum(), 1)
+    return float(np.sqrt((norm[inlier] ** 2).sum() / max(dof, 1.0) * trimmed))
 
 
 # ------------------------------------------------------------------------ identification
@@ -485,6 +638,9 @@ class ParameterEstimate:
         Estimate, posterior and prior standard deviation (m).
     prior : float
         Prior mean (m); NaN where the prior is the reference-posture estimate.
+    nominal_sd : float
+        The posterior standard deviation had the marker noise been at least
+        ``REPORT_NOISE_FLOOR`` (m): what the motion, not the noise level, determines.
 
     """
 
@@ -493,11 +649,13 @@ class ParameterEstimate:
     sd: float
     prior_sd: float
     prior: float
+    nominal_sd: float = float('nan')
 
     @property
     def determined(self) -> bool:
         """Whether the motion determined the parameter (posterior well below prior)."""
-        return self.sd < DETERMINED_FRACTION * self.prior_sd
+        sd = self.sd if not np.isfinite(self.nominal_sd) else self.nominal_sd
+        return sd < DETERMINED_FRACTION * self.prior_sd
 
     def motion_hint(self) -> str:
         """Return the recorded motion that determines this parameter."""
@@ -565,7 +723,9 @@ class ReferenceCheck:
     gap_frames : dict
         ``{cor_name: frames}`` where the CoR's two circles do not meet (gap > ``GAP_TOLERANCE``).
     gap_max : dict
-        ``{cor_name: m}`` largest gap.
+        ``{cor_name: m}`` largest gap (of the closed form, which the refinement starts from).
+    refine_steps : int
+        The estimator checked: 0 the closed form, more the refined estimate.
 
     """
 
@@ -574,6 +734,7 @@ class ReferenceCheck:
     marker_max: float
     gap_frames: Dict[str, int]
     gap_max: Dict[str, float]
+    refine_steps: int = 0
 
 
 #: A circle gap above this (m) counts as circles that do not meet.
@@ -582,11 +743,14 @@ GAP_TOLERANCE = 1e-4
 REFERENCE_ANGLE_TOLERANCE = np.radians(1.0)
 #: ... and its marker error RMS within this (m).
 REFERENCE_MARKER_TOLERANCE = 0.0015
+#: The closed form, an approximation of an identified model (it ignores axis tilts), may
+#: depart this much (rad) from zero in the reference before a warning says so.
+CLOSED_FORM_ANGLE_TOLERANCE = np.radians(3.0)
 
 
-def reference_check(calibration, reference: np.ndarray) -> ReferenceCheck:
+def reference_check(calibration, reference: np.ndarray, refine_steps: int = 0) -> ReferenceCheck:
     """
-    Process a reference trial with its calibration (closed form) and measure the misfit.
+    Process a reference trial with its own calibration and measure the misfit.
 
     Parameters
     ----------
@@ -594,12 +758,13 @@ def reference_check(calibration, reference: np.ndarray) -> ReferenceCheck:
         The identified model.
     reference : ndarray, shape (N, 25, 3)
         The reference trial (m) in {W}.
+    refine_steps : int
+        The estimator to check (``HandPipeline``'s ``refine_steps``): 0 the closed form.
 
     """
-    from hand_kinematics.model.names import CORS
+    from hand_kinematics.model.names import CORS, landmark_index
     from hand_kinematics.pipeline import HandPipeline, RECONSTRUCTED
-    from hand_kinematics.model.names import landmark_index
-    result = HandPipeline(calibration).process(reference)
+    result = HandPipeline(calibration, refine_steps=refine_steps).process(reference)
     recon = [landmark_index(m) for m in RECONSTRUCTED]
     err = result.errors[:, recon]
     with np.errstate(invalid='ignore'):
@@ -611,20 +776,22 @@ def reference_check(calibration, reference: np.ndarray) -> ReferenceCheck:
     finite = err[np.isfinite(err)]
     return ReferenceCheck(q_mean, float(np.sqrt(np.mean(finite ** 2))) if len(finite) else
                           float('nan'), float(finite.max()) if len(finite) else float('nan'),
-                          frames, gmax)
+                          frames, gmax, int(refine_steps))
 
 
-def reference_warnings(check: ReferenceCheck) -> List[str]:
+def reference_warnings(check: ReferenceCheck,
+                       angle_tolerance: float = REFERENCE_ANGLE_TOLERANCE) -> List[str]:
     """Return the warnings of a ``ReferenceCheck`` (empty when the reference fits)."""
     from hand_kinematics.model.names import JOINTS
     out = []
+    how = 'closed form' if not check.refine_steps else 'refined estimate'
     bad = [(JOINTS[j], np.degrees(v)) for j, v in enumerate(check.q_mean)
-           if np.isfinite(v) and abs(v) > REFERENCE_ANGLE_TOLERANCE]
+           if np.isfinite(v) and abs(v) > angle_tolerance]
     if bad:
-        out.append('the model does not reproduce its reference posture: '
+        out.append(f'the model ({how}) does not reproduce its reference posture: '
                    + ', '.join(f'{n} {v:+.1f} deg' for n, v in bad) + ' (0 expected)')
     if np.isfinite(check.marker_rms) and check.marker_rms > REFERENCE_MARKER_TOLERANCE:
-        out.append(f'the model does not fit its reference trial: marker error RMS '
+        out.append(f'the model ({how}) does not fit its reference trial: marker error RMS '
                    f'{check.marker_rms * 1e3:.2f} mm, max {check.marker_max * 1e3:.2f} mm')
     missed = [(c, n, check.gap_max[c]) for c, n in check.gap_frames.items() if n]
     if missed:
@@ -680,9 +847,9 @@ def _subsample(n, limit):
     return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
 
 
-def _axial_directions(par: DigitParameters, theta: np.ndarray) -> np.ndarray:
+def _axial_directions(par: DigitParameters, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Flexion axis of each marker's joint, in the marker's segment frame, at ``theta``."""
-    pose = par.forward(par.p0, theta[None])
+    pose = par.forward(p, theta[None])
     return np.array([pose.segment_R[0, k].T @ pose.joint_R[0, k][:, 2]
                      for k in par.h_points])
 
@@ -690,31 +857,32 @@ def _axial_directions(par: DigitParameters, theta: np.ndarray) -> np.ndarray:
 def _estimates(fit: HandFit) -> Tuple[ParameterEstimate, ...]:
     """Report bone lengths, ||h||, first-joint centres and d with their uncertainties."""
     out = []
-    sds = fit.standard_deviations()
     for digit, par in fit.parameters.items():
-        p, sd, cov = fit.p[digit], sds[digit], fit.covariance[digit]
+        p = fit.p[digit]
+        cov, nominal = fit.covariance[digit], fit.nominal_covariance[digit]
         chain = DIGIT_CHAINS[digit]
         first = f'{digit}_{chain.joints[0]}'
+
+        def entry(name, j, prior):
+            return ParameterEstimate(name, float(p[j]), float(np.sqrt(max(cov[j, j], 0.0))),
+                                     float(par.prior_sd[j]), prior,
+                                     float(np.sqrt(max(nominal[j, j], 0.0))))
         for i, axis in enumerate('xyz'):
-            j = par.sl_o.start + i
-            out.append(ParameterEstimate(f'{first}.centre_{axis}', float(p[j]), float(sd[j]),
-                                         float(par.prior_sd[j]), float('nan')))
+            out.append(entry(f'{first}.centre_{axis}', par.sl_o.start + i, float('nan')))
         for g, bone in enumerate(chain.bones):
-            j = par.sl_l.start + g
-            out.append(ParameterEstimate(f'{digit}.l_{bone}', float(p[j]), float(sd[j]),
-                                         float(par.prior_sd[j]), float(par.prior_lengths[g])))
+            out.append(entry(f'{digit}.l_{bone}', par.sl_l.start + g,
+                             float(par.prior_lengths[g])))
         for i, g in enumerate(par.d_groups):
-            j = par.sl_d.start + i
-            out.append(ParameterEstimate(f'{digit}.d_{chain.bones[g]}', float(p[j]),
-                                         float(sd[j]), float(par.prior_sd[j]), 0.0))
+            out.append(entry(f'{digit}.d_{chain.bones[g]}', par.sl_d.start + i, 0.0))
         h = p[par.sl_h].reshape(-1, 3)
         for i, k in enumerate(par.h_points):
             cols = slice(par.sl_h.start + 3 * i, par.sl_h.start + 3 * i + 3)
             u = h[i] / np.linalg.norm(h[i])
-            var = float(u @ cov[cols, cols] @ u)
-            out.append(ParameterEstimate(f'{chain.cor_names[k]}.h', float(np.linalg.norm(h[i])),
-                                         float(np.sqrt(max(var, 0.0))), par.priors.offset,
-                                         float(par.prior_offsets[i])))
+            out.append(ParameterEstimate(
+                f'{chain.cor_names[k]}.h', float(np.linalg.norm(h[i])),
+                float(np.sqrt(max(u @ cov[cols, cols] @ u, 0.0))), par.priors.offset,
+                float(par.prior_offsets[i]),
+                float(np.sqrt(max(u @ nominal[cols, cols] @ u, 0.0)))))
     return tuple(out)
 
 
@@ -741,12 +909,15 @@ def _calibration_from_fit(cal0, fit: HandFit, reference_rows: np.ndarray, refere
         dc.bone_lengths = np.asarray(g.lengths, dtype=float)
         dc.d_poly = [[float(v)] for v in g.offsets]
         dc.marker_offsets = g.marker_offsets
+        dc.axis_tilts = np.asarray(g.tilts, dtype=float)
+        # The tilts stay defined at the reference angles the fit used.
+        dc.axis_tilt_reference = np.asarray(g.tilt_reference, dtype=float)
         dc.skeletal_theta_offset = fit.theta[reference_rows, idx.joint_slice].mean(axis=0)
         if digit in ('ring', 'little'):
             # The CMC joint, which carries no marker, is where the surface chain starts too.
             dc.surface_base = dc.surface_base.copy()
             dc.surface_base[:3, 3] = g.base2bh[:3, 3]
-        axial = _axial_directions(par, dc.skeletal_theta_offset)
+        axial = _axial_directions(par, fit.p[digit], dc.skeletal_theta_offset)
         chain = DIGIT_CHAINS[digit]
         for i, k in enumerate(par.h_points):
             offsets[chain.cor_names[k]] = _in_plane_norm(g.marker_offsets[k], axial[i])
@@ -831,6 +1002,7 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
     from hand_kinematics.model.offsets import default_offsets, validate_offsets
     from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, to_bh
     from hand_kinematics import protocol
+    from hand_kinematics.refinement import DEFAULT_ITERATIONS
     t_start = time.perf_counter()
     reference = np.asarray(reference, dtype=float)
     dynamic = [np.asarray(t, dtype=float) for t in dynamic]
@@ -855,7 +1027,8 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
                               palm_arc, cor_order, bh_fit)
     pipe = HandPipeline(cal0)
     results = [pipe.process(t) for t in dynamic]
-    errors, warnings = protocol.check_trials(names, dynamic, results, cal0.palm_template, side)
+    errors, warnings = protocol.check_trials(names, dynamic, results, cal0.palm_template, side,
+                                             pipe)
     if errors:
         raise IdentificationError('; '.join(errors))
     q_dyn = np.concatenate([r.q for r in results])
@@ -868,9 +1041,6 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
             f'{np.degrees(protocol.motion_amount(q_dyn)):.1f} deg (need '
             f'{protocol.MIN_DYNAMIC_FRAMES} frames and {np.degrees(protocol.MIN_MOTION):.0f}'
             ' deg): record the calibration protocol (docs/protocol.md)')
-    cover = protocol.coverage(q_dyn)
-    if not cover.complete:
-        warnings.append(cover.summary())
     # Frames: the reference (at most MAX_REFERENCE_FRAMES) and the dynamic trials.
     ref_result = pipe.process(reference)
     ref_rows = _subsample(len(reference), MAX_REFERENCE_FRAMES)
@@ -911,17 +1081,33 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
             np.asarray(dc.skeletal_base, dtype=float), np.asarray(dc.bone_lengths, float),
             np.where(np.asarray(LAYOUTS[digit].dofs) == 1,
                      [p[-1] for p in dc.d_poly], 0.0),
-            np.asarray(dc.marker_offsets, dtype=float))
+            np.asarray(dc.marker_offsets, dtype=float), None, np.asarray(off, dtype=float))
         h_points = np.flatnonzero(~np.isnan(start.marker_offsets).any(axis=1))
         par = DigitParameters(
             digit, start, np.array([table[digit][b] for b in chain.bones]),
             np.array([prior_offsets[chain.cor_names[k]] for k in h_points]),
-            np.zeros((len(h_points), 3)), priors)
-        par.axial = _axial_directions(par, off)
+            np.zeros((len(h_points), 3)), priors, locked[digit])
+        par.axial = _axial_directions(par, par.p0, off)
         parameters[digit] = par
     from hand_kinematics.kinematics.frames import SIDE_REFLECTION
     cluster = np.asarray(cal0.palm_template, dtype=float)[:3] @ SIDE_REFLECTION[side]
     fit = fit_hand(parameters, cluster, locked, X, theta0)
+    # Per trial, markers that the fitted model cannot explain: swapped or moved markers.
+    trial_of_row = np.concatenate([np.full(len(ref_rows), -1),
+                                   np.searchsorted(np.cumsum([len(t) for t in dynamic]),
+                                                   dyn_rows, side='right')])
+    problems = []
+    for i, name in enumerate(names):
+        rows = trial_of_row == i
+        if rows.any():
+            with np.errstate(invalid='ignore'):
+                median = protocol.quiet_nanmedian(fit.residuals[rows], axis=0)
+            message = protocol.misfitting_markers(
+                name, median, max(protocol.MAX_MEDIAN_RESIDUAL, 10.0 * fit.noise))
+            if message:
+                problems.append(message)
+    if problems:
+        raise IdentificationError('; '.join(problems))
     estimates = _estimates(fit)
     frames = {'reference': int(len(ref_rows)), 'dynamic': int(len(dyn_rows)),
               'dynamic_recorded': int(len(dyn_markers))}
@@ -929,8 +1115,17 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
                                 frames)
     cal.info['dynamic_frames'] = int(len(dyn_markers))
     cal.regression = _regression(cal, dynamic)
-    check = reference_check(cal, reference)
+    # Protocol coverage, judged on the identified model's (refined) angles: the table model's
+    # closed form misreads a real subject's postures.
+    refined = HandPipeline(cal, refine_steps=DEFAULT_ITERATIONS)
+    cover = protocol.coverage(np.concatenate([refined.process(t).q for t in dynamic]))
+    if not cover.complete:
+        warnings.append(cover.summary())
+    check = reference_check(cal, reference, DEFAULT_ITERATIONS)
     warnings += reference_warnings(check)
+    closed = reference_check(cal, reference, 0)
+    warnings += [w for w in reference_warnings(closed, CLOSED_FORM_ANGLE_TOLERANCE)
+                 if 'circles do not meet' not in w]
     undetermined = [e for e in estimates if not e.determined]
     if undetermined:
         by_hint = {}

@@ -49,6 +49,7 @@ import xml.etree.ElementTree as ET
 
 from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.kinematics.dh import chain_links, LAYOUTS
+from hand_kinematics.kinematics.digit_model import tilt_matrices
 from hand_kinematics.model.anthropometry import (
     ANTHROPOMETRIC_CITATION, bone_lengths_from_hand_length)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS, PASSIVE_JOINTS
@@ -253,13 +254,13 @@ class _Builder:
         self.links.append(el)
         return el
 
-    def joint(self, name, kind, parent, child, T, limits=None):
+    def joint(self, name, kind, parent, child, T, limits=None, axis=None):
         el = ET.SubElement(self.robot, 'joint', name=self.prefix + name, type=kind)
         _origin(el, T)
         ET.SubElement(el, 'parent', link=self.prefix + parent)
         ET.SubElement(el, 'child', link=self.prefix + child)
         if kind == 'revolute':
-            ET.SubElement(el, 'axis', xyz='0 0 1')
+            ET.SubElement(el, 'axis', xyz='0 0 1' if axis is None else _vec(axis))
             ET.SubElement(el, 'limit', lower=_num(limits[0]), upper=_num(limits[1]),
                           effort=_num(EFFORT_LIMIT), velocity=_num(VELOCITY_LIMIT))
         self.joints.append(el)
@@ -332,10 +333,13 @@ def digit_geometry(cal, digit):
     Returns
     -------
     dict
-        ``base`` (4, 4) base frame in {BH}; ``rows`` list of ``(name, theta_offset, after)``
-        with ``after`` (4, 4) the constant transform ``Tz(d) Tx(a) Rx(alpha)`` (real-{BH}
-        signs) that follows the row's rotation; ``d_poly`` per row (or None) and
-        ``radii`` per bone (m).
+        ``base`` (4, 4) base frame in {BH}; ``rows`` list of ``(name, theta_offset, after,
+        d_poly, zero, axis)`` with ``after`` (4, 4) the constant transform
+        ``Tz(d) Tx(a) Rx(alpha)`` (real-{BH} signs) that follows the row's rotation,
+        ``d_poly`` the row's d(q) coefficients (or None), ``zero`` (3, 3) the row's rotation
+        at q = 0 (``Rz(theta_offset)``, or with a tilted axis ``Rz(o) A Rz(theta_offset - o)
+        A^T``, real-{BH} signs) and ``axis`` (3,) its joint axis in the joint frame
+        (``(0, 0, 1)``, or the tilted one); and ``radii`` per bone (m).
 
     """
     dc = cal.digits[digit]
@@ -343,6 +347,10 @@ def digit_geometry(cal, digit):
     s = 1.0 if cal.side == 'right' else -1.0
     d0 = [float(p[-1]) for p in dc.d_poly]
     links = chain_links(layout, dc.bone_lengths, d0, dc.skeletal_theta_offset)
+    M = np.diag([1.0, 1.0, s])
+    if dc.tilted:
+        A = tilt_matrices(np.asarray(dc.axis_tilts, dtype=float))
+        ref = dc.tilt_reference()
     rows = []
     bone = 0
     row = 0
@@ -352,7 +360,15 @@ def digit_geometry(cal, digit):
             # Tz(d) Tx(a) Rx(alpha): translation (a, 0, d), rotation Rx(alpha).
             after = _transform(_rot_x(s * link.alpha), (link.a, 0.0, s * link.d))
             poly = dc.d_poly[bone] if (dof == 1 and len(dc.d_poly[bone]) > 1) else None
-            rows.append((link.name, link.theta_offset, after, poly))
+            zero, axis = _rot_z(link.theta_offset), np.array([0.0, 0.0, 1.0])
+            if dc.tilted:
+                # The row turns about A e_z from its tilt reference o (digit_model); mirrored
+                # for a left hand: M Rot(u, q) M = Rot(-M u, q).
+                k = row + j
+                zero = M @ (_rot_z(ref[k]) @ A[k] @ _rot_z(link.theta_offset - ref[k])
+                            @ A[k].T) @ M
+                axis = A[k][:, 2] if s > 0 else -(M @ A[k][:, 2])
+            rows.append((link.name, link.theta_offset, after, poly, zero, axis))
         row += dof
         bone += 1
     hl = cal.hand_length
@@ -438,8 +454,8 @@ def urdf_from_calibration(cal, prefix=None):
             head = g['base'][:3, 3]
             bases.append(head - anthro[digit]['mc'] * g['base'][:3, 0])
         else:
-            T = g['base'] @ _transform(_rot_z(g['rows'][0][1]))
-            T = T @ g['rows'][0][2] @ _transform(_rot_z(g['rows'][1][1])) @ g['rows'][1][2]
+            T = g['base'] @ _transform(g['rows'][0][4])
+            T = T @ g['rows'][0][2] @ _transform(g['rows'][1][4]) @ g['rows'][1][2]
             head = T[:3, 3]
             bases.append(g['base'][:3, 3])
         heads.append(head)
@@ -478,10 +494,10 @@ def _add_digit(b, cal, digit, g, limits, anthro):
     for k, (joint, dof) in enumerate(zip(chain.joints, chain.dofs)):
         bone_link = f'{digit}_{chain.bones[k]}'
         for j in range(dof):
-            name, theta_off, after, poly = g['rows'][row + j]
+            name, theta_off, after, poly, zero, axis = g['rows'][row + j]
             last = j == dof - 1
             child = bone_link if last else f'{name}_link'
-            T = pending @ _transform(_rot_z(theta_off))
+            T = pending @ _transform(zero)
             lo, hi = limits[name]
             if name in PASSIVE_JOINTS:
                 b.comment(f'PASSIVE joint {b.prefix}{name}: no muscle drives it (the '
@@ -499,7 +515,7 @@ def _add_digit(b, cal, digit, g, limits, anthro):
                 b.comment(f'{b.prefix}{name}: fitted d(q) = polynomial {list(poly)} (m); the '
                           f'URDF uses d(0); largest |d(q) - d(0)| within the limits '
                           f'{dev * 1000:.3f} mm')
-            b.joint(name, 'revolute', parent, child, T, limits=(lo, hi))
+            b.joint(name, 'revolute', parent, child, T, limits=(lo, hi), axis=axis)
             link = b.link(child)
             if last:
                 end = after[:3, 3]

@@ -29,6 +29,7 @@ from hand_kinematics.io.markers_csv import read_marker_csv, write_marker_csv
 from hand_kinematics.io.results_csv import read_result_csv, read_truth_csv, RESULT_COLUMNS
 from hand_kinematics.model.names import CORS, JOINTS, LANDMARKS
 from hand_kinematics.pipeline import RECONSTRUCTED
+from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.tools.cli import _COMMANDS, main
 import numpy as np
 import pytest
@@ -79,7 +80,7 @@ def test_process_matches_simulator_truth(work, capsys):
                                 '--input', work / 'd2.csv', '--output', out_csv)
     assert status == 0, err
     assert 'frames: 201' in out and 'marker error' in out
-    assert 'estimate: refined (1 Gauss-Newton step(s)' in out  # the default
+    assert f'estimate: refined (at most {DEFAULT_ITERATIONS} Gauss-Newton step(s)' in out
     assert 'circles (closed form): the circles met at every CoR in every frame' in out
     header = out_csv.read_text().splitlines()[0].split(',')
     assert tuple(header) == RESULT_COLUMNS
@@ -135,7 +136,8 @@ def test_process_refine_steps(work, capsys):
     assert "estimate: closed form (the paper's method" in closed
     assert 'independent validation of the closed form' in closed
     assert 'fitted residual' not in closed
-    assert 'estimate: refined (1 Gauss-Newton step(s) per frame' in refined
+    assert f'estimate: refined (at most {DEFAULT_ITERATIONS} Gauss-Newton step(s) per frame' \
+        in refined
     assert 'a fitted residual of the refinement, not the independent validation' in refined
     for out in (closed, refined):
         gaps = [line for line in out.splitlines() if line.startswith('circles (closed form)')]
@@ -164,7 +166,7 @@ def test_evaluate_refine_steps(work, capsys):
         assert status == 0, err
         docs[steps] = (out, json.loads((work / f'e{steps}.json').read_text()))
     assert 'estimate: closed form' in docs['0'][0]
-    assert 'estimate: refined (3 Gauss-Newton step(s)' in docs['3'][0]
+    assert 'estimate: refined (at most 3 Gauss-Newton step(s)' in docs['3'][0]
     assert 'not the independent validation' in docs['3'][0]
     assert docs['0'][1]['estimate'] == {'refine_steps': 0, 'fitted': False}
     assert docs['3'][1]['estimate'] == {'refine_steps': 3, 'fitted': True}

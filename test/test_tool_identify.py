@@ -296,10 +296,6 @@ def test_trial_of_the_other_hand_is_refused(protocol_dir, capsys):
     assert output.read_bytes() == before
 
 
-@pytest.mark.xfail(reason='core: protocol.trial_problems does not recognise the other hand '
-                   '(the palm markers are nearly coplanar, so the mirrored palm fits the '
-                   'template by a proper rotation, within MAX_PALM_MISFIT); it reports '
-                   'markers that do not fit their digit instead', strict=False)
 def test_trial_of_the_other_hand_is_named_as_such(protocol_dir, capsys):
     d, _ = protocol_dir
     status, out, err = _identify(capsys, d, '--dynamic', d / 'left_mcp.csv', d / 'curl.csv',
@@ -317,9 +313,6 @@ def test_swapped_labels_are_refused(protocol_dir, capsys):
     assert output.read_bytes() == before
 
 
-@pytest.mark.xfail(reason='core: protocol.trial_problems names the markers whose median error '
-                   'is large (DIP3, Tip3, PIP4, DIP4, Tip4) but not PIP3, whose closed-form '
-                   'error stays small (the middle PIP CoR is placed to reach it)', strict=False)
 def test_swapped_labels_are_named(protocol_dir, capsys):
     d, _ = protocol_dir
     status, out, err = _identify(capsys, d, '--dynamic', d / 'mcp.csv', d / 'curl_swapped.csv',

@@ -102,11 +102,16 @@ class DigitPose(NamedTuple):
     joint_R : ndarray, shape (N, n, 3, 3)
         Joint frame of each group in {BH}: x along the distal bone, z the flexion axis.
     axes : ndarray, shape (N, ndof, 3)
-        Rotation axis of each row (z of the frame before the row's Rz) in {BH}.
+        Rotation axis of each row in {BH}: z of the frame before the row's Rz, tilted by the
+        row's axis tilt.
     pivots : ndarray, shape (N, ndof, 3)
         A point on that axis (the group's chain point) in {BH} (m).
     segment_R : ndarray, shape (N, n + 1, 3, 3)
         Frame of the segment each point's marker rides, in {BH}.
+    zero_R : ndarray, shape (N, ndof, 3, 3)
+        Each row's frame at its reference angle (where its tilt is defined), in {BH}.
+    turns : ndarray, shape (N, ndof, 3, 3)
+        Each row's rotation away from its reference angle, in {BH} (about ``axes``).
 
     """
 
@@ -116,6 +121,8 @@ class DigitPose(NamedTuple):
     axes: np.ndarray
     pivots: np.ndarray
     segment_R: np.ndarray
+    zero_R: np.ndarray
+    turns: np.ndarray
 
 
 def _rz(theta):
@@ -132,11 +139,40 @@ def _rx(alpha):
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def tilt_matrices(tilts: np.ndarray) -> np.ndarray:
+    """
+    Return the rotations A (ndof, 3, 3) that tilt each row's axis: ``exp([t_x, t_y, 0]x)``.
+
+    Parameters
+    ----------
+    tilts : ndarray, shape (ndof, 2)
+        Tilt of each row's axis (rad) about the x and y axes of the row's reference frame.
+
+    """
+    t = np.zeros((len(tilts), 3))
+    t[:, :2] = tilts
+    angle = np.linalg.norm(t, axis=1)[:, None, None]
+    K = np.zeros((len(t), 3, 3))
+    K[:, 0, 2], K[:, 1, 2] = t[:, 1], -t[:, 0]
+    K[:, 2, 0], K[:, 2, 1] = -t[:, 1], t[:, 0]
+    safe = np.where(angle < 1e-12, 1.0, angle)
+    a = np.where(angle < 1e-12, 1.0, np.sin(safe) / safe)
+    b = np.where(angle < 1e-12, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
+    return np.eye(3) + a * K + b * (K @ K)
+
+
 def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndarray,
-                  lengths: np.ndarray, offsets: np.ndarray,
-                  marker_offsets: np.ndarray) -> DigitPose:
+                  lengths: np.ndarray, offsets: np.ndarray, marker_offsets: np.ndarray,
+                  tilts: np.ndarray = None, tilt_reference: np.ndarray = None) -> DigitPose:
     """
     Evaluate the skeletal model of one digit.
+
+    A row with an axis tilt ``t`` turns, from its reference angle ``o`` (the reference
+    posture's raw angle), about its z axis tilted by ``A = exp([t_x, t_y, 0]x)``: the row's
+    rotation is ``Rz(o) A Rz(theta - o) A^T`` instead of ``Rz(theta)``. With no tilt that is
+    the D-H row; the reference posture itself does not depend on the tilts. Real finger axes
+    are oblique (not parallel to one another, not perpendicular to the bone): the tilts let
+    the model follow them.
 
     Parameters
     ----------
@@ -154,6 +190,11 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     marker_offsets : ndarray, shape (n, 3)
         h vector of each chain point's marker in its segment frame (m); NaN rows where the
         point carries no marker.
+    tilts : ndarray, shape (ndof, 2), optional
+        Axis tilt of each row (rad); default none.
+    tilt_reference : ndarray, shape (ndof,), optional
+        Reference angle of each row (rad, raw D-H): where its tilt is defined. Needed with
+        ``tilts``.
 
     Returns
     -------
@@ -172,13 +213,32 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     pivots = np.empty((n_frames, n_rows, 3))
     points[:, 0] = p
     offsets = np.broadcast_to(np.asarray(offsets, dtype=float), (n_frames, n))
-    rz = _rz(theta)
+    zero_R = np.empty((n_frames, n_rows, 3, 3))
+    turns = np.empty((n_frames, n_rows, 3, 3))
+    tilted = tilts is not None and np.any(tilts)
+    if tilted:
+        A = tilt_matrices(np.asarray(tilts, dtype=float))
+        reference = np.asarray(tilt_reference, dtype=float)
+        rz_ref = _rz(reference)
+        rz_dev = _rz(theta - reference)
+    else:
+        rz = _rz(theta)
     row = 0
     for g, dof in enumerate(layout.dofs):
         for k in range(dof):
-            axes[:, row] = R[:, :, 2]
             pivots[:, row] = p
-            R = R @ rz[:, row]
+            if tilted:
+                R0 = R @ rz_ref[row]
+                RA = R0 @ A[row]
+                R_new = RA @ rz_dev[:, row] @ A[row].T
+                axes[:, row] = RA[:, :, 2]
+            else:
+                R0 = R
+                R_new = R @ rz[:, row]
+                axes[:, row] = R[:, :, 2]
+            zero_R[:, row] = R0
+            turns[:, row] = R_new @ R0.swapaxes(-1, -2)
+            R = R_new
             if k + 1 < dof:
                 R = R @ _rx(layout.alphas[row])
             row += 1
@@ -195,7 +255,69 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     h = np.zeros((n + 1, 3))
     h[:n] = marker_offsets
     markers = points + (segment_R @ h[:, :, None])[..., 0]
-    return DigitPose(points, markers, joint_R, axes, pivots, segment_R)
+    return DigitPose(points, markers, joint_R, axes, pivots, segment_R, zero_R, turns)
+
+
+def left_jacobian(w: np.ndarray) -> np.ndarray:
+    """
+    Return the left Jacobian of SO(3) at rotation vectors w (..., 3), shape (..., 3, 3).
+
+    ``exp([w + dw]x) = exp([J dw]x) exp([w]x)`` to first order.
+    """
+    w = np.asarray(w, dtype=float)
+    angle = np.sqrt((w * w).sum(axis=-1))[..., None, None]
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    small = angle < 1e-6
+    safe = np.where(small, 1.0, angle)
+    a = np.where(small, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
+    b = np.where(small, 1.0 / 6.0, (safe - np.sin(safe)) / (safe ** 3))
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def marker_jacobian_tilt(structure: DigitStructure, pose: DigitPose, x: np.ndarray,
+                         tilts: np.ndarray = None) -> np.ndarray:
+    """
+    Return d x / d tilts for points ``x`` (N, n + 1, 3) that move like the markers.
+
+    A tilt increment ``dt`` of a row turns its tilt rotation A into ``exp([J dt]x) A``
+    (J the left Jacobian at the tilt), so that row's rotation Q becomes
+    ``exp(dw) Q exp(-dw)`` with ``dw = zero_R J dt``, which moves a distal point X by
+    ``((I - Q) dw) x (X - pivot)``.
+
+    Parameters
+    ----------
+    structure : DigitStructure
+        The digit's structure.
+    pose : DigitPose
+        From ``digit_forward``.
+    x : ndarray, shape (N, n + 1, 3)
+        Points rigid with each chain point's segment.
+    tilts : ndarray, shape (ndof, 2), optional
+        The tilts ``pose`` was evaluated at (default zero).
+
+    Returns
+    -------
+    ndarray, shape (N, n + 1, 3, ndof, 2)
+        Zero for rows that do not move a point.
+
+    """
+    n_rows = pose.axes.shape[1]
+    eye = np.eye(3)
+    t = np.zeros((n_rows, 3))
+    if tilts is not None:
+        t[:, :2] = tilts
+    J = left_jacobian(t)[:, :, :2]                                    # (ndof, 3, 2)
+    # (I - Q) zero_R J e_i for i = x, y: (N, ndof, 3, 2)
+    dirs = (eye - pose.turns) @ pose.zero_R @ J
+    lever = x[:, :, None, :] - pose.pivots[:, None]                    # (N, P, ndof, 3)
+    out = np.empty(x.shape[:2] + (3, n_rows, 2))
+    for i in range(2):
+        out[..., i] = np.cross(dirs[:, None, :, :, i], lever).swapaxes(-1, -2)
+    mask = np.array([structure.moves(k) for k in range(x.shape[1])])    # (P, ndof)
+    out *= mask[None, :, None, :, None]
+    return np.nan_to_num(out)
 
 
 def marker_jacobian_theta(structure: DigitStructure, pose: DigitPose,

@@ -59,6 +59,10 @@ class DigitGeometry:
         calibration's ``d_k(q_k)`` is not constant.
     marker_offsets : ndarray, shape (n, 3)
         h of each chain point's marker in its segment frame; NaN rows without a marker.
+    tilts : ndarray, shape (ndof, 2), optional
+        Axis tilt of each D-H row (rad, ``digit_model.digit_forward``); None: none.
+    tilt_reference : ndarray, shape (ndof,), optional
+        Raw angle of each row where its tilt is defined (the reference posture's).
 
     """
 
@@ -66,11 +70,13 @@ class DigitGeometry:
     lengths: np.ndarray
     offsets: np.ndarray
     marker_offsets: np.ndarray
+    tilts: np.ndarray = None
+    tilt_reference: np.ndarray = None
 
     def forward(self, structure: DigitStructure, theta: np.ndarray) -> DigitPose:
         """Return ``digit_forward`` of raw angles ``theta`` (N, ndof) with this geometry."""
         return digit_forward(structure, theta, self.base2bh, self.lengths, self.offsets,
-                             self.marker_offsets)
+                             self.marker_offsets, self.tilts, self.tilt_reference)
 
 
 def rotation_from_vector(w: np.ndarray) -> np.ndarray:
@@ -218,19 +224,32 @@ class HandModel:
         markers = local @ E_R.swapaxes(-1, -2) + E_t[:, None]
         return HandEvaluation(markers, local, poses, E_R, E_t)
 
-    def jacobian(self, ev: HandEvaluation) -> np.ndarray:
-        """Return d markers / d u of every frame, (T, 25, 3, U) (zero where not modelled)."""
-        n = ev.markers.shape[0]
-        J = np.zeros((n, len(LANDMARKS), 3, self.size))
+    def jacobian(self, ev: HandEvaluation) -> 'FrameJacobian':
+        """
+        Return d markers / d u of every frame, by block.
+
+        Each digit's markers depend only on the {BH} correction and that digit's angles, so
+        the Jacobian is stored as those blocks (``FrameJacobian``).
+        """
         moved = np.where(self.modelled[None, :, None], ev.markers - ev.E_t[:, None], 0.0)
-        J[..., 0:3] = cross_columns(moved)
-        J[:, self.modelled, :, 3:6] = np.eye(3)
+        J_E = np.zeros(moved.shape + (6,))
+        J_E[..., 0:3] = cross_columns(moved)
+        J_E[:, self.modelled, :, 3:6] = np.eye(3)
+        J_q = {}
         for digit, s in self.slots.items():
             pose = ev.poses[digit]
             jt = marker_jacobian_theta(s.structure, pose, pose.markers)[:, s.points]
-            jt = ev.E_R[:, None] @ jt[..., s.free_rows]             # (T, K, 3, m)
+            J_q[digit] = ev.E_R[:, None] @ jt[..., s.free_rows]     # (T, K, 3, m)
+        return FrameJacobian(J_E, J_q)
+
+    def dense_jacobian(self, ev: HandEvaluation) -> np.ndarray:
+        """Return d markers / d u as one dense array (T, 25, 3, U) (for tests)."""
+        jac = self.jacobian(ev)
+        J = np.zeros(jac.J_E.shape[:3] + (self.size,))
+        J[..., :6] = jac.J_E
+        for digit, s in self.slots.items():
             for i, lm in enumerate(s.landmarks):
-                J[:, lm, :, s.unknown_columns] = jt[:, i].transpose(2, 0, 1)
+                J[:, lm, :, s.unknown_columns] = jac.J_q[digit][:, i].transpose(2, 0, 1)
         return J
 
     @staticmethod
@@ -244,3 +263,123 @@ class HandModel:
             cols = np.arange(s.joint_slice.start, s.joint_slice.stop)[s.free_rows]
             theta[:, cols] += du[:, s.unknown_columns]
         return theta, E_R, E_t
+
+
+class FrameJacobian(NamedTuple):
+    """
+    The per-frame Jacobian of the hand model, by block (T frames).
+
+    Attributes
+    ----------
+    J_E : ndarray, shape (T, 25, 3, 6)
+        d markers / d (w, t) of the {BH} correction (zero where not modelled).
+    J_q : dict
+        ``{digit: ndarray (T, K, 3, m)}``: d (the digit's K markers) / d (its m free angles).
+
+    """
+
+    J_E: np.ndarray
+    J_q: Dict[str, np.ndarray]
+
+
+class FrameNormal:
+    """
+    Per-frame normal equations of the hand model, and their solution by block elimination.
+
+    The normal matrix of one frame is ``[[A_EE, A_Eq], [A_qE, D]]`` with D block-diagonal
+    (one block per digit, as no marker depends on two digits' angles). A solve eliminates
+    each digit's angles with its small block, then solves the 6 x 6 system of the {BH}
+    correction: a few tiny batched solves instead of one dense (6 + 26)-square solve.
+
+    Parameters
+    ----------
+    model : HandModel
+        The model (its ``slots``).
+    jac : FrameJacobian
+        The Jacobian.
+    r : ndarray, shape (T, 25, 3)
+        Residuals (model - measured), zero where not observed.
+    weights : ndarray, shape (T, 25)
+        Weight of each marker (0 where not observed).
+
+    """
+
+    def __init__(self, model: HandModel, jac: FrameJacobian, r: np.ndarray,
+                 weights: np.ndarray):
+        self.slots = model.slots
+        w = weights[..., None, None]
+        JwE = jac.J_E * w                                            # (T, 25, 3, 6)
+        T = r.shape[0]
+        self.A_EE = np.einsum('tkie,tkif->tef', JwE, jac.J_E)
+        self.g_E = np.einsum('tkie,tki->te', JwE, r)
+        self.A_Eq, self.D, self.g_q, self.JwE, self.Jwq = {}, {}, {}, {}, {}
+        for digit, s in model.slots.items():
+            Jq = jac.J_q[digit]
+            JwE_c = JwE[:, s.landmarks].reshape(T, -1, 6)
+            Jq_f = Jq.reshape(T, -1, Jq.shape[-1])
+            Jwq = Jq_f * weights[:, s.landmarks].repeat(3, axis=1)[..., None]
+            self.A_Eq[digit] = JwE_c.swapaxes(1, 2) @ Jq_f             # (T, 6, m)
+            self.D[digit] = Jwq.swapaxes(1, 2) @ Jq_f                  # (T, m, m)
+            self.g_q[digit] = (Jwq.swapaxes(1, 2) @ r[:, s.landmarks].reshape(T, -1, 1))[
+                ..., 0]
+            self.JwE[digit] = JwE_c
+            self.Jwq[digit] = Jwq
+        self.T = T
+
+    def damped(self, lam):
+        """Return the damped blocks: ``lam`` times each diagonal added (Marquardt)."""
+        def damp(M, lam_t):
+            diag = np.einsum('tii->ti', M)
+            return M + (lam_t[:, None] * diag + 1e-12)[..., None] * np.eye(M.shape[-1])
+        lam = np.broadcast_to(np.asarray(lam, dtype=float), (self.T,))
+        return damp(self.A_EE, lam), {d: damp(M, lam) for d, M in self.D.items()}
+
+    def solve(self, rhs_E, rhs_q, lam=0.0):
+        """
+        Solve the per-frame systems for several right-hand sides.
+
+        Parameters
+        ----------
+        rhs_E : ndarray, shape (T, 6, R)
+            Right-hand sides of the {BH} correction's rows.
+        rhs_q : dict
+            ``{digit: ndarray (T, m, R)}``.
+        lam : float or ndarray, shape (T,)
+            Marquardt damping.
+
+        Returns
+        -------
+        x_E : ndarray, shape (T, 6, R)
+        x_q : dict
+            ``{digit: ndarray (T, m, R)}``.
+
+        """
+        A_EE, D = self.damped(lam)
+        reduced = A_EE.copy()
+        rhs = rhs_E.copy()
+        Z, W = {}, {}
+        for digit in self.slots:
+            # D^-1 [A_qE | rhs_q]: the digit's angles in terms of the correction.
+            both = np.linalg.solve(D[digit], np.concatenate(
+                [self.A_Eq[digit].swapaxes(1, 2), rhs_q[digit]], axis=2))
+            W[digit], Z[digit] = both[..., :6], both[..., 6:]
+            reduced -= self.A_Eq[digit] @ W[digit]
+            rhs -= self.A_Eq[digit] @ Z[digit]
+        x_E = np.linalg.solve(reduced, rhs)
+        x_q = {d: Z[d] - W[d] @ x_E for d in self.slots}
+        return x_E, x_q
+
+    def step(self, lam=0.0):
+        """Return the damped Gauss-Newton step of every frame, du (T, U)."""
+        x_E, x_q = self.solve(-self.g_E[..., None], {d: -g[..., None]
+                                                     for d, g in self.g_q.items()}, lam)
+        return self.assemble(x_E[..., 0], {d: x[..., 0] for d, x in x_q.items()})
+
+    def assemble(self, x_E, x_q):
+        """Return the unknown vectors (T, U) of the blocks (T, 6) and {digit: (T, m)}."""
+        size = 6 + sum(len(s.free_rows) for s in self.slots.values())
+        out = np.empty((self.T, size))
+        out[:, :6] = x_E
+        for digit, s in self.slots.items():
+            out[:, s.unknown_columns] = x_q[digit]
+        return out

@@ -140,10 +140,11 @@ PARAMETERS = [
      'fitted to the recording). ~/identify is always table-based.', {}),
     ('d_degree', 2, 'Polynomial degree of the fitted d_k(q_k) (~/stop_recording with '
      "identification_method 'table'), [0, 6].", value_range(0, 6, integer=True)),
-    ('refine_steps', 0, 'Gauss-Newton steps per frame on the marker residual after the closed '
-     'form, [0, 10]; 0 = the closed form, whose marker error X - X-hat is an independent '
-     'validation. One step already converges; refinement adds about 1.5-2 ms per frame '
-     '(numpy, development machine), so it is off by default until a compiled kernel exists. '
+    ('refine_steps', 0, 'Most Gauss-Newton steps per frame on the marker residual after the '
+     'closed form, [0, 10]; 0 = the closed form, whose marker error X - X-hat is an '
+     'independent validation. A frame stops once converged (most after one or two steps); '
+     'refinement adds about 2 ms per frame (numpy, development machine), so it is off by '
+     'default in the live node until a compiled kernel exists. '
      'With steps > 0 the angles, CoRs and X-hat are fitted and the marker error is a fitted '
      'residual (diagnostics key "marker error"). Applies at once.',
      value_range(0, 10, integer=True)),

@@ -16,8 +16,9 @@
 """
 ``hand_kinematics_tool process``: joint angles, CoRs and marker errors of a trial.
 
-``--refine-steps N`` (default 1) Gauss-Newton steps per frame refine the paper's closed form
-on the marker residual (``hand_kinematics.refinement``); 0 keeps the closed form, whose marker
+``--refine-steps N`` (default ``refinement.DEFAULT_ITERATIONS``): at most N Gauss-Newton steps
+per frame refine the paper's closed form on the marker residual (``hand_kinematics.refinement``;
+a frame stops once converged, most after one or two); 0 keeps the closed form, whose marker
 error is the paper's independent validation. With refinement the marker error is a fitted
 residual.
 """
@@ -30,14 +31,15 @@ from hand_kinematics.io import load_label_map, read_markers
 from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
 from hand_kinematics.pipeline import HandPipeline
+from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.subject import GAP_TOLERANCE
 from hand_kinematics.tools import error_stats
 import numpy as np
 
 HELP = 'process a marker trial with a calibration and write the result CSV'
 
-#: Default of ``--refine-steps``.
-DEFAULT_REFINE_STEPS = 1
+#: Default of ``--refine-steps``: refined (docs/method.md, "Refinement", for the measurement).
+DEFAULT_REFINE_STEPS = DEFAULT_ITERATIONS
 #: Most ``--refine-steps`` (``HandPipeline``'s limit).
 MAX_REFINE_STEPS = 50
 
@@ -117,8 +119,9 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
 def estimate_line(fitted: bool, refine_steps: int) -> str:
     """Return the line that says which estimate was used (``HandResult.fitted``: refined)."""
     if fitted:
-        return (f'estimate: refined ({refine_steps} Gauss-Newton step(s) per frame on the marker '
-                'residual after the closed form; --refine-steps 0 for the closed form)')
+        return (f'estimate: refined (at most {refine_steps} Gauss-Newton step(s) per frame on '
+                'the marker residual after the closed form, each frame to convergence; '
+                '--refine-steps 0 for the closed form)')
     return "estimate: closed form (the paper's method; --refine-steps 0)"
 
 
