@@ -163,7 +163,7 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
     w = observed.astype(float)
 
     def evaluate(rows, theta, E_R, E_t):
-        ev = model.evaluate(theta, E_R, E_t)
+        ev = model.evaluate(theta, E_R, E_t, rows)
         r = np.where(observed[rows, :, None], ev.markers - Xz[rows], 0.0)
         return ev, r, (r * r).sum(axis=(1, 2))
 

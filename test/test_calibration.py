@@ -99,3 +99,64 @@ def test_not_yaml(tmp_path):
         load_calibration(path)
     with pytest.raises(FileNotFoundError):
         load_calibration(tmp_path / 'absent.yaml')
+
+
+@pytest.fixture(scope='module')
+def motion_cal():
+    """A calibration identified from motion (schema 2: tilts, estimates, noise)."""
+    from hand_kinematics.simulator import PROTOCOL_TASKS, random_subject
+    from hand_kinematics.subject import identify_subject
+    subject = random_subject(51, bone_sd=0.05, oblique=True)
+    kw = {'subject': subject, 'rate': 40.0, 'noise': 0.0002}
+    s1 = simulate('S1', duration=1.0, seed=52, **kw)
+    durations = {'MCP': 8.0, 'CURL': 9.0, 'SPREAD': 4.0, 'THUMB': 6.0}
+    trials = [simulate(t, duration=durations[t], seed=53 + i, **kw).markers
+              for i, t in enumerate(PROTOCOL_TASKS)]
+    return identify_subject(s1.markers, trials, subject.hand_length,
+                            max_dynamic_frames=600).calibration
+
+
+def test_motion_calibration_round_trip(motion_cal, tmp_path):
+    path = tmp_path / 'calib.yaml'
+    save_calibration(motion_cal, path)
+    data = yaml.safe_load(path.read_text())
+    assert data['schema_version'] == 2 and data['identification']['method'] == 'motion'
+    assert 'axis_tilts' in data['digits']['ring']
+    loaded = load_calibration(path)
+    assert loaded.method == 'motion' and loaded.tilted
+    assert loaded.identification['parameters'].keys() == \
+        motion_cal.identification['parameters'].keys()
+    trial = simulate('D3', seed=5, duration=2.0, rate=30.0)
+    for steps in (0, 3):
+        a = HandPipeline(motion_cal, refine_steps=steps).process(trial.markers)
+        b = HandPipeline(loaded, refine_steps=steps).process(trial.markers)
+        np.testing.assert_allclose(a.q, b.q, atol=1e-9)
+        np.testing.assert_allclose(a.errors, b.errors, atol=1e-9)
+
+
+def test_schema_1_files_still_load(cal, tmp_path):
+    path = tmp_path / 'v1.yaml'
+    save_calibration(cal, path)
+    data = yaml.safe_load(path.read_text())
+    data['schema_version'] = 1
+    del data['identification']
+    path.write_text(yaml.safe_dump(data))
+    loaded = load_calibration(path)
+    assert loaded.method == 'table' and not loaded.tilted
+    trial = simulate('D3', side='left', seed=4, duration=1.0, rate=30.0)
+    np.testing.assert_allclose(HandPipeline(loaded).process(trial.markers).q,
+                               HandPipeline(cal).process(trial.markers).q, atol=1e-12)
+
+
+@pytest.mark.parametrize('edit, field', [
+    (lambda d: d['digits']['ring'].update(axis_tilts=[[0.0, 0.0]] * 3), 'ring.axis_tilts'),
+    (lambda d: d['digits']['ring']['axis_tilts'][0].__setitem__(0, 2.0), 'ring.axis_tilts'),
+    (lambda d: d['digits']['ring'].update(axis_tilt_reference=[0.0]), 'axis_tilt_reference'),
+    (lambda d: d['identification'].update(method='guess'), 'identification.method'),
+    (lambda d: d['identification']['parameters']['index.l_pp'].update(sd=-1.0),
+     r'identification.parameters.index.l_pp.sd'),
+])
+def test_corrupt_identification_fields_are_named(motion_cal, tmp_path, edit, field):
+    path = _corrupt(tmp_path, motion_cal, edit)
+    with pytest.raises(CalibrationError, match=field.replace('.', r'\.')):
+        load_calibration(path)

@@ -99,10 +99,23 @@ def test_rejects_bad_prefix(identified):
         urdf_from_calibration(identified['right'], prefix='a b')
 
 
+def _tilted(cal):
+    """Return a copy of ``cal`` with tilted joint axes (as identified from motion)."""
+    import copy
+    out = copy.deepcopy(cal)
+    rng = np.random.default_rng(7)
+    for dc in out.digits.values():
+        n = len(dc.skeletal_theta_offset)
+        dc.axis_tilts = rng.normal(0.0, 0.08, (n, 2))
+        dc.axis_tilt_reference = dc.skeletal_theta_offset + rng.normal(0.0, 0.1, n)
+    return out
+
+
 @pytest.mark.parametrize('side', SIDES)
-def test_fk_equals_model_forward(side, identified, texts):
-    cal = identified[side]
-    urdf = _load(texts[side])
+@pytest.mark.parametrize('tilted', [False, True])
+def test_fk_equals_model_forward(side, tilted, identified, texts):
+    cal = _tilted(identified[side]) if tilted else identified[side]
+    urdf = _load(urdf_from_calibration(cal) if tilted else texts[side])
     p = PREFIX[side]
     limits = joint_limits()
     rng = np.random.default_rng(20260)

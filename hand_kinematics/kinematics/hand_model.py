@@ -29,6 +29,7 @@ locked by the model variant. The same model serves the per-frame refinement
 (``hand_kinematics.refinement``) and subject identification (``hand_kinematics.subject``).
 """
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Dict, NamedTuple, Tuple
 
@@ -195,7 +196,8 @@ class HandModel:
         #: Landmarks the model reconstructs (the BT cluster's BTx, BTy are not modelled).
         self.modelled = modelled
 
-    def evaluate(self, theta: np.ndarray, E_R: np.ndarray, E_t: np.ndarray) -> HandEvaluation:
+    def evaluate(self, theta: np.ndarray, E_R: np.ndarray, E_t: np.ndarray,
+                 rows: np.ndarray = None) -> HandEvaluation:
         """
         Evaluate the model markers of T frames.
 
@@ -207,6 +209,9 @@ class HandModel:
             Rotation of the per-frame {BH} correction.
         E_t : ndarray, shape (T, 3)
             Its translation (m).
+        rows : ndarray of int, optional
+            Which frames of the geometries' per-frame offsets ``d`` (if any) these T frames
+            are.
 
         Returns
         -------
@@ -218,7 +223,10 @@ class HandModel:
         local[:, list(CLUSTER_INDEX)] = self.cluster
         poses = {}
         for digit, s in self.slots.items():
-            pose = self.geometries[digit].forward(s.structure, theta[:, s.joint_slice])
+            geometry = self.geometries[digit]
+            if rows is not None and np.ndim(geometry.offsets) == 2:
+                geometry = dataclasses.replace(geometry, offsets=geometry.offsets[rows])
+            pose = geometry.forward(s.structure, theta[:, s.joint_slice])
             poses[digit] = pose
             local[:, s.landmarks] = pose.markers[:, s.points]
         markers = local @ E_R.swapaxes(-1, -2) + E_t[:, None]
