@@ -103,7 +103,7 @@ def test_not_yaml(tmp_path):
 
 @pytest.fixture(scope='module')
 def motion_cal():
-    """A calibration identified from motion (schema 2: tilts, estimates, noise)."""
+    """Return a calibration identified from motion (schema 2: tilts, estimates, noise)."""
     from hand_kinematics.simulator import PROTOCOL_TASKS, random_subject
     from hand_kinematics.subject import identify_subject
     subject = random_subject(51, bone_sd=0.05, oblique=True)
