@@ -17,7 +17,7 @@
 
 from hand_kinematics.io.markers_csv import write_marker_csv
 from hand_kinematics.io.results_csv import write_truth_csv
-from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, simulate, TASKS
+from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, random_subject, simulate, TASKS
 
 HELP = 'simulate a trial of the independent hand simulator and write its marker CSV'
 
@@ -43,6 +43,13 @@ def add_arguments(parser):
                         help=f'hand length (m, default {DEFAULT_HAND_LENGTH})')
     parser.add_argument('--bone-mismatch', type=float, default=0.0, metavar='F',
                         help='random per-bone length error, uniform in [-F, F] (e.g. 0.05)')
+    parser.add_argument('--subject', type=int, default=None, metavar='N',
+                        help='simulate random subject N instead of the table hand: bones '
+                             'deviating per bone (sd 6 %%), skin offsets differing from the '
+                             'defaults (sd 2 mm); the same N gives the same subject in every '
+                             'trial (with --hand-length, not with --bone-mismatch)')
+    parser.add_argument('--oblique', action='store_true',
+                        help='with --subject: oblique, non-ideal joint axes too')
     parser.add_argument('--no-world-motion', action='store_true',
                         help='keep the hand base still in dynamic tasks')
     parser.add_argument('--output', required=True, metavar='CSV',
@@ -56,11 +63,25 @@ def run(args):
     if args.noise > MAX_PLAUSIBLE_NOISE:
         raise ValueError(f'--noise {args.noise} is the standard deviation in metres; '
                          f'{args.noise} m looks like millimetres (0.5 mm is 0.0005)')
-    trial = simulate(args.task, side=args.side, duration=args.duration, rate=args.rate,
-                     noise=args.noise, seed=args.seed, hand_length=args.hand_length,
-                     bone_mismatch=args.bone_mismatch, world_motion=not args.no_world_motion)
+    if args.oblique and args.subject is None:
+        raise ValueError('--oblique needs --subject N')
+    if args.subject is not None:
+        if args.bone_mismatch:
+            raise ValueError('--bone-mismatch and --subject exclude each other: a subject '
+                             'has its own bones')
+        subject = random_subject(args.subject, hand_length=args.hand_length, bone_sd=0.06,
+                                 oblique=args.oblique)
+        trial = simulate(args.task, side=args.side, duration=args.duration, rate=args.rate,
+                         noise=args.noise, seed=args.seed, subject=subject,
+                         world_motion=not args.no_world_motion)
+    else:
+        trial = simulate(args.task, side=args.side, duration=args.duration, rate=args.rate,
+                         noise=args.noise, seed=args.seed, hand_length=args.hand_length,
+                         bone_mismatch=args.bone_mismatch,
+                         world_motion=not args.no_world_motion)
     write_marker_csv(args.output, trial.time, trial.markers)
-    print(f'simulated {args.task} ({args.side} hand, HL {1000 * trial.hand_length:.1f} mm): '
+    who = '' if args.subject is None else f'subject {args.subject}, '
+    print(f'simulated {args.task} ({who}{args.side} hand, HL {1000 * trial.hand_length:.1f} mm): '
           f'{len(trial.time)} frames, {trial.time[-1]:.2f} s at {trial.rate:g} Hz, '
           f'noise {1000 * args.noise:.2f} mm, seed {args.seed}')
     print(f'markers: {args.output}')
