@@ -291,3 +291,21 @@ def test_installed_console_script_help():
     assert done.returncode == 0, done.stderr
     for name in ('simulate', 'identify', 'process', 'evaluate'):
         assert name in done.stdout
+
+
+def test_simulate_a_random_subject(tmp_path, capsys):
+    """``--subject N``: the same subject's bones in every trial, not the table hand."""
+    from hand_kinematics.simulator import random_subject, simulate
+    for name, extra in (('table.csv', []), ('s7.csv', ['--subject', '7']),
+                        ('s7b.csv', ['--subject', '7', '--seed', '3'])):
+        status, out, err = run_tool(capsys, 'simulate', '--task', 'S1', '--duration', '0.2',
+                                    '--rate', '20', '--output', tmp_path / name, *extra)
+        assert status == 0, err
+    _, table = read_marker_csv(tmp_path / 'table.csv')
+    _, s7 = read_marker_csv(tmp_path / 's7.csv')
+    expected = simulate('S1', duration=0.2, rate=20.0, subject=random_subject(7, bone_sd=0.06))
+    np.testing.assert_allclose(s7, expected.markers, atol=1e-9)
+    assert np.abs(s7 - table).max() > 1e-3
+    status, _, err = run_tool(capsys, 'simulate', '--task', 'S1', '--oblique',
+                              '--output', tmp_path / 'x.csv')
+    assert status == 2 and '--subject' in err
