@@ -797,7 +797,9 @@ def reference_warnings(check: ReferenceCheck,
     if missed:
         out.append('circles do not meet (the bone length cannot reach the marker circle) in '
                    'the reference: ' + ', '.join(f'{c} in {n} frames (gap up to '
-                                                 f'{g * 1e3:.1f} mm)' for c, n, g in missed))
+                                                 f'{g * 1e3:.1f} mm)' for c, n, g in missed)
+                   + '; the bone lengths or skin offsets do not fit this subject: identify '
+                   'from motion (docs/protocol.md)')
     return out
 
 

@@ -157,3 +157,27 @@ def test_default_calibration_is_a_plain_hand():
     cal = default_calibration(0.2, 'left')
     assert cal.side == 'left' and cal.hand_length == 0.2
     assert 'default hand' in cal.info['source']
+
+
+def test_table_method_zero_at_its_own_reference_for_a_real_subject():
+    """Table bones that do not fit (oblique subject): S1 still processes to q = 0."""
+    from hand_kinematics.simulator import random_subject
+    from hand_kinematics.subject import reference_check
+    subject = random_subject(61, bone_sd=0.07, offset_sd=0.002, oblique=True)
+    ref = simulate('S1', subject=subject, duration=0.5, rate=20.0, noise=0.0, seed=62)
+    cal = identify(ref.markers, subject.hand_length)
+    check = reference_check(cal, ref.markers)
+    assert np.abs(check.q_mean).max() < 1e-6        # the thumb included
+    assert check.marker_rms < 1e-6
+
+
+def test_lengths_no_circle_reaches_are_reported():
+    """A hand length far too long: the circles miss, and the report names the joints."""
+    from hand_kinematics.subject import reference_check, reference_warnings
+    ref = simulate('S1', duration=0.5, rate=20.0, seed=63)
+    cal = identify(ref.markers, ref.hand_length * 1.25)
+    check = reference_check(cal, ref.markers)
+    missed = [c for c, n in check.gap_frames.items() if n]
+    assert missed
+    text = ' '.join(reference_warnings(check))
+    assert 'circles do not meet' in text and missed[0] in text and 'from motion' in text
