@@ -326,6 +326,9 @@ ROUND_ITERATIONS = 8
 #: The Levenberg-Marquardt loop has converged when no parameter moves by more than this
 #: fraction of its prior standard deviation in a step.
 STEP_TOLERANCE = 1e-2
+#: ... or when a step lowers the cost (in units of the noise variance, a chi-square) by less
+#: than this: a change the data cannot tell from noise.
+CHI2_TOLERANCE = 0.5
 
 
 def _huber_weights(norm, threshold):
@@ -539,6 +542,7 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
                 inner_converged = True
                 break
             decrease = (cost - new_cost) / cost
+            cost_before = cost
             step = max(float(np.abs(dp[normal.offsets[d]:normal.offsets[d] + par.size]
                                     / prior_sd[d]).max()) for d, par in parameters.items())
             if _TRACE:
@@ -550,7 +554,8 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
             model, ev, r, cost = trial_model, new_ev, new_r, new_cost
             theta, E_R, E_t = trial
             lam = max(lam / 10.0, 1e-9)
-            if decrease < tolerance or step < STEP_TOLERANCE:
+            if (decrease < tolerance or step < STEP_TOLERANCE
+                    or cost_before - new_cost < CHI2_TOLERANCE):
                 inner_converged = True
                 break
         old_w, old_sigma = w, state['sigma']

@@ -26,6 +26,10 @@ bash "$ROOT/scripts/setup_venv.sh"
 source "$ROOT/scripts/ros_env.sh"
 
 cd "$ROOT"
+# One BLAS/OpenMP thread per process: the tests' matrices are small, and on a busy 2-core
+# machine multithreaded BLAS spins against the nodes the tests start (measured: an
+# identification 4x slower).
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" \
     "FASTDDS_DEFAULT_PROFILES_FILE=$FASTDDS_DEFAULT_PROFILES_FILE"
 # Hold the set-up lock shared while the tests run: a concurrent set-up waits instead of
