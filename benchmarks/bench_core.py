@@ -29,6 +29,10 @@ b. Paper comparisons: palm arc static vs 2-DoF (S2), thumb 4/5/6 DoF (D3, S2).
 c. Speed on one core: ``HandPipeline.process`` batch and single frame, against a generic
    optimisation IK baseline (``scipy.optimize.least_squares`` on the same calibrated forward
    model). Timings are reported against the targets; the benchmark never fails on a timing.
+d. Unknown subject: a simulated subject with its own bones and skin offsets and a ruler-measured
+   hand length, identified by the paper's table-based method (S1) and from motion (S1, the
+   protocol and ROM, ``subject.identify_subject``; closed form and refined), judged on other
+   motions and seeds (``benchmarks/bench_identification.py``, which runs the full study).
 
 """
 
@@ -42,6 +46,7 @@ for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS',
              'NUMEXPR_NUM_THREADS', 'VECLIB_MAXIMUM_THREADS'):
     os.environ[_var] = '1'
 
+from bench_identification import unknown_subject_table  # noqa: E402
 from hand_kinematics.identification import identify  # noqa: E402
 from hand_kinematics.kinematics.frames import bh_from_markers  # noqa: E402
 from hand_kinematics.model.anthropometry import BONE_FRACTIONS  # noqa: E402
@@ -363,6 +368,8 @@ def main(argv=None):
     print(table_paper(args.quick))
     print('\nc. Speed on one core')
     print(table_speed(args.quick))
+    print('\nd. Unknown subject: table-based (paper) vs identification from motion')
+    print(unknown_subject_table(args.quick))
     print(f'\n(total benchmark time {time.perf_counter() - t0:.1f} s)')
     return 0
 
