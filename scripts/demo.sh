@@ -17,12 +17,17 @@
 #
 # The end-to-end demo on a fresh machine (no ROS distro needed):
 #
-#   bash scripts/demo.sh [--duration-scale F] [--rate HZ] [--output DIR] [--seed N]
+#   bash scripts/demo.sh [--duration-scale F] [--subject random|table] [--oblique]
+#                        [--ruler-error MM] [--refine-steps N] [--rate HZ] [--output DIR]
+#                        [--seed N]
 #
 # Builds (or re-uses) the project venv, applies the loopback-only ROS environment, then runs
-# the mocap simulator and hand_kinematics_node as separate processes over loopback DDS,
-# identifies the hand in S1 and prints one status line per second. The report (PNG figures,
-# summary.txt, calibration.yaml) goes to ./demo_report or --output. ~30-40 s by default.
+# the mocap simulator (a random subject by default) and hand_kinematics_node as separate
+# processes over loopback DDS: S1 and ~/identify (table-based), a judging phase, the
+# calibration protocol between ~/start_recording and ~/stop_recording (identification from
+# motion), the judging phase again, and once more with refine_steps. One status line per
+# second; at the end a comparison table of the calibrations. The report (PNG figures,
+# summary.txt, calibrations) goes to ./demo_report or --output. About 2 min by default.
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -16,18 +16,36 @@
 """
 A motion-capture simulator node: the independent simulated hand as a MarkerArray stream.
 
-The whole trial (``hand_kinematics.simulator.simulate_sequence``) is computed once at start-up
-at the publish rate; frame k is then published at ``t0 + k / rate``:
+The whole trial (``hand_kinematics.simulator.simulate_sequence``, noise-free) is computed once
+at start-up at the publish rate; frame k is then published at ``t0 + k / rate``, with fresh
+Gaussian marker noise (``noise``, from a generator seeded by ``seed``) added as it goes out:
 
 * ``markers`` (visualization_msgs/MarkerArray): 25 SPHERE markers, ``ns`` = ``text`` = the
   formatted label, ``id`` = landmark index, one ``header.stamp`` (now, ROS clock) for all
   markers of a frame, ``header.frame_id`` = ``frame_id``, positions in metres;
 * ``~/truth/joint_states`` (sensor_msgs/JointState): the true 26 joint angles (rad), prefixed
   names, the same stamp as the frame's markers;
-* ``~/phase`` (std_msgs/String, transient local): the current task (``S1`` ... ``D3``), sent
-  when it changes, and ``done`` after the last frame if ``loop`` is false.
+* ``~/truth/cors`` (visualization_msgs/MarkerArray): the 15 true centres of rotation, one
+  SPHERE marker each (``ns`` = ``text`` = the CoR name, ``CORS`` order), in ``frame_id`` (m),
+  the same stamp as the frame's markers;
+* ``~/truth/subject`` (std_msgs/String, transient local, sent once): YAML of the simulated
+  subject (``subject``, ``subject_seed``, ``hand_length``, ``bone_lengths``, ``offsets``,
+  ``axis_tilts``; metres and radians);
+* ``~/phase`` (std_msgs/String, transient local): the current task (``S1`` ... ``ROM``,
+  ``HOLD``), sent when it changes, and ``done`` after the last frame if ``loop`` is false.
 
-Speed: the MarkerArray is serialised once as a template; per frame only the 25 stamps and 75
+Subject (``subject``): ``table`` is a hand whose bones are the anthropometric table for
+``hand_length`` and whose skin offsets are the packaged defaults; ``random`` is
+``simulator.random_subject(subject_seed, hand_length, bone_sd, offset_sd, oblique)``, bones
+and offsets that differ from the tables (and, with ``oblique``, tilted joint axes).
+
+Phase sequencing: a ``HOLD`` task is the hand resting still and flat (posture S1, at the base
+pose: every task starts and ends there) for at least its duration, and then until the
+``~/advance`` service (std_srvs/Trigger) is called; the last frame is repeated meanwhile, with
+fresh noise and the current stamp. An operator (e.g. ``tools/demo.py``) calls the node's
+services while the hand holds, then lets the trial go on.
+
+Speed: each MarkerArray is serialised once as a template; per frame only the stamps and
 coordinates are overwritten in the bytes (``marker_reader.marker_field_offsets``) and the bytes
 are published raw. Building and serialising 25 Marker objects per frame would cost ~1 ms.
 Scheduling: by default a dedicated thread sleeps until each frame's deadline
@@ -40,9 +58,10 @@ import math
 import threading
 import time
 
-from hand_kinematics.model import LANDMARKS, prefixed_joint_names
+from hand_kinematics.model import CORS, LANDMARKS, prefixed_joint_names
 from hand_kinematics.ros.marker_reader import marker_field_offsets
-from hand_kinematics.simulator import DEFAULT_DURATIONS, simulate_sequence, TASKS
+from hand_kinematics.simulator import (
+    DEFAULT_DURATIONS, random_subject, simulate_sequence, TASKS)
 import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
@@ -54,14 +73,26 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
+import yaml
 
-__all__ = ['MocapSimulatorNode', 'main']
+__all__ = ['HOLD', 'MocapSimulatorNode', 'SIM_TASKS', 'SUBJECTS', 'main']
 
 #: Frames a late thread may fall behind before it re-anchors its schedule.
 _MAX_LAG_FRAMES = 10
 #: Marker sphere diameter (m).
 _MARKER_SCALE = 0.012
+#: Sphere diameter of the truth CoR markers (m).
+_COR_SCALE = 0.006
+#: The task that holds the hand still in S1 until ~/advance (module docstring).
+HOLD = 'HOLD'
+#: Least duration of a HOLD (s) when ``durations`` is [0.0].
+HOLD_DEFAULT_DURATION = 1.0
+#: Tasks the node plays: the simulator's tasks and HOLD.
+SIM_TASKS = TASKS + (HOLD,)
+#: Simulated subjects: anthropometric table, or random_subject.
+SUBJECTS = ('table', 'random')
 
 
 def _float_range(lo, hi):
@@ -85,17 +116,33 @@ PARAMETERS = {
     'rate': (100.0, _descriptor(
         'Publish rate = simulation sample rate (Hz)', float_range=(1.0, 5000.0))),
     'tasks': (['S1', 'D1', 'D2', 'D3'], _descriptor(
-        'Tasks of the simulated trial, in order', additional='each of ' + ' '.join(TASKS))),
+        'Tasks of the simulated trial, in order; HOLD = the hand still in S1 until ~/advance',
+        additional='each of ' + ' '.join(SIM_TASKS))),
     'durations': ([0.0], _descriptor(
-        'Duration of each task (s); [0.0] = the simulator defaults '
-        + str(DEFAULT_DURATIONS), additional='one positive value per task')),
+        'Duration of each task (s; for HOLD the least hold); [0.0] = the simulator defaults '
+        + str(DEFAULT_DURATIONS) + f' and {HOLD_DEFAULT_DURATION:g} s for HOLD',
+        additional='one positive value per task')),
     'noise': (0.0005, _descriptor(
         'Standard deviation of the marker noise per coordinate (m)', float_range=(0.0, 0.01))),
     'seed': (0, _descriptor('Seed of every random draw (pose, noise)',
                             integer_range=(0, 2**31 - 1))),
     'side': ('right', _descriptor('Simulated hand side', additional='right or left')),
     'hand_length': (0.1838, _descriptor(
-        'Hand length HL (m)', float_range=(0.10, 0.30))),
+        'Hand length HL (m) of the simulated subject', float_range=(0.10, 0.30))),
+    'subject': ('table', _descriptor(
+        'Simulated subject: table (bones from the anthropometric table, default skin offsets) '
+        'or random (random_subject: bones and offsets differ from the tables)',
+        additional='table or random')),
+    'subject_seed': (0, _descriptor('Seed of the random subject (subject random)',
+                                    integer_range=(0, 2**31 - 1))),
+    'bone_sd': (0.05, _descriptor(
+        'Relative standard deviation of each bone from the table (subject random)',
+        float_range=(0.0, 0.15))),
+    'offset_sd': (0.002, _descriptor(
+        'Standard deviation of each skin offset ||h|| from its default (m, subject random)',
+        float_range=(0.0, 0.005))),
+    'oblique': (False, _descriptor(
+        'Tilted (non-ideal) joint axes (bool, subject random)')),
     'world_motion': (True, _descriptor(
         'Slow motion of the whole hand during dynamic tasks (bool)')),
     'frame_id': ('mocap', _descriptor('header.frame_id of every marker (the mocap frame)')),
@@ -139,15 +186,17 @@ def validate_parameter(name, value):
     if name == 'rate' and not 1.0 <= value <= 5000.0:
         return f'rate must be in [1, 5000] Hz, got {value}'
     if name == 'tasks':
-        bad = [t for t in value if t not in TASKS]
+        bad = [t for t in value if t not in SIM_TASKS]
         if not value or bad:
-            return f'tasks must be a non-empty list of {TASKS}, got {list(value)}'
+            return f'tasks must be a non-empty list of {SIM_TASKS}, got {list(value)}'
     if name == 'durations' and any(not d > 0.0 for d in value) and list(value) != [0.0]:
         return f'durations must be positive (s), got {list(value)}'
     if name == 'noise' and not 0.0 <= value <= 0.01:
         return f'noise must be in [0, 0.01] m, got {value}'
     if name == 'hand_length' and not 0.10 <= value <= 0.30:
         return f'hand_length must be in [0.10, 0.30] m (metres, not mm), got {value}'
+    if name == 'subject' and value not in SUBJECTS:
+        return f'subject must be one of {SUBJECTS}, got {value!r}'
     if name == 'side' and value not in ('right', 'left'):
         return f'side must be right or left, got {value!r}'
     if name == 'scheduler' and value not in ('thread', 'timer'):
@@ -162,6 +211,46 @@ def validate_parameter(name, value):
     if name == 'frame_id' and not value:
         return 'frame_id must not be empty'
     return None
+
+
+class _MarkerTemplate:
+    """A serialised MarkerArray whose stamps and positions are overwritten in its bytes."""
+
+    def __init__(self, serialized):
+        template = bytearray(serialized)
+        order, stamp_offsets, position_offsets = marker_field_offsets(bytes(template))
+        # Views whose element k sits at byte 4 + k * size: body offsets are aligned to the
+        # element size relative to byte 4 (the end of the encapsulation header).
+        n_words = (len(template) - 4) // 4
+        self._stamps = np.ndarray((n_words,), dtype=order + 'u4', buffer=template, offset=4)
+        n_doubles = (len(template) - 4) // 8
+        self._positions = np.ndarray((n_doubles,), dtype=order + 'f8', buffer=template,
+                                     offset=4)
+        self._sec_idx = (stamp_offsets - 4) // 4
+        self._nanosec_idx = self._sec_idx + 1
+        self._pos_idx = ((position_offsets - 4) // 8)[:, None] + np.arange(3)
+        self._template = template
+
+    def fill(self, sec, nanosec, positions):
+        """Return the serialised message with these stamps and (K, 3) positions (bytes)."""
+        self._stamps[self._sec_idx] = np.uint32(sec & 0xFFFFFFFF)
+        self._stamps[self._nanosec_idx] = nanosec
+        self._positions[self._pos_idx] = positions
+        return bytes(self._template)
+
+
+def _subject_yaml(kind, seed, trial):
+    """Return the YAML text of ``~/truth/subject`` (metres, radians)."""
+    truth = {
+        'subject': kind,
+        'subject_seed': int(seed) if kind == 'random' else None,
+        'hand_length': float(trial.hand_length),
+        'bone_lengths': {d: {b: float(v) for b, v in bones.items()}
+                         for d, bones in trial.bone_lengths.items()},
+        'offsets': {c: float(trial.offsets[c]) for c in CORS},
+        'axis_tilts': {j: [float(a), float(b)] for j, (a, b) in trial.axis_tilts.items()},
+    }
+    return yaml.safe_dump(truth, sort_keys=False)
 
 
 class MocapSimulatorNode(Node):
@@ -179,38 +268,81 @@ class MocapSimulatorNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self._rate = float(values['rate'])
         self._loop = bool(values['loop'])
-        durations = None if values['durations'] == [0.0] else values['durations']
+        tasks = list(values['tasks'])
+        if values['durations'] == [0.0]:
+            durations = [HOLD_DEFAULT_DURATION if t == HOLD else DEFAULT_DURATIONS[t]
+                         for t in tasks]
+        else:
+            durations = list(values['durations'])
+        if values['subject'] == 'random':
+            try:
+                subject = random_subject(
+                    values['subject_seed'], hand_length=values['hand_length'],
+                    bone_sd=values['bone_sd'], offset_sd=values['offset_sd'],
+                    oblique=values['oblique'])
+            except ValueError as exc:
+                self.destroy_node()
+                raise ValueError(f'mocap_simulator: subject random: {exc}') from None
+            who = {'subject': subject}
+        else:
+            who = {'hand_length': values['hand_length']}
+        # A HOLD is S1 in the precomputed trial; the player repeats its last frame until
+        # ~/advance. Noise is added per published frame (a held frame gets fresh noise).
         trial = simulate_sequence(
-            tasks=values['tasks'], durations=durations, side=values['side'], rate=self._rate,
-            noise=values['noise'], seed=values['seed'], hand_length=values['hand_length'],
-            world_motion=values['world_motion'])
+            tasks=['S1' if t == HOLD else t for t in tasks], durations=durations,
+            side=values['side'], rate=self._rate, noise=0.0, seed=values['seed'],
+            world_motion=values['world_motion'], **who)
+        self._noise = float(values['noise'])
+        self._noise_rng = np.random.default_rng(
+            np.random.SeedSequence([int(values['seed']), 0x6E6F6973]))
         self._time = trial.time
         self._markers = np.ascontiguousarray(trial.markers, dtype=np.float64)
+        self._cors = np.ascontiguousarray(trial.cors, dtype=np.float64)
         self._q = trial.q
-        self._phases = trial.phases
+        self._phases = [(task, t0, t1) for task, (_, t0, t1) in zip(tasks, trial.phases)]
         self._phase_of_frame = self._phase_indices(trial.time, trial.phases)
         self._n_frames = len(trial.time)
+        # Last frame of every HOLD phase (where the player waits for ~/advance).
+        self._hold_last = {}
+        for p, (task, _, _) in enumerate(self._phases):
+            frames = np.flatnonzero(self._phase_of_frame == p)
+            if task == HOLD and len(frames):
+                self._hold_last[p] = int(frames[-1])
+        self._released = set()
+        self._holding = None  # phase index while a HOLD waits for ~/advance
         labels = [values['label_format'].format(label=label) for label in LANDMARKS]
         self._labels = labels
         prefix = values['prefix'] or ('rh_' if values['side'] == 'right' else 'lh_')
         self._joint_names = list(prefixed_joint_names(prefix))
-        self._template, self._stamp_view, self._stamp_idx, self._pos_view, self._pos_idx = \
-            self._marker_template(labels, values['frame_id'])
+        self._marker_msg = self._marker_template(labels, values['frame_id'])
+        self._cor_msg = self._marker_template(list(CORS), values['frame_id'], _COR_SCALE,
+                                              (0.1, 0.8, 0.2))
         self._truth = JointState(name=self._joint_names)
         self._pub = self.create_publisher(MarkerArray, 'markers', 10)
         self._truth_pub = self.create_publisher(JointState, '~/truth/joint_states', 10)
+        self._cor_pub = self.create_publisher(MarkerArray, '~/truth/cors', 10)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._phase_pub = self.create_publisher(String, '~/phase', latched)
+        self._subject_pub = self.create_publisher(String, '~/truth/subject', latched)
+        self._subject_pub.publish(String(data=_subject_yaml(
+            values['subject'], values['subject_seed'], trial)))
+        self._advance_srv = self.create_service(Trigger, '~/advance', self.on_advance)
         self._frame = 0
         self._last_phase = None
         self._published = 0
         self._t_first = time.monotonic()
         self._lock = threading.Lock()
         self._timer = None
+        what = (f'random subject (seed {values["subject_seed"]}, bone sd '
+                f'{values["bone_sd"]:g}, offset sd {values["offset_sd"] * 1e3:g} mm'
+                f'{", oblique axes" if values["oblique"] else ""})'
+                if values['subject'] == 'random' else 'table subject')
         self.get_logger().info(
-            f'{self._n_frames} frames of {"+".join(values["tasks"])} '
-            f'({self._time[-1]:.1f} s) at {self._rate:g} Hz on {self._pub.topic_name}, '
-            f'labels {labels[0]!r}..., scheduler {values["scheduler"]}')
+            f'{self._n_frames} frames of {"+".join(tasks)} '
+            f'({self._time[-1]:.1f} s{" + holds" if self._hold_last else ""}) at '
+            f'{self._rate:g} Hz on {self._pub.topic_name}, {what}, hand length '
+            f'{trial.hand_length:.4f} m, labels {labels[0]!r}..., scheduler '
+            f'{values["scheduler"]}')
         self._wait_for = int(values['wait_for_subscribers'])
         self._wait_until = time.monotonic() + float(values['wait_timeout'])
         if values['scheduler'] == 'timer':
@@ -262,27 +394,19 @@ class MocapSimulatorNode(Node):
         starts = np.array([p[1] for p in phases])
         return np.clip(np.searchsorted(starts, t + 1e-9, side='right') - 1, 0, len(phases) - 1)
 
-    def _marker_template(self, labels, frame_id):
-        """Serialise one MarkerArray and locate its stamps and positions in the bytes."""
+    @staticmethod
+    def _marker_template(labels, frame_id, scale=_MARKER_SCALE, colour=(0.9, 0.6, 0.1)):
+        """Return a _MarkerTemplate of SPHERE markers named ``labels`` in ``frame_id``."""
         msg = MarkerArray()
         for i, label in enumerate(labels):
             m = Marker(ns=label, text=label, id=i, type=Marker.SPHERE, action=Marker.ADD)
             m.header.frame_id = frame_id
             m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = _MARKER_SCALE
-            m.color.r, m.color.g, m.color.b, m.color.a = 0.9, 0.6, 0.1, 1.0
+            m.scale.x = m.scale.y = m.scale.z = scale
+            m.color.r, m.color.g, m.color.b = colour
+            m.color.a = 1.0
             msg.markers.append(m)
-        template = bytearray(serialize_message(msg))
-        order, stamp_offsets, position_offsets = marker_field_offsets(bytes(template))
-        # Views whose element k sits at byte 4 + k * size: body offsets are aligned to the
-        # element size relative to byte 4 (the end of the encapsulation header).
-        n_words = (len(template) - 4) // 4
-        stamp_view = np.ndarray((n_words,), dtype=order + 'u4', buffer=template, offset=4)
-        n_doubles = (len(template) - 4) // 8
-        pos_view = np.ndarray((n_doubles,), dtype=order + 'f8', buffer=template, offset=4)
-        stamp_idx = np.stack([(stamp_offsets - 4) // 4, (stamp_offsets - 4) // 4 + 1], axis=1)
-        pos_idx = ((position_offsets - 4) // 8)[:, None] + np.arange(3)
-        return template, stamp_view, stamp_idx, pos_view, pos_idx
+        return _MarkerTemplate(serialize_message(msg))
 
     @property
     def n_frames(self):
@@ -339,6 +463,16 @@ class MocapSimulatorNode(Node):
                 raise
             k += 1
 
+    def _next_frame(self, k):
+        """Return the frame after ``k``: ``k`` again while a HOLD waits for ~/advance."""
+        phase = int(self._phase_of_frame[k])
+        if self._hold_last.get(phase) == k and phase not in self._released:
+            if self._holding != phase:
+                self._holding = phase
+                self.get_logger().info('HOLD: the hand rests still and flat until ~/advance')
+            return k
+        return k + 1
+
     def publish_next(self):
         """
         Publish the next frame (markers, truth, phase on change).
@@ -355,18 +489,21 @@ class MocapSimulatorNode(Node):
                 if not self._loop:
                     return False
                 k = 0
-            self._frame = k + 1
+                self._released.clear()
+                self._holding = None
+            self._frame = self._next_frame(k)
             now = self.get_clock().now()
             sec, nanosec = now.seconds_nanoseconds()
-            self._stamp_view[self._stamp_idx[:, 0]] = np.uint32(sec & 0xFFFFFFFF)
-            self._stamp_view[self._stamp_idx[:, 1]] = nanosec
-            self._pos_view[self._pos_idx] = self._markers[k]
-            self._pub.publish(bytes(self._template))
+            markers = self._markers[k]
+            if self._noise > 0.0:
+                markers = markers + self._noise_rng.normal(0.0, self._noise, markers.shape)
+            self._pub.publish(self._marker_msg.fill(sec, nanosec, markers))
             truth = self._truth
             truth.header.stamp.sec = sec
             truth.header.stamp.nanosec = nanosec
             truth.position = self._q[k].tolist()
             self._truth_pub.publish(truth)
+            self._cor_pub.publish(self._cor_msg.fill(sec, nanosec, self._cors[k]))
             phase = int(self._phase_of_frame[k])
             if phase != self._last_phase:
                 self._last_phase = phase
@@ -374,13 +511,35 @@ class MocapSimulatorNode(Node):
             self._published += 1
             if self._published == 1:
                 self._t_first = time.monotonic()
-            if k + 1 >= self._n_frames and not self._loop:
+            if self._frame >= self._n_frames and not self._loop:
                 self._phase_pub.publish(String(data='done'))
                 elapsed = time.monotonic() - self._t_first
                 rate = (self._published - 1) / elapsed if elapsed > 0 else math.nan
                 self.get_logger().info(f'trial finished after {self._published} frames in '
                                        f'{elapsed:.3f} s (achieved rate {rate:.1f} Hz)')
             return True
+
+    def on_advance(self, request, response):
+        """End the current HOLD (after its least duration); refuse outside a HOLD."""
+        with self._lock:
+            phase = self._last_phase
+            task = self._phases[phase][0] if phase is not None else None
+            if task != HOLD or phase in self._released:
+                response.success = False
+                response.message = (
+                    f'{HOLD} already released' if task == HOLD else
+                    f'not holding (phase {task or "not started"})') + (
+                    f': ~/advance ends a {HOLD} phase')
+                return response
+            self._released.add(phase)
+            left = max(0, self._hold_last[phase] - self._frame) / self._rate
+            following = (self._phases[phase + 1][0] if phase + 1 < len(self._phases)
+                         else 'the end of the trial')
+        response.success = True
+        response.message = (f'{HOLD} released: {following} follows'
+                            + (f' after the least hold ({left:.1f} s)' if left > 0 else ''))
+        self.get_logger().info(f'~/advance: {response.message}')
+        return response
 
     def destroy_node(self):
         """Stop the publishing thread, then destroy the node."""
