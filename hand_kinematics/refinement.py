@@ -122,7 +122,7 @@ class FrameFit:
 
 def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
                iterations: int = DEFAULT_ITERATIONS, damping: float = 1e-3,
-               tolerance: float = 1e-8) -> FrameFit:
+               tolerance: float = 1e-6) -> FrameFit:
     """
     Refine frames: damped Gauss-Newton steps per frame, from the given start, to convergence.
 
@@ -171,8 +171,9 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
     ev, r, cost = evaluate(everything, theta, E_R, E_t)
     lam = np.full(T, damping)
     active = everything
-    # The active frames' current evaluation (a view into the whole batch at the start).
+    # The active frames' current evaluation, and whether ``ev`` still is every frame's.
     ev_a, r_a, cost_a = ev, r, cost
+    current = True
     for _ in range(iterations):
         if not len(active):
             break
@@ -181,7 +182,9 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
         trial = HandModel.step(theta[active], E_R[active], E_t[active], du, model.slots)
         new_ev, new_r, new_cost = evaluate(active, *trial)
         better = new_cost <= cost_a
-        converged = better & (cost_a - new_cost <= tolerance * cost_a)
+        # Converged when a step changes the cost by less than the tolerance either way (at
+        # the optimum a step may come out a rounding error worse; that is converged too).
+        converged = np.abs(cost_a - new_cost) <= tolerance * cost_a + 1e-30
         take = active[better]
         theta[take], E_R[take], E_t[take] = (trial[0][better], trial[1][better],
                                              trial[2][better])
@@ -189,10 +192,21 @@ def fit_frames(model: HandModel, measured: np.ndarray, theta0: np.ndarray,
         lam[active] = np.where(better, np.maximum(lam[active] * 0.1, 1e-9),
                                lam[active] * 10.0)
         keep = ~converged & (lam[active] < 1e6)
-        active = active[keep]
-        if len(active):
-            ev_a, r_a, cost_a = evaluate(active, theta[active], E_R[active], E_t[active])
-    ev = model.evaluate(theta, E_R, E_t)
+        if len(active) == T and better.all():
+            ev, current = new_ev, True          # every frame moved: its evaluation is current
+        elif better.any():
+            current = False
+        if keep.all() and better.all():
+            active_next = active
+            ev_a, r_a, cost_a = new_ev, new_r, new_cost
+        else:
+            active_next = active[keep]
+            if len(active_next):
+                ev_a, r_a, cost_a = evaluate(active_next, theta[active_next],
+                                             E_R[active_next], E_t[active_next])
+        active = active_next
+    if not current:
+        ev = model.evaluate(theta, E_R, E_t)
     return FrameFit(theta, ev, cost)
 
 

@@ -68,7 +68,9 @@ def test_solution_equals_an_independent_optimiser(case):
         sol = least_squares(residual, u0, method='lm', xtol=1e-15, ftol=1e-15, gtol=1e-15)
         q_scipy = theta0.copy()
         q_scipy[free] = sol.x[6:]
-        np.testing.assert_allclose(refined.q[t], q_scipy - offsets, atol=1e-6)
+        # Same optimum: within 1e-4 rad (0.006 deg; the angles' noise is about 1e-2 rad),
+        # the refinement stopping once a step changes the cost by under 1e-6 of itself.
+        np.testing.assert_allclose(refined.q[t], q_scipy - offsets, atol=1e-4)
 
 
 def test_refined_angles_are_closer_to_the_truth(case):

@@ -63,6 +63,8 @@ class DigitStructure:
         base frame). A point moves with every row of the groups up to this one.
     one_dof : ndarray of bool, shape (n,)
         Groups of one DoF (they carry an out-of-plane offset ``d``).
+    twists : ndarray, shape (ndof, 3, 3)
+        ``Rx(alpha)`` of each row.
 
     """
 
@@ -71,6 +73,7 @@ class DigitStructure:
     flex_rows: np.ndarray
     seg_group: np.ndarray
     one_dof: np.ndarray
+    twists: np.ndarray
 
     @classmethod
     def of(cls, layout: ChainLayout) -> 'DigitStructure':
@@ -81,7 +84,9 @@ class DigitStructure:
         seg_group = np.arange(-1, n)
         if layout.digit == 'thumb':
             seg_group[0] = 0        # BT0 rides the thumb metacarpal (distal of the CMC)
-        return cls(layout, row_group, flex_rows, seg_group, np.asarray(layout.dofs) == 1)
+        twists = np.array([_rx(a) for a in layout.alphas])
+        return cls(layout, row_group, flex_rows, seg_group, np.asarray(layout.dofs) == 1,
+                   twists)
 
     def moves(self, point: int) -> np.ndarray:
         """Return the rows (bool, shape (ndof,)) that move chain point ``point``."""
@@ -163,7 +168,8 @@ def tilt_matrices(tilts: np.ndarray) -> np.ndarray:
 
 def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndarray,
                   lengths: np.ndarray, offsets: np.ndarray, marker_offsets: np.ndarray,
-                  tilts: np.ndarray = None, tilt_reference: np.ndarray = None) -> DigitPose:
+                  tilts: np.ndarray = None, tilt_reference: np.ndarray = None,
+                  tilt_rotations: np.ndarray = None) -> DigitPose:
     """
     Evaluate the skeletal model of one digit.
 
@@ -195,6 +201,8 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     tilt_reference : ndarray, shape (ndof,), optional
         Reference angle of each row (rad, raw D-H): where its tilt is defined. Needed with
         ``tilts``.
+    tilt_rotations : ndarray, shape (ndof, 3, 3), optional
+        ``tilt_matrices(tilts)``, if already computed (it depends on the tilts only).
 
     Returns
     -------
@@ -217,7 +225,8 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     turns = np.empty((n_frames, n_rows, 3, 3))
     tilted = tilts is not None and np.any(tilts)
     if tilted:
-        A = tilt_matrices(np.asarray(tilts, dtype=float))
+        A = (tilt_matrices(np.asarray(tilts, dtype=float)) if tilt_rotations is None
+             else tilt_rotations)
         reference = np.asarray(tilt_reference, dtype=float)
         rz_ref = _rz(reference)
         rz_dev = _rz(theta - reference)
@@ -240,7 +249,7 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
             turns[:, row] = R_new @ R0.swapaxes(-1, -2)
             R = R_new
             if k + 1 < dof:
-                R = R @ _rx(layout.alphas[row])
+                R = R @ structure.twists[row]
             row += 1
         joint_R[:, g] = R
         step = lengths[g] * R[:, :, 0]
@@ -248,7 +257,7 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
             step = step + offsets[:, g, None] * R[:, :, 2]
         p = p + step
         points[:, g + 1] = p
-        R = R @ _rx(layout.alphas[row - 1])
+        R = R @ structure.twists[row - 1]
     segment_R = np.empty((n_frames, n + 1, 3, 3))
     for point, g in enumerate(structure.seg_group):
         segment_R[:, point] = base2bh[:3, :3] if g < 0 else joint_R[:, g]

@@ -35,7 +35,7 @@ from typing import Dict, NamedTuple, Tuple
 
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.digit_model import (
-    digit_forward, DigitPose, DigitStructure, marker_jacobian_theta)
+    digit_forward, DigitPose, DigitStructure, marker_jacobian_theta, tilt_matrices)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS
 import numpy as np
 
@@ -74,10 +74,17 @@ class DigitGeometry:
     tilts: np.ndarray = None
     tilt_reference: np.ndarray = None
 
+    def __post_init__(self):
+        """Compute the tilt rotations once (they depend on the tilts only)."""
+        tilted = self.tilts is not None and np.any(self.tilts)
+        object.__setattr__(self, '_tilt_A', tilt_matrices(np.asarray(self.tilts, dtype=float))
+                           if tilted else None)
+
     def forward(self, structure: DigitStructure, theta: np.ndarray) -> DigitPose:
         """Return ``digit_forward`` of raw angles ``theta`` (N, ndof) with this geometry."""
         return digit_forward(structure, theta, self.base2bh, self.lengths, self.offsets,
-                             self.marker_offsets, self.tilts, self.tilt_reference)
+                             self.marker_offsets, self.tilts, self.tilt_reference,
+                             self._tilt_A)
 
 
 def rotation_from_vector(w: np.ndarray) -> np.ndarray:

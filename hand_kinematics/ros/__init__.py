@@ -13,4 +13,16 @@
 # limitations under the License.
 #
 # SPDX-License-Identifier: Apache-2.0
-"""ROS 2 interface of hand_kinematics: everything that imports rclpy or message types."""
+"""
+ROS 2 interface of hand_kinematics: everything that imports rclpy or message types.
+
+The nodes are real-time processes: unless the environment says otherwise, numpy's BLAS uses
+one thread in them (set here, before numpy is first imported through this package). Two BLAS
+threads spinning on a two-core machine slowed an identification from motion in the node's
+worker thread four-fold and stalled the marker stream (measured, docs/node.md).
+"""
+
+import os
+
+for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
