@@ -74,7 +74,8 @@ from hand_kinematics.refinement import (  # noqa: E402
 from hand_kinematics.simulator import (  # noqa: E402
     DEFAULT_DURATIONS, PROTOCOL_TASKS, random_subject, simulate, simulate_sequence)
 from hand_kinematics.subject import identify_subject  # noqa: E402
-from hand_kinematics.tools import machine_description  # noqa: E402
+from hand_kinematics.tools import machine_description, rms_max  # noqa: E402
+from hand_kinematics.tools import text_table as table  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
@@ -122,29 +123,6 @@ CONDITIONS = {
     'E': ('noise floor: calibration from noise-free data, judged on the noisy trials of A',
           {}),
 }
-
-
-def table(headers, rows, fmt='.3f'):
-    """Format rows as plain text: first column left-aligned, the others right-aligned."""
-    def cell(v):
-        if isinstance(v, float):
-            return '-' if not np.isfinite(v) else format(v, fmt)
-        return str(v)
-    body = [[cell(v) for v in r] for r in rows]
-    w = [max([len(h)] + [len(r[i]) for r in body]) for i, h in enumerate(headers)]
-
-    def line(cells):
-        return '  '.join([cells[0].ljust(w[0])] + [c.rjust(x) for c, x in zip(cells[1:], w[1:])])
-    return '\n'.join([line(headers), '  '.join('-' * x for x in w)] + [line(r) for r in body])
-
-
-def rms_max(values):
-    """Return (RMS, max) of the finite entries of ``values`` (any shape, any unit)."""
-    v = np.asarray(values, dtype=float).ravel()
-    v = v[np.isfinite(v)]
-    if not len(v):
-        return float('nan'), float('nan')
-    return float(np.sqrt(np.mean(v * v))), float(np.max(v))
 
 
 def hand_length(seed):

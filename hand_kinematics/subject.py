@@ -45,9 +45,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.digit_model import (
-    DigitStructure, left_jacobian, marker_jacobian_tilt)
+    DigitStructure, left_jacobian, marker_jacobian_tilt, rotation_from_vector)
 from hand_kinematics.kinematics.hand_model import (
-    cross_columns, DigitGeometry, FrameNormal, HandModel, rotation_from_vector)
+    cross_columns, DigitGeometry, FrameNormal, HandModel)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS
 import numpy as np
 

@@ -21,7 +21,8 @@ same residual, and its accuracy against the simulator's truth.
 """
 
 from hand_kinematics.identification import identify, identify_dynamic
-from hand_kinematics.kinematics.hand_model import HandModel, rotation_from_vector
+from hand_kinematics.kinematics.digit_model import rotation_from_vector
+from hand_kinematics.kinematics.hand_model import HandModel
 from hand_kinematics.model.names import DIGITS, JOINTS, landmark_index
 from hand_kinematics.pipeline import HandPipeline, to_bh
 from hand_kinematics.refinement import (

@@ -144,6 +144,55 @@ def _rx(alpha):
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def skew(w: np.ndarray) -> np.ndarray:
+    """Return the cross-product matrices ``[w]x`` (..., 3, 3) of vectors w (..., 3)."""
+    w = np.asarray(w, dtype=float)
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return K
+
+
+def _so3_series(w):
+    """Return ``[w]x`` and the angle-dependent coefficients of exp and its Jacobian."""
+    w = np.asarray(w, dtype=float)
+    angle = np.sqrt((w * w).sum(axis=-1))[..., None, None]
+    small = angle < 1e-6
+    safe = np.where(small, 1.0, angle)
+    sin_a = np.where(small, 1.0, np.sin(safe) / safe)                    # sin t / t
+    cos_a = np.where(small, 0.5, (1.0 - np.cos(safe)) / (safe * safe))   # (1 - cos t) / t^2
+    rest = np.where(small, 1.0 / 6.0, (safe - np.sin(safe)) / safe ** 3)  # (t - sin t) / t^3
+    return skew(w), sin_a, cos_a, rest
+
+
+def rotation_from_vector(w: np.ndarray) -> np.ndarray:
+    """
+    Return the rotation matrices ``exp([w]x)`` of rotation vectors (Rodrigues' formula).
+
+    Parameters
+    ----------
+    w : ndarray, shape (..., 3)
+        Rotation vectors (rad).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+
+    """
+    K, sin_a, cos_a, _ = _so3_series(w)
+    return np.eye(3) + sin_a * K + cos_a * (K @ K)
+
+
+def left_jacobian(w: np.ndarray) -> np.ndarray:
+    """
+    Return the left Jacobian of SO(3) at rotation vectors w (..., 3), shape (..., 3, 3).
+
+    ``exp([w + dw]x) = exp([J dw]x) exp([w]x)`` to first order.
+    """
+    K, _, cos_a, rest = _so3_series(w)
+    return np.eye(3) + cos_a * K + rest * (K @ K)
+
+
 def tilt_matrices(tilts: np.ndarray) -> np.ndarray:
     """
     Return the rotations A (ndof, 3, 3) that tilt each row's axis: ``exp([t_x, t_y, 0]x)``.
@@ -156,14 +205,7 @@ def tilt_matrices(tilts: np.ndarray) -> np.ndarray:
     """
     t = np.zeros((len(tilts), 3))
     t[:, :2] = tilts
-    angle = np.linalg.norm(t, axis=1)[:, None, None]
-    K = np.zeros((len(t), 3, 3))
-    K[:, 0, 2], K[:, 1, 2] = t[:, 1], -t[:, 0]
-    K[:, 2, 0], K[:, 2, 1] = -t[:, 1], t[:, 0]
-    safe = np.where(angle < 1e-12, 1.0, angle)
-    a = np.where(angle < 1e-12, 1.0, np.sin(safe) / safe)
-    b = np.where(angle < 1e-12, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
-    return np.eye(3) + a * K + b * (K @ K)
+    return rotation_from_vector(t)
 
 
 def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndarray,
@@ -265,24 +307,6 @@ def digit_forward(structure: DigitStructure, theta: np.ndarray, base2bh: np.ndar
     h[:n] = marker_offsets
     markers = points + (segment_R @ h[:, :, None])[..., 0]
     return DigitPose(points, markers, joint_R, axes, pivots, segment_R, zero_R, turns)
-
-
-def left_jacobian(w: np.ndarray) -> np.ndarray:
-    """
-    Return the left Jacobian of SO(3) at rotation vectors w (..., 3), shape (..., 3, 3).
-
-    ``exp([w + dw]x) = exp([J dw]x) exp([w]x)`` to first order.
-    """
-    w = np.asarray(w, dtype=float)
-    angle = np.sqrt((w * w).sum(axis=-1))[..., None, None]
-    K = np.zeros(w.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    small = angle < 1e-6
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
-    b = np.where(small, 1.0 / 6.0, (safe - np.sin(safe)) / (safe ** 3))
-    return np.eye(3) + a * K + b * (K @ K)
 
 
 def marker_jacobian_tilt(structure: DigitStructure, pose: DigitPose, x: np.ndarray,

@@ -35,7 +35,8 @@ from typing import Dict, NamedTuple, Tuple
 
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.digit_model import (
-    digit_forward, DigitPose, DigitStructure, marker_jacobian_theta, tilt_matrices)
+    digit_forward, DigitPose, DigitStructure, marker_jacobian_theta, rotation_from_vector,
+    tilt_matrices)
 from hand_kinematics.model.names import DIGIT_CHAINS, DIGITS, JOINTS, landmark_index, LANDMARKS
 import numpy as np
 
@@ -85,32 +86,6 @@ class DigitGeometry:
         return digit_forward(structure, theta, self.base2bh, self.lengths, self.offsets,
                              self.marker_offsets, self.tilts, self.tilt_reference,
                              self._tilt_A)
-
-
-def rotation_from_vector(w: np.ndarray) -> np.ndarray:
-    """
-    Return the rotation matrices of rotation vectors (Rodrigues' formula).
-
-    Parameters
-    ----------
-    w : ndarray, shape (..., 3)
-        Rotation vectors (rad).
-
-    Returns
-    -------
-    ndarray, shape (..., 3, 3)
-
-    """
-    w = np.asarray(w, dtype=float)
-    angle = np.sqrt((w * w).sum(axis=-1))[..., None, None]
-    K = np.zeros(w.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
-    return np.eye(3) + a * K + b * (K @ K)
 
 
 def cross_columns(v: np.ndarray) -> np.ndarray:

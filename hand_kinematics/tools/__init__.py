@@ -60,6 +60,12 @@ def error_stats(values):
             'max': float(np.max(v)), 'n': int(len(v))}
 
 
+def rms_max(values):
+    """Return ``(RMS, max)`` of the finite entries of ``values`` (any shape and unit)."""
+    stats = error_stats(values)
+    return stats['rms'], stats['max']
+
+
 def text_table(headers, rows, floatfmt='.3f'):
     """
     Return a plain-text table: left-aligned first column, right-aligned numbers.
