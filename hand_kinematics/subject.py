@@ -40,7 +40,7 @@ close to its prior's was not determined by the motion (``ParameterEstimate.deter
 """
 
 from dataclasses import dataclass
-import os
+import logging
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from hand_kinematics.kinematics.dh import LAYOUTS
@@ -313,7 +313,7 @@ class HandFit:
         return {d: np.sqrt(np.clip(np.diag(c), 0.0, None)) for d, c in cov.items()}
 
 
-_TRACE = bool(os.environ.get('HK_TRACE'))
+_LOG = logging.getLogger(__name__)
 #: Smallest noise (m) the data are weighted with (noise-free simulations).
 NOISE_FLOOR = 5e-5
 #: Smallest noise (m) at which determinability is judged.
@@ -342,7 +342,7 @@ def _huber_weights(norm, threshold):
 class _Normal:
     """The normal equations of one linearisation: per-frame blocks and the p blocks."""
 
-    def __init__(self, model, parameters, ev, r, weights, sigma):
+    def __init__(self, model, parameters, p, ev, r, weights, sigma):
         T = weights.shape[0]
         w = weights / (sigma * sigma)
         self.frames = FrameNormal(model, model.jacobian(ev), np.nan_to_num(r), w)
@@ -362,7 +362,7 @@ class _Normal:
             s = model.slots[digit]
             par = parameters[digit]
             cols = self.columns[digit]
-            Jp = ev.E_R[:, None] @ par.jacobian_p(par.current, ev.poses[digit], s.points)
+            Jp = ev.E_R[:, None] @ par.jacobian_p(p[digit], ev.poses[digit], s.points)
             Jp[..., par.fixed] = 0.0
             Jp = Jp.reshape(T, -1, par.size)                           # (T, 3K, P_c)
             self.B_E[:, :, cols] = self.frames.JwE[digit].swapaxes(1, 2) @ Jp
@@ -371,7 +371,7 @@ class _Normal:
             Jpw = (Jp * wk).reshape(-1, par.size)
             self.C[cols, cols] = Jpw.T @ Jp.reshape(-1, par.size)
             self.gp[cols] = Jpw.T @ rf[:, s.landmarks].reshape(-1)
-            pr, Jpr = par.prior_residuals(par.current)
+            pr, Jpr = par.prior_residuals(p[digit])
             Jpr[:, par.fixed] = 0.0
             self.C[cols, cols] += Jpr.T @ Jpr
             self.gp[cols] += Jpr.T @ pr
@@ -482,20 +482,19 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
     sigma = next(iter(parameters.values())).priors.marker_noise
     state = {'sigma': sigma}
     X = np.asarray(measured, dtype=float)
-    for par in parameters.values():
-        par.current = par.p0.copy()
+    p = {d: par.p0.copy() for d, par in parameters.items()}
 
-    def model_of():
-        return HandModel({d: par.geometry(par.current) for d, par in parameters.items()},
+    def model_of(p):
+        return HandModel({d: par.geometry(p[d]) for d, par in parameters.items()},
                          cluster, locked)
 
-    model = model_of()
+    model = model_of(p)
     observed = np.isfinite(X).all(axis=-1) & model.modelled[None]
     theta = np.array(theta0, dtype=float)
     E_R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
     E_t = np.zeros((T, 3))
 
-    def evaluate(model, theta, E_R, E_t, weights=None):
+    def evaluate(model, p, theta, E_R, E_t, weights=None):
         sigma = state['sigma']
         ev = model.evaluate(theta, E_R, E_t)
         r = np.where(observed[..., None], ev.markers - X, 0.0)
@@ -504,16 +503,15 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
             weights = _huber_weights(norm, max(huber * sigma, HUBER_FLOOR)) * observed
         data = (weights * norm * norm).sum() / sigma ** 2
         prior = 0.0
-        for par in parameters.values():
-            pr, _ = par.prior_residuals(par.current)
+        for d, par in parameters.items():
+            pr, _ = par.prior_residuals(p[d])
             prior += pr @ pr
         return data + prior, ev, r, weights
 
     # Iteratively re-weighted: Levenberg-Marquardt to convergence with the Huber weights and
     # the noise held, then the noise measured and new weights at the solution, until both
     # settle. The measured noise sets the data's weight against the priors.
-    prior_sd = {d: par.prior_sd for d, par in parameters.items()}
-    cost, ev, r, w = evaluate(model, theta, E_R, E_t)
+    cost, ev, r, w = evaluate(model, p, theta, E_R, E_t)
     lam = 1e-3
     converged = False
     iteration = 0
@@ -523,45 +521,36 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
         while iteration < max_iterations and inner < ROUND_ITERATIONS:
             iteration += 1
             inner += 1
-            normal = _Normal(model, parameters, ev, r, w, state['sigma'])
-            saved = {d: par.current.copy() for d, par in parameters.items()}
+            normal = _Normal(model, parameters, p, ev, r, w, state['sigma'])
             while True:
                 dp, du = normal.solve(lam)
-                for d, par in parameters.items():
-                    o = normal.offsets[d]
-                    par.current = saved[d] + dp[o:o + par.size]
-                trial_model = model_of()
+                p_trial = {d: p[d] + dp[normal.columns[d]] for d in parameters}
+                trial_model = model_of(p_trial)
                 trial = HandModel.step(theta, E_R, E_t, du, trial_model.slots)
-                new_cost, new_ev, new_r, _ = evaluate(trial_model, *trial, weights=w)
+                new_cost, new_ev, new_r, _ = evaluate(trial_model, p_trial, *trial, weights=w)
                 if new_cost < cost or lam > 1e8:
                     break
                 lam *= 10.0
             if not new_cost < cost:
-                for d, par in parameters.items():
-                    par.current = saved[d]
                 inner_converged = True
                 break
-            decrease = (cost - new_cost) / cost
-            cost_before = cost
-            step = max(float(np.abs(dp[normal.offsets[d]:normal.offsets[d] + par.size]
-                                    / prior_sd[d]).max()) for d, par in parameters.items())
-            if _TRACE:
-                top = max(((float(abs(dp[normal.offsets[d] + i]) / prior_sd[d][i]),
-                            par.names[i]) for d, par in parameters.items()
-                           for i in range(par.size)))
-                print(f'it {iteration} cost {cost:.6g} -> {new_cost:.6g} lam {lam:.1e} '
-                      f'step/prior {step:.2e} ({top[1]}) outliers {(w < observed).mean():.4f}')
-            model, ev, r, cost = trial_model, new_ev, new_r, new_cost
+            decrease = cost - new_cost
+            step, name = max((float(abs(dp[normal.offsets[d] + i]) / par.prior_sd[i]),
+                              par.names[i]) for d, par in parameters.items()
+                             for i in range(par.size))
+            _LOG.debug('iteration %d: cost %.6g -> %.6g, damping %.1e, largest step %.2e prior '
+                       'sd (%s)', iteration, cost, new_cost, lam, step, name)
+            model, p, ev, r, cost = trial_model, p_trial, new_ev, new_r, new_cost
             theta, E_R, E_t = trial
             lam = max(lam / 10.0, 1e-9)
-            if (decrease < tolerance or step < STEP_TOLERANCE
-                    or cost_before - new_cost < CHI2_TOLERANCE):
+            if (decrease < tolerance * (cost + decrease) or step < STEP_TOLERANCE
+                    or decrease < CHI2_TOLERANCE):
                 inner_converged = True
                 break
         old_w, old_sigma = w, state['sigma']
         noise = _noise(r, observed, max(huber * old_sigma, HUBER_FLOOR), model.size)
         state['sigma'] = max(noise, NOISE_FLOOR)
-        cost, ev, r, w = evaluate(model, theta, E_R, E_t)
+        cost, ev, r, w = evaluate(model, p, theta, E_R, E_t)
         settled = (np.abs(w - old_w).max() < 0.05
                    and abs(state['sigma'] - old_sigma) < 0.1 * old_sigma)
         if inner_converged and settled:
@@ -573,13 +562,12 @@ def fit_hand(parameters: Dict[str, DigitParameters], cluster: np.ndarray,
     norm = np.where(observed, np.sqrt((r * r).sum(axis=-1)), np.nan)
     inlier = observed & (np.nan_to_num(norm) < max(huber * sigma, HUBER_FLOOR))
     noise = _noise(r, observed, max(huber * sigma, HUBER_FLOOR), model.size)
-    p = {d: par.current.copy() for d, par in parameters.items()}
     covariance, nominal = {}, {}
     # The posterior at the measured noise, and at a realistic noise (at least
     # REPORT_NOISE_FLOOR) to judge what the motion determines: noise-free data would make
     # every direction look determined.
     for target, s in ((covariance, max(noise, 1e-6)), (nominal, max(noise, REPORT_NOISE_FLOOR))):
-        normal = _Normal(model, parameters, ev, r, w, s)
+        normal = _Normal(model, parameters, p, ev, r, w, s)
         cov = normal.covariance()
         for d, par in parameters.items():
             o = normal.offsets[d]
