@@ -120,8 +120,8 @@ class DigitParameters:
     """
 
     def __init__(self, digit: str, start: DigitGeometry, prior_lengths: np.ndarray,
-                 prior_offsets: np.ndarray, axial_directions: np.ndarray,
-                 priors: SubjectPriors, locked: Tuple[int, ...] = ()):
+                 prior_offsets: np.ndarray, priors: SubjectPriors,
+                 locked: Tuple[int, ...] = ()):
         self.digit = digit
         self.structure = DigitStructure.of(LAYOUTS[digit])
         self.start = start
@@ -154,7 +154,6 @@ class DigitParameters:
             start.marker_offsets[self.h_points].ravel(), tilts.ravel()])
         self.prior_lengths = np.asarray(prior_lengths, dtype=float)
         self.prior_offsets = np.asarray(prior_offsets, dtype=float)   # ||h|| per h point
-        self.axial = np.asarray(axial_directions, dtype=float)        # (len(h_points), 3)
         self.priors = priors
         # Prior standard deviation of each parameter (for the determinability report).
         sd = np.empty(self.size)
@@ -175,6 +174,15 @@ class DigitParameters:
         #: Parameters held at their start value (see the class docstring).
         self.fixed = fixed
         self.p0[self.sl_h.start + 2::3][fixed[self.sl_h.start + 2::3]] = 0.0
+        #: The flexion axis of each marker's joint in the marker's segment frame, in the
+        #: reference posture (h's axial prior is along it), shape (len(h_points), 3).
+        self.axial = self.axial_directions(self.p0)
+
+    def axial_directions(self, p: np.ndarray) -> np.ndarray:
+        """Return each marker's joint's flexion axis in its segment frame at the reference."""
+        pose = self.forward(p, self.tilt_reference[None])
+        return np.array([pose.segment_R[0, k].T @ pose.joint_R[0, k][:, 2]
+                         for k in self.h_points])
 
     def geometry(self, p: np.ndarray) -> DigitGeometry:
         """Return the geometry of parameter vector ``p``."""
@@ -842,13 +850,6 @@ def _subsample(n, limit):
     return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
 
 
-def _axial_directions(par: DigitParameters, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Flexion axis of each marker's joint, in the marker's segment frame, at ``theta``."""
-    pose = par.forward(p, theta[None])
-    return np.array([pose.segment_R[0, k].T @ pose.joint_R[0, k][:, 2]
-                     for k in par.h_points])
-
-
 def _estimates(fit: HandFit) -> Tuple[ParameterEstimate, ...]:
     """Report bone lengths, ||h||, first-joint centres and d with their uncertainties."""
     out = []
@@ -912,7 +913,7 @@ def _calibration_from_fit(cal0, fit: HandFit, reference_rows: np.ndarray, refere
             # The CMC joint, which carries no marker, is where the surface chain starts too.
             dc.surface_base = dc.surface_base.copy()
             dc.surface_base[:3, 3] = g.base2bh[:3, 3]
-        axial = _axial_directions(par, fit.p[digit], dc.skeletal_theta_offset)
+        axial = par.axial_directions(fit.p[digit])
         chain = DIGIT_CHAINS[digit]
         for i, k in enumerate(par.h_points):
             offsets[chain.cor_names[k]] = _in_plane_norm(g.marker_offsets[k], axial[i])
@@ -1078,12 +1079,10 @@ def identify_subject(reference: np.ndarray, dynamic: Sequence[np.ndarray],
                      [p[-1] for p in dc.d_poly], 0.0),
             np.asarray(dc.marker_offsets, dtype=float), None, np.asarray(off, dtype=float))
         h_points = np.flatnonzero(~np.isnan(start.marker_offsets).any(axis=1))
-        par = DigitParameters(
+        parameters[digit] = DigitParameters(
             digit, start, np.array([table[digit][b] for b in chain.bones]),
-            np.array([prior_offsets[chain.cor_names[k]] for k in h_points]),
-            np.zeros((len(h_points), 3)), priors, locked[digit])
-        par.axial = _axial_directions(par, par.p0, off)
-        parameters[digit] = par
+            np.array([prior_offsets[chain.cor_names[k]] for k in h_points]), priors,
+            locked[digit])
     from hand_kinematics.kinematics.frames import SIDE_REFLECTION
     cluster = np.asarray(cal0.palm_template, dtype=float)[:3] @ SIDE_REFLECTION[side]
     fit = fit_hand(parameters, cluster, locked, X, theta0)

@@ -114,8 +114,7 @@ def test_parameter_derivatives(calibration, digit):
     rng = np.random.default_rng(4)
     dc = calibration.digits[digit]
     geometry = geometries_from_calibration(calibration)[digit]
-    par = DigitParameters(digit, geometry, dc.bone_lengths, np.full(3, 0.01), np.zeros((3, 3)),
-                          SubjectPriors())
+    par = DigitParameters(digit, geometry, dc.bone_lengths, np.full(3, 0.01), SubjectPriors())
     p = par.p0 + rng.normal(0.0, 0.02, par.size)          # away from zero rotation and tilt
     theta = dc.skeletal_theta_offset + rng.normal(0.0, 0.4, (3, len(LAYOUTS[digit].names)))
     pose = par.forward(p, theta)
