@@ -43,6 +43,11 @@ import numpy as np
 
 #: A BH cluster edge longer than this (m) means the data are not in metres.
 MAX_PLAUSIBLE_CLUSTER_EDGE = 0.5
+#: Default ``HandPipeline.plausibility_limit`` (m): far beyond any marker noise and beyond
+#: the closed form's worst misfit on a real hand (a circle meeting on the wrong branch in a
+#: flexed finger under noise: up to about 45 mm, measured), far below markers of another
+#: body mapped onto hand labels (hundreds of mm, measured on vendor C3D files).
+PLAUSIBILITY_LIMIT = 0.05
 _BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -236,7 +241,7 @@ def forward_model(q, digit, dc):
     return cors_hat, markers_hat, world_frames
 
 
-def model_forward(calibration, q):
+def model_forward(calibration, q, constant_offsets=False):
     """
     Skeletal forward kinematics of the calibrated model in the real {BH}.
 
@@ -246,6 +251,9 @@ def model_forward(calibration, q):
         The identified model.
     q : ndarray, shape (N, 26) or (26,)
         Joint angles (rad), ``JOINTS`` order.
+    constant_offsets : bool
+        Evaluate a fitted ``d_k(q_k)`` at q = 0, as the generated URDF does (which has no
+        joint for the variable part): then these frames are the URDF's forward kinematics.
 
     Returns
     -------
@@ -271,7 +279,10 @@ def model_forward(calibration, q):
     markers = np.full((n, len(LANDMARKS), 3), np.nan)
     for j, digit in enumerate(DIGITS):
         idx = DIGIT_INDEX[digit]
-        pts, hat, jf = forward_model(q[:, idx.joint_slice], digit, calibration.digits[digit])
+        dc = calibration.digits[digit]
+        if constant_offsets:
+            dc = dataclasses.replace(dc, d_poly=[[float(c[-1])] for c in dc.d_poly])
+        pts, hat, jf = forward_model(q[:, idx.joint_slice], digit, dc)
         tips[:, j] = pts[:, -1] @ refl
         for p, slot in enumerate(idx.cor_slots):
             if slot >= 0:
@@ -319,6 +330,11 @@ class HandResult:
     fitted : bool
         True when the per-frame refinement ran: q, CoRs, {BH} and X-hat were fitted to the
         markers, so ``errors`` is a fitted residual, not the independent validation.
+    implausible : ndarray of bool, shape (N, 5)
+        Digits whose markers were all present but do not fit the hand: a marker error (or,
+        for the closed form, a circle gap) beyond ``HandPipeline``'s ``plausibility_limit``.
+        They are invalid (``digit_valid`` False, NaN angles and CoRs); ``errors`` keeps the
+        evidence.
 
     """
 
@@ -335,6 +351,7 @@ class HandResult:
     skeletal_d: np.ndarray
     cor_gap: np.ndarray = None
     fitted: bool = False
+    implausible: np.ndarray = None
 
 
 def _as_slice(rows):
@@ -621,14 +638,29 @@ class HandPipeline:
         (``hand_kinematics.refinement``); 0 (the default) returns the closed form and its
         independent validation. With refinement the joint angles, CoRs, {BH} and X-hat are
         the fitted ones, and ``errors`` is a fitted residual (``HandResult.fitted``).
+    plausibility_limit : float or None
+        A digit whose largest marker error ``||X - X-hat||`` (or, without refinement, whose
+        largest circle gap) exceeds this (m) in a frame does not fit the hand there and is
+        made invalid (``HandResult.implausible``): markers of another body, a wrong label
+        map. Default ``PLAUSIBILITY_LIMIT``; None keeps every digit (no gate).
 
     """
 
     #: Frames per chunk of a long batch (results do not depend on it).
     CHUNK = 1024
 
-    def __init__(self, calibration, refinements=1, cor_order=None, refine_steps=0):
+    def __init__(self, calibration, refinements=1, cor_order=None, refine_steps=0,
+                 plausibility_limit=PLAUSIBILITY_LIMIT):
         cor_order = calibration.cor_order if cor_order is None else cor_order
+        if plausibility_limit is not None:
+            try:
+                plausibility_limit = float(plausibility_limit)
+            except (TypeError, ValueError):
+                plausibility_limit = float('nan')
+            if not np.isfinite(plausibility_limit) or plausibility_limit <= 0:
+                raise ValueError('plausibility_limit must be a positive length (m) or None, '
+                                 f'got {plausibility_limit!r}')
+        self.plausibility_limit = plausibility_limit
         if int(refine_steps) != refine_steps or not 0 <= refine_steps <= 50:
             raise ValueError(f'refine_steps must be an integer in [0, 50], got {refine_steps!r}')
         self.refine_steps = int(refine_steps)
@@ -701,16 +733,60 @@ class HandPipeline:
             X = to_bh(m, bh2w, side)
             out = self._solve(m, X, bh_valid)
         q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap, cor_gap = out
+        # Digits that do not fit the hand even roughly (the closed form's error or gap) are
+        # left out of the refinement, whose {BH} correction they would drag along.
+        errors = norm3(hat_bh - X)
+        implausible = self._implausible(errors, gap, digit_valid, closed_form=True)
         if self._refiner is not None:
+            closed_errors = errors
             with np.errstate(invalid='ignore', divide='ignore'):
                 q, cors_bh, cor_frames, hat_bh, skel_d, bh2w, X = self._refiner.refine(
-                    X, q, digit_valid, bh2w, self.refine_steps)
-        errors = norm3(hat_bh - X)
+                    X, q, digit_valid & ~implausible, bh2w, self.refine_steps)
+            errors = norm3(hat_bh - X)
+            # The digits left out keep the closed form's errors: the evidence.
+            for c, digit in enumerate(DIGITS):
+                rows = implausible[:, c]
+                if rows.any():
+                    cols = list(DIGIT_INDEX[digit].needed)
+                    errors[np.ix_(rows, cols)] = closed_errors[np.ix_(rows, cols)]
+            implausible |= self._implausible(errors, gap, digit_valid & ~implausible)
+        if implausible.any():
+            q, cors_bh, cor_frames, hat_bh, skel_d = (
+                a.copy() for a in (q, cors_bh, cor_frames, hat_bh, skel_d))
+            digit_valid = digit_valid & ~implausible
+            for c, digit in enumerate(DIGITS):
+                rows = implausible[:, c]
+                if rows.any():
+                    idx = DIGIT_INDEX[digit]
+                    q[np.ix_(rows, np.arange(idx.joint_slice.start, idx.joint_slice.stop))] = \
+                        np.nan
+                    skel_d[rows, idx.joint_slice] = 0.0
+                    slots = [s for s in idx.cor_slots if s >= 0]
+                    cors_bh[np.ix_(rows, slots)] = np.nan
+                    cor_frames[np.ix_(rows, slots)] = np.nan
+                    hat_bh[np.ix_(rows, list(idx.needed))] = np.nan
         return HandResult(fitted=self._refiner is not None,
                           q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
                           markers_hat=from_bh(hat_bh, bh2w, side), errors=errors, bh2w=bh2w,
                           bh_valid=bh_valid, digit_valid=digit_valid, gap=gap,
-                          skeletal_d=skel_d, cor_gap=cor_gap)
+                          skeletal_d=skel_d, cor_gap=cor_gap, implausible=implausible)
+
+    def _implausible(self, errors, gap, digit_valid, closed_form=False):
+        """
+        Return the digits (N, 5) whose markers do not fit the hand (see the class).
+
+        ``errors`` of the closed form are judged with its circle gaps; refined (fitted)
+        errors alone.
+        """
+        out = np.zeros(digit_valid.shape, dtype=bool)
+        if self.plausibility_limit is None:
+            return out
+        with np.errstate(invalid='ignore'):
+            worst = np.stack([np.nanmax(np.nan_to_num(errors[:, list(DIGIT_INDEX[d].needed)]),
+                                        axis=1) for d in DIGITS], axis=1)
+            if closed_form:
+                worst = np.fmax(worst, np.nan_to_num(gap))
+        return digit_valid & (worst > self.plausibility_limit)
 
     def _solve(self, m, X, bh_valid):
         """All digits of all frames at once; invalid digits are computed, then masked."""

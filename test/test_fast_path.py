@@ -139,7 +139,9 @@ def test_process_batch_unchanged(reference):
     assert len(names) >= 40
     for name in names:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        result = HandPipeline(cal, cor_order='distal').process(reference[f'{name}/markers'])
+        # The frozen outputs predate the plausibility gate, which some of their cases trip.
+        pipe = HandPipeline(cal, cor_order='distal', plausibility_limit=None)
+        result = pipe.process(reference[f'{name}/markers'])
         for field in RESULT_FIELDS:
             _assert_close(getattr(result, field), reference[f'{name}/{field}'],
                           f'{name} {field}')
@@ -149,7 +151,7 @@ def test_process_chunked_unchanged(reference):
     """A long batch runs in chunks; chunking must not change any number."""
     for name in _case_names(reference)[1::4]:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        pipe = HandPipeline(cal, cor_order='distal')
+        pipe = HandPipeline(cal, cor_order='distal', plausibility_limit=None)
         pipe.CHUNK = 3
         result = pipe.process(reference[f'{name}/markers'])
         for field in RESULT_FIELDS:
@@ -160,7 +162,7 @@ def test_process_chunked_unchanged(reference):
 def test_process_single_frames_unchanged(reference):
     for name in _case_names(reference)[::3]:
         cal = _calibration(reference, str(reference[f'{name}/calibration']))
-        pipe = HandPipeline(cal, cor_order='distal')
+        pipe = HandPipeline(cal, cor_order='distal', plausibility_limit=None)
         markers = reference[f'{name}/markers']
         for i in range(len(markers)):
             result = pipe.process(markers[i])
