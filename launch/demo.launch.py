@@ -18,10 +18,12 @@ Demo on a ROS 2 distro: the mocap simulator feeding hand_kinematics (+ rviz2).
 
     ros2 launch hand_kinematics demo.launch.py use_rviz:=true
 
-Includes ``hand_kinematics.launch.py``, adds ``mocap_simulator`` (S1, D1, D2, D3) and calls
+Includes ``hand_kinematics.launch.py`` (robot_state_publisher, then the node; rviz2 with
+``use_rviz``), adds ``mocap_simulator`` (S1, D1, D2, D3) and calls
 ``/hand_kinematics_node/identify`` once, ``identify_delay`` seconds after start (inside S1:
-the simulator waits for the node's subscription, then holds S1 for ``s1_duration`` s).
-Without a distro, use ``bash scripts/demo.sh`` instead.
+the simulator waits for the node's subscription, then holds S1 for 8 s). Without a distro,
+use ``bash scripts/demo.sh`` instead (or, where ros2launch is installed in the venv,
+``use_rviz:=false use_robot_state_publisher:=false``).
 """
 
 import os
@@ -44,6 +46,7 @@ def generate_launch_description():
         launch_arguments={
             'side': LaunchConfiguration('side'),
             'use_rviz': LaunchConfiguration('use_rviz'),
+            'use_robot_state_publisher': LaunchConfiguration('use_robot_state_publisher'),
             'calibration_file': LaunchConfiguration('calibration_file'),
         }.items())
     simulator = Node(
@@ -72,6 +75,9 @@ def generate_launch_description():
                               description='Replay the simulated trial forever (true/false)'),
         DeclareLaunchArgument('use_rviz', default_value='true',
                               description='Start rviz2 (true/false)'),
+        DeclareLaunchArgument('use_robot_state_publisher', default_value='true',
+                              description='Start robot_state_publisher with the hand URDF '
+                                          '(true/false)'),
         DeclareLaunchArgument('calibration_file', default_value='/tmp/hand_kinematics_demo_'
                                                                 'calibration.yaml',
                               description='Calibration YAML the demo writes (kept out of '

@@ -14,16 +14,23 @@
 #
 # SPDX-License-Identifier: Apache-2.0
 """
-Launch hand_kinematics_node, robot_state_publisher (hand URDF) and optionally rviz2.
+Launch robot_state_publisher (hand URDF), hand_kinematics_node and optionally rviz2.
 
-For ROS 2 distros (Humble, Jazzy, Kilted)::
+For ROS 2 distros (Humble, Jazzy, Kilted), and the plain-Python venv where ros2launch is
+installed (there without robot_state_publisher and rviz2)::
 
     ros2 launch hand_kinematics hand_kinematics.launch.py side:=right use_rviz:=true
+    ros2 launch hand_kinematics hand_kinematics.launch.py use_robot_state_publisher:=false
 
 The URDF given to robot_state_publisher is generated at launch time from the calibration file
 if it exists (``hand_kinematics.urdf.urdf_from_calibration``), otherwise from the default
 hand (``hand_kinematics.identification.default_calibration``). After ``~/identify`` the node
 pushes the identified hand's URDF to robot_state_publisher itself.
+
+robot_state_publisher starts first, and every package an enabled action needs
+(robot_state_publisher, rviz2) is looked up before anything starts: a missing one stops the
+launch with a message naming it and the argument that turns it off, and no
+hand_kinematics_node is left running without it.
 """
 
 import os
@@ -34,6 +41,34 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+
+def _require_packages(packages):
+    """
+    Raise before anything is started if a package that an enabled action runs is missing.
+
+    Parameters
+    ----------
+    packages : list of (str, str)
+        ``(package, how to do without it)`` for every enabled action's package.
+
+    Raises
+    ------
+    RuntimeError
+        Naming every missing package (launch reports it and exits non-zero).
+
+    """
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    missing = []
+    for package, hint in packages:
+        try:
+            get_package_prefix(package)
+        except PackageNotFoundError:
+            missing.append(f'{package} (install it, or {hint})')
+    if missing:
+        raise RuntimeError('hand_kinematics: package(s) not found: ' + '; '.join(missing)
+                           + '. Nothing was started.')
 
 
 def _default_calibration_path(side):
@@ -61,7 +96,18 @@ def _robot_description(context):
     return urdf_from_calibration(calibration, prefix)
 
 
+def _is_true(context, name):
+    """Evaluate a true/false launch argument the way ``IfCondition`` does (else an error)."""
+    return IfCondition(LaunchConfiguration(name)).evaluate(context)
+
+
 def _launch_setup(context, *args, **kwargs):
+    use_state_publisher = _is_true(context, 'use_robot_state_publisher')
+    use_rviz = _is_true(context, 'use_rviz')
+    _require_packages(
+        ([('robot_state_publisher', 'pass use_robot_state_publisher:=false')]
+         if use_state_publisher else [])
+        + ([('rviz2', 'pass use_rviz:=false')] if use_rviz else []))
     side = LaunchConfiguration('side')
     node_parameters = [
         LaunchConfiguration('params_file'),
@@ -74,15 +120,18 @@ def _launch_setup(context, *args, **kwargs):
         package='hand_kinematics', executable='hand_kinematics_node',
         name='hand_kinematics_node', output='screen', parameters=node_parameters,
         remappings=[('markers', LaunchConfiguration('markers_topic'))])
-    state_publisher = Node(
-        package='robot_state_publisher', executable='robot_state_publisher',
-        name='robot_state_publisher', output='screen',
-        parameters=[{'robot_description': _robot_description(context)}])
-    rviz = Node(
-        package='rviz2', executable='rviz2', name='rviz2', output='screen',
-        arguments=['-d', LaunchConfiguration('rviz_config')],
-        condition=IfCondition(LaunchConfiguration('use_rviz')))
-    return [hand_node, state_publisher, rviz]
+    actions = []
+    if use_state_publisher:  # first: it must be running before the node pushes a URDF to it
+        actions.append(Node(
+            package='robot_state_publisher', executable='robot_state_publisher',
+            name='robot_state_publisher', output='screen',
+            parameters=[{'robot_description': _robot_description(context)}]))
+    actions.append(hand_node)
+    if use_rviz:
+        actions.append(Node(
+            package='rviz2', executable='rviz2', name='rviz2', output='screen',
+            arguments=['-d', LaunchConfiguration('rviz_config')]))
+    return actions
 
 
 def generate_launch_description():
@@ -106,6 +155,10 @@ def generate_launch_description():
                               default_value=os.path.join(share, 'config',
                                                          'hand_kinematics.yaml'),
                               description='Parameters file of hand_kinematics_node'),
+        DeclareLaunchArgument('use_robot_state_publisher', default_value='true',
+                              description='Start robot_state_publisher with the hand URDF '
+                                          '(true/false; false where it is not installed or '
+                                          'another one already runs)'),
         DeclareLaunchArgument('use_rviz', default_value='false',
                               description='Start rviz2 with config/hand_kinematics.rviz '
                                           '(true/false)'),

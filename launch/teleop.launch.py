@@ -29,6 +29,12 @@ namespace ``robot`` (TF prefix ``robot/``) that shows the commanded robot hand, 
 transform that places the robot hand ``robot_offset`` m beside the human one in the mocap
 frame, and rviz2 with ``config/teleop.rviz``. The retargeting node waits for
 ``ros2 service call /hand_retargeting_node/enable std_srvs/srv/SetBool "{data: true}"``.
+
+``use_robot_state_publisher:=false`` leaves out both robot_state_publishers and the static
+transform (the visualisation side); ``use_rviz:=false`` leaves out rviz2. The state
+publishers start first, and every package an enabled action needs (robot_state_publisher,
+tf2_ros, rviz2) is looked up before anything starts: a missing one stops the launch with a
+message naming it, and no node is left running without it.
 """
 
 import os
@@ -39,6 +45,39 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+
+def _require_packages(packages):
+    """
+    Raise before anything is started if a package that an enabled action runs is missing.
+
+    Parameters
+    ----------
+    packages : list of (str, str)
+        ``(package, how to do without it)`` for every enabled action's package.
+
+    Raises
+    ------
+    RuntimeError
+        Naming every missing package (launch reports it and exits non-zero).
+
+    """
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    missing = []
+    for package, hint in packages:
+        try:
+            get_package_prefix(package)
+        except PackageNotFoundError:
+            missing.append(f'{package} (install it, or {hint})')
+    if missing:
+        raise RuntimeError('hand_kinematics: package(s) not found: ' + '; '.join(missing)
+                           + '. Nothing was started.')
+
+
+def _is_true(context, name):
+    """Evaluate a true/false launch argument the way ``IfCondition`` does (else an error)."""
+    return IfCondition(LaunchConfiguration(name)).evaluate(context)
 
 
 def _default_calibration_path(side):
@@ -52,6 +91,12 @@ def _launch_setup(context, *args, **kwargs):
     from hand_kinematics.retargeting import load_config, RobotModel
     from hand_kinematics.urdf import urdf_from_calibration
 
+    use_state_publishers = _is_true(context, 'use_robot_state_publisher')
+    use_rviz = _is_true(context, 'use_rviz')
+    hint = 'pass use_robot_state_publisher:=false'
+    _require_packages(
+        ([('robot_state_publisher', hint), ('tf2_ros', hint)] if use_state_publishers else [])
+        + ([('rviz2', 'pass use_rviz:=false')] if use_rviz else []))
     robot = LaunchConfiguration('robot').perform(context)
     robot_urdf = os.path.expanduser(LaunchConfiguration('robot_urdf').perform(context))
     side = load_config(robot).side
@@ -94,10 +139,12 @@ def _launch_setup(context, *args, **kwargs):
                    '--child-frame-id', f'robot/{robot_root}'])
     rviz = Node(
         package='rviz2', executable='rviz2', name='rviz2', output='screen',
-        arguments=['-d', LaunchConfiguration('rviz_config')],
-        condition=IfCondition(LaunchConfiguration('use_rviz')))
-    return [hand_node, human_state_publisher, retargeting_node, robot_state_publisher,
-            beside, rviz]
+        arguments=['-d', LaunchConfiguration('rviz_config')])
+    # The state publishers first: the node pushes the identified URDF to the human one.
+    return (([human_state_publisher, robot_state_publisher, beside]
+             if use_state_publishers else [])
+            + [hand_node, retargeting_node]
+            + ([rviz] if use_rviz else []))
 
 
 def generate_launch_description():
@@ -119,6 +166,10 @@ def generate_launch_description():
         DeclareLaunchArgument('robot_offset', default_value='0.3',
                               description='Robot hand shown this far (m) along y of the '
                                           'marker frame'),
+        DeclareLaunchArgument('use_robot_state_publisher', default_value='true',
+                              description='Start the human and the robot '
+                                          'robot_state_publisher and the static transform '
+                                          'between them (true/false)'),
         DeclareLaunchArgument('use_rviz', default_value='true',
                               description='Start rviz2 with config/teleop.rviz'),
         DeclareLaunchArgument('rviz_config',

@@ -21,13 +21,19 @@
 #      from requirements/venv.txt (a complete lock, installed with --no-deps);
 #   2. the tf2_msgs stand-in (interfaces/tf2_msgs), built with cmake against the venv, only
 #      because the distro's tf2_msgs is absent here;
-#   3. this package, editable, with its console scripts in .venv/bin/.
+#   3. this package, editable, with its console scripts in .venv/bin/;
+#   4. the venv made an ament prefix for it, laid out as colcon installs an ament_python
+#      package (scripts/ament_prefix.py): the ament index marker, real copies of package.xml,
+#      launch/, config/, urdf/ in share/hand_kinematics/, and lib/hand_kinematics/<executable>,
+#      so that ros2 launch, ros2 run and launch_ros find the package (where they exist).
 #
 # Idempotent: a stamp (.venv/.setup-stamp) holds hashes of everything the venv is built from
-# (requirements/*.txt, the interface sources, this script, the Python used; setup.py/setup.cfg).
-# When it matches and the venv imports rclpy, tf2_msgs.msg and hand_kinematics, it exits in
-# seconds. A changed pin, interface or script -> the venv is rebuilt from scratch (under a
-# minute); only setup.py/setup.cfg changed -> just this package is re-installed (seconds).
+# (requirements/*.txt, the interface sources, this script, the Python used; setup.py/setup.cfg;
+# the files copied into the prefix). When it matches and the venv imports rclpy, tf2_msgs.msg
+# and hand_kinematics, it exits in a second. A changed pin, interface or script -> the venv is
+# rebuilt from scratch (under a minute); only setup.py/setup.cfg changed -> just this package
+# is re-installed (seconds); only a launch/config/urdf file or package.xml changed -> just the
+# prefix copy is redone (well under a second).
 #
 # Usage: bash scripts/setup_venv.sh [--force]
 # Environment: PYTHON (interpreter to build the venv from, default python3; must be 3.11),
@@ -46,7 +52,7 @@ FORCE=0
 for arg in "$@"; do
     case "$arg" in
         --force) FORCE=1 ;;
-        -h|--help) sed -n '5,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '17,40p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "setup_venv.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -78,8 +84,10 @@ step() {
 command -v "$PYTHON" >/dev/null 2>&1 || die "Python interpreter '$PYTHON' not found (set PYTHON=...)."
 
 # ---- the stamp: what this venv is built from --------------------------------------------
-# Two parts: "base" (Python, pins, interface sources, this script) -> a change rebuilds the venv;
-# "pkg" (setup.py, setup.cfg) -> a change only re-installs this package (seconds).
+# Three parts: "base" (Python, pins, interface sources, this script) -> a change rebuilds the
+# venv; "pkg" (setup.py, setup.cfg) -> a change only re-installs this package (seconds);
+# "data" (what is copied into the prefix, and the script that copies it) -> a change only
+# redoes the prefix layout.
 compute_base_stamp() {
     (
         cd "$ROOT"
@@ -95,6 +103,14 @@ compute_base_stamp() {
 }
 compute_pkg_stamp() {
     (cd "$ROOT" && sha256sum setup.py setup.cfg) | sha256sum | cut -d' ' -f1
+}
+compute_data_stamp() {
+    (
+        cd "$ROOT"
+        find package.xml resource launch config urdf scripts/ament_prefix.py -type f -print \
+            | LC_ALL=C sort \
+            | while read -r f; do sha256sum "$f"; done
+    ) | sha256sum | cut -d' ' -f1
 }
 
 # ---- locking: several shells (or engineers) may share this work tree ----------------------
@@ -113,10 +129,12 @@ lock() {  # lock -s|-x
 unlock() { command -v flock >/dev/null 2>&1 && flock -u 9 || true; }
 
 WANT_BASE="$(compute_base_stamp)"
-WANT="base=$WANT_BASE pkg=$(compute_pkg_stamp)"
+WANT_PKG="$(compute_pkg_stamp)"
+WANT="base=$WANT_BASE pkg=$WANT_PKG data=$(compute_data_stamp)"
 VPY="$VENV/bin/python"
 up_to_date() {
     [ "$FORCE" = 0 ] && [ "$(cat "$STAMP" 2>/dev/null || true)" = "$WANT" ] \
+        && [ -f "$VENV/share/hand_kinematics/package.xml" ] \
         && "$VPY" -c "$IMPORT_CHECK" >/dev/null 2>&1
 }
 lock -s
@@ -138,10 +156,43 @@ elif [ "$HAVE" = "$WANT" ]; then
     info "stamp matches but '$IMPORT_CHECK' fails: rebuilding."
     HAVE=""
 fi
+# ONLY_PACKAGE=1: the base is unchanged, re-install this package (2: only the prefix layout).
 ONLY_PACKAGE=0
 if [ "$FORCE" = 0 ] && [ "${HAVE%% *}" = "base=$WANT_BASE" ] && [ -x "$VPY" ]; then
     ONLY_PACKAGE=1
+    HAVE_PKG="${HAVE#* }"
+    if [ "${HAVE_PKG%% *}" = "pkg=$WANT_PKG" ] && "$VPY" -c "$IMPORT_CHECK" >/dev/null 2>&1; then
+        ONLY_PACKAGE=2
+    fi
 fi
+
+# ---- the ament prefix layout (also the whole job when only data files changed) -------------
+install_prefix_layout() {
+    # Make the venv an ament prefix for this package, laid out as colcon installs an
+    # ament_python package (not --symlink-install: ros2launch's os.walk does not enter folder
+    # links): the ament index marker, real copies of setup.py's data_files under
+    # share/hand_kinematics/, and lib/hand_kinematics/<executable> for every console script.
+    # scripts/ros_env.sh and test/conftest.py set AMENT_PREFIX_PATH to the venv, so
+    # ament_index_python, ros2 launch / ros2 run and launch_ros find hand_kinematics there.
+    step "lay out hand_kinematics in the venv's ament prefix (share/, lib/)" \
+        "$VPY" "$ROOT/scripts/ament_prefix.py" "$VENV" --python "$VPY"
+    verify_layout() {
+        local share="$VENV/share/hand_kinematics"
+        [ -f "$VENV/share/ament_index/resource_index/packages/hand_kinematics" ] \
+            || { echo "ament index marker missing"; return 1; }
+        for f in package.xml launch/hand_kinematics.launch.py; do
+            [ -f "$share/$f" ] && [ ! -L "$share/$f" ] || { echo "$share/$f missing or a link"; return 1; }
+        done
+        [ -x "$VENV/lib/hand_kinematics/hand_kinematics_node" ] \
+            || { echo "lib/hand_kinematics/hand_kinematics_node missing"; return 1; }
+        find "$share" "$VENV/lib/hand_kinematics" -type l | grep . && { echo "links in the layout"; return 1; }
+        (cd / && env AMENT_PREFIX_PATH="$VENV" "$VPY" -c "
+from ament_index_python.packages import get_package_share_directory as share
+assert share('hand_kinematics') == '$share', share('hand_kinematics')
+print('ament index ok:', share('hand_kinematics'))")
+    }
+    step "verify the prefix layout" verify_layout
+}
 
 # ---- this package (also the whole job when only setup.py / setup.cfg changed) ---------------
 install_package() {
@@ -153,20 +204,7 @@ install_package() {
         "$VPY" -m pip install --no-deps --no-build-isolation --disable-pip-version-check \
         --no-input -e "$ROOT"
 
-    # Make the venv an ament prefix for this package too, as `colcon build --symlink-install`
-    # would: the ament index marker and share/hand_kinematics/ linking the repo's package.xml,
-    # config/, launch/ and urdf/ (links, so edits are live). scripts/ros_env.sh sets
-    # AMENT_PREFIX_PATH to the venv, so ament_index_python finds hand_kinematics and the messages.
-    link_share() {
-        local share="$VENV/share/hand_kinematics"
-        mkdir -p "$VENV/share/ament_index/resource_index/packages" "$share"
-        cp "$ROOT/resource/hand_kinematics" "$VENV/share/ament_index/resource_index/packages/"
-        ln -sfn "$ROOT/package.xml" "$share/package.xml"
-        for d in config launch urdf; do ln -sfn "$ROOT/$d" "$share/$d"; done
-        ls -l "$share"
-    }
-    step "register hand_kinematics in the venv's ament index" link_share
-
+    install_prefix_layout
     verify() {
         (cd / && "$VPY" -c "$IMPORT_CHECK; print('imports ok:', rclpy.__file__)") || return 1
         [ -x "$VENV/bin/hand_kinematics_tool" ] || { echo "console script missing in $VENV/bin"; return 1; }
@@ -174,11 +212,16 @@ install_package() {
     step "verify (imports, console scripts in .venv/bin)" verify
 }
 
-if [ "$ONLY_PACKAGE" = 1 ]; then
+if [ "$ONLY_PACKAGE" != 0 ]; then
     : >"$LOG"
-    info "only setup.py / setup.cfg changed: re-installing hand_kinematics (log: $LOG)"
     rm -f "$STAMP"
-    install_package
+    if [ "$ONLY_PACKAGE" = 2 ]; then
+        info "only files copied into the prefix changed: laying them out again (log: $LOG)"
+        install_prefix_layout
+    else
+        info "only setup.py / setup.cfg changed: re-installing hand_kinematics (log: $LOG)"
+        install_package
+    fi
     echo "$WANT" >"$STAMP"
     info "ready: $VENV"
     exit 0
