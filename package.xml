@@ -10,21 +10,39 @@
   <maintainer email="hand-kinematics@example.com">hand_kinematics maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every package the code imports (hand_kinematics/, launch/) or the launch files run. -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- the Python module tf2_ros (TransformBroadcaster, StaticTransformBroadcaster) -->
+  <exec_depend>tf2_ros_py</exec_depend>
+  <!-- static_transform_publisher (teleop.launch.py) -->
   <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
+  <!-- demo.launch.py calls the node's ~/identify with `ros2 service call` -->
+  <exec_depend>ros2service</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-lxml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- GIF output of `hand_kinematics_tool retarget` (matplotlib's PillowWriter) -->
+  <exec_depend>python3-pil</exec_depend>
+  <!-- Optional, imported only when used, no rosdep keys (pip install ezc3d rosbags
+       yourdfpy): ezc3d (C3D files), rosbags (rosbag2 files), yourdfpy (render with URDF). -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
@@ -33,6 +51,8 @@
   <test_depend>launch_testing</test_depend>
   <test_depend>launch_testing_ros</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
