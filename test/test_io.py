@@ -79,19 +79,64 @@ def test_csv_reads_nan_text_reordered_and_extra_columns(tmp_path, trial, caplog)
     np.testing.assert_allclose(markers[2], trial.markers[2], atol=1e-12)
 
 
-def test_csv_missing_columns_are_named(tmp_path, trial):
-    path = tmp_path / 'trial.csv'
-    write_marker_csv(path, trial.time, trial.markers)
+def _drop_columns(path, names):
+    """Rewrite a CSV without the columns ``names``."""
     lines = path.read_text().splitlines()
-    drop = {MARKER_COLUMNS.index('DIP3_y'), MARKER_COLUMNS.index('Tip1_x'),
-            MARKER_COLUMNS.index('Tip1_y'), MARKER_COLUMNS.index('Tip1_z')}
+    header = lines[0].split(',')
+    drop = {header.index(n) for n in names}
     cut = [','.join(c for i, c in enumerate(line.split(',')) if i not in drop)
            for line in lines]
     path.write_text('\n'.join(cut) + '\n')
+
+
+def _columns(*names):
+    return [f'{n}_{a}' for n in names for a in 'xyz']
+
+
+def test_csv_incomplete_marker_columns_are_named(tmp_path, trial):
+    path = tmp_path / 'trial.csv'
+    write_marker_csv(path, trial.time, trial.markers)
+    _drop_columns(path, ['DIP3_y'] + _columns('Tip1'))
     with pytest.raises(ValueError) as err:
         read_marker_csv(path)
-    assert 'DIP3_y' in str(err.value) and 'Tip1_x/_y/_z' in str(err.value)
-    assert 'MCP2' not in str(err.value)
+    msg = str(err.value)
+    assert "missing column(s) ['DIP3_y']" in msg and 'Tip1' not in msg and 'MCP2' not in msg
+
+
+def test_csv_missing_digit_labels_are_nan_and_named(tmp_path, trial, caplog):
+    """Defect 13: a digit without columns is NaN, with a warning; the others are read."""
+    path = tmp_path / 'trial.csv'
+    write_marker_csv(path, trial.time, trial.markers)
+    _drop_columns(path, _columns('PIP5', 'DIP5', 'Tip5', 'Tip1'))
+    with caplog.at_level(logging.WARNING):
+        time, markers = read_marker_csv(path)
+    gone = [LANDMARKS.index(n) for n in ('PIP5', 'DIP5', 'Tip5', 'Tip1')]
+    assert np.isnan(markers[:, gone]).all()
+    keep = np.delete(np.arange(25), gone)
+    np.testing.assert_allclose(markers[:, keep], trial.markers[:, keep], atol=1e-9)
+    assert "little: no point for ['PIP5', 'DIP5', 'Tip5']: that digit is invalid (NaN)" \
+        in caplog.text
+    assert "thumb: no point for ['Tip1']" in caplog.text and 'ring' not in caplog.text
+    # Only the palm cluster is fatal.
+    _drop_columns(path, _columns('BHy'))
+    with pytest.raises(ValueError, match=r"no point for the palm cluster \['BHy'\]"):
+        read_marker_csv(path)
+
+
+def test_csv_labels_resolve_like_the_node(tmp_path, trial):
+    """Column labels follow the one rule: Subject: prefix, label prefix, label map."""
+    path = tmp_path / 'prefixed.csv'
+    write_marker_csv(path, trial.time, trial.markers)
+    text = path.read_text().splitlines()
+    header = ['time'] + [f'RHand:{c}' for c in text[0].split(',')[1:]]
+    header = [c.replace('RHand:Tip2', 'RHand:IndexTip') for c in header]
+    path.write_text('\n'.join([','.join(header)] + text[1:]) + '\n')
+    _, markers = read_markers(path, {'IndexTip': 'Tip2'})
+    np.testing.assert_allclose(markers, trial.markers, atol=1e-9)
+    _, markers = read_markers(path, {'IndexTip': 'Tip2'}, label_prefix='RHand:')
+    np.testing.assert_allclose(markers, trial.markers, atol=1e-9)
+    with pytest.raises(ValueError, match='palm cluster'):
+        read_markers(path, {'IndexTip': 'Tip2'}, label_prefix='LHand:')
 
 
 def test_csv_non_numeric_cell_names_row_and_column(tmp_path, trial):
@@ -142,7 +187,7 @@ def test_c3d_round_trip_honours_units(tmp_path, trial, units):
     np.testing.assert_allclose(markers, m, atol=1e-6, equal_nan=True)
 
 
-def test_c3d_subject_prefix_and_label_map(tmp_path, trial):
+def test_c3d_subject_prefix_and_label_map(tmp_path, trial, caplog):
     pytest.importorskip('ezc3d', reason=EZC3D_REASON)
     from hand_kinematics.io.c3d import read_c3d, write_c3d
     theirs = {'RH_Index_Tip': 'Tip2', 'RH_Thumb_Tip': 'Tip1'}
@@ -152,15 +197,57 @@ def test_c3d_subject_prefix_and_label_map(tmp_path, trial):
     m = np.concatenate([trial.markers[:, ::-1], trial.markers[:, :1] + 0.5], axis=1)
     path = tmp_path / 'vicon.c3d'
     write_c3d(path, trial.time, m, units='mm', labels=labels)
-    with pytest.raises(ValueError) as err:
-        read_c3d(path)
-    msg = str(err.value)
-    assert "'Tip1'" in msg and "'Tip2'" in msg and 'Sub01:RH_Index_Tip' in msg
-    assert "'MCP2'" not in msg.split(';')[0]
+    # Without the map, Tip1 and Tip2 are NaN and named, with the labels that resolved to
+    # nothing; the rest is read.
+    with caplog.at_level(logging.WARNING):
+        _, markers = read_c3d(path)
+    tips = [LANDMARKS.index('Tip1'), LANDMARKS.index('Tip2')]
+    assert np.isnan(markers[:, tips]).all()
+    keep = np.delete(np.arange(25), tips)
+    np.testing.assert_allclose(markers[:, keep], trial.markers[:, keep], atol=1e-6)
+    assert "thumb: no point for ['Tip1']" in caplog.text
+    assert "index: no point for ['Tip2']" in caplog.text
+    assert 'Sub01:RH_Index_Tip' in caplog.text and 'MCP2' not in caplog.text
     map_file = tmp_path / 'map.yaml'
     map_file.write_text('RH_Index_Tip: Tip2\nRH_Thumb_Tip: Tip1\n')
     _, markers = read_markers(path, load_label_map(map_file))
     np.testing.assert_allclose(markers, trial.markers, atol=1e-6)
+
+
+def test_c3d_missing_digit_and_palm(tmp_path, trial, caplog):
+    """Defect 13: a C3D file without a digit's labels is read, that digit NaN and named."""
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
+    from hand_kinematics.io.c3d import read_c3d, write_c3d
+    drop = [LANDMARKS.index(n) for n in ('MCP4', 'PIP4', 'DIP4', 'Tip4', 'DIP2')]
+    keep = [i for i in range(25) if i not in drop]
+    path = tmp_path / 'reduced.c3d'
+    write_c3d(path, trial.time, trial.markers[:, keep], labels=[LANDMARKS[i] for i in keep])
+    with caplog.at_level(logging.WARNING):
+        _, markers = read_c3d(path)
+    assert np.isnan(markers[:, drop]).all()
+    np.testing.assert_allclose(markers[:, keep], trial.markers[:, keep], atol=1e-6)
+    assert "ring: no point for ['MCP4', 'PIP4', 'DIP4', 'Tip4']" in caplog.text
+    assert "index: no point for ['DIP2']" in caplog.text
+    no_palm = [i for i in range(25) if LANDMARKS[i] != 'BH0']
+    write_c3d(path, trial.time, trial.markers[:, no_palm],
+              labels=[LANDMARKS[i] for i in no_palm])
+    with pytest.raises(ValueError, match=r"reduced.c3d: no point for the palm cluster \['BH0'\]"):
+        read_c3d(path)
+
+
+def test_c3d_two_subjects_need_a_prefix(tmp_path, trial):
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
+    from hand_kinematics.io.c3d import read_c3d, write_c3d
+    labels = [f'RHand:{n}' for n in LANDMARKS] + [f'LHand:{n}' for n in LANDMARKS]
+    m = np.concatenate([trial.markers, trial.markers + 1.0], axis=1)
+    path = tmp_path / 'two.c3d'
+    write_c3d(path, trial.time, m, labels=labels)
+    with pytest.raises(ValueError, match=r"ambiguous: \{'BH0': \['RHand:BH0', 'LHand:BH0'\]"):
+        read_c3d(path)
+    _, right = read_c3d(path, label_prefix='RHand:')
+    _, left = read_markers(path, label_prefix='LHand:')
+    np.testing.assert_allclose(right, trial.markers, atol=1e-6)
+    np.testing.assert_allclose(left, trial.markers + 1.0, atol=1e-6)
 
 
 def test_label_map_values_must_be_canonical(tmp_path):

@@ -119,26 +119,68 @@ def test_read_back_equals_simulation(tmp_path, trials, storage):
     np.testing.assert_array_equal(markers_file, markers)
 
 
-def test_prefix_label_map_and_millimetres(tmp_path, trials):
+def test_prefix_label_map_and_millimetres(tmp_path, trials, caplog):
     d2 = trials[1]
     markers = d2.markers[:20]
     labels = [f'Subject:{lab}' for lab in LANDMARKS]
     labels[LANDMARKS.index('Tip2')] = 'Subject:IndexTip'
     bag = write_bag(tmp_path / 'mm_bag', markers, labels=labels, scale=1000.0,
                     storage=StoragePlugin.MCAP)
-    with pytest.raises(ValueError, match='Tip2'):
-        read_rosbag(bag, unit_scale=0.001)
+    with caplog.at_level(logging.WARNING):
+        _, got = read_rosbag(bag, unit_scale=0.001)
+    assert "index: no point for ['Tip2']" in caplog.text and 'Subject:IndexTip' in caplog.text
+    assert np.isnan(got[:, LANDMARKS.index('Tip2')]).all()
     _, got = read_rosbag(bag, label_map={'IndexTip': 'Tip2'}, unit_scale=0.001)
+    np.testing.assert_allclose(got, markers, rtol=0, atol=1e-12)
+    # The node's label_prefix and label_map entries give the same.
+    _, got = read_rosbag(bag, label_map=['IndexTip=Tip2'], unit_scale=0.001,
+                         label_prefix='Subject:')
     np.testing.assert_allclose(got, markers, rtol=0, atol=1e-12)
 
 
-def test_missing_label_is_named(tmp_path, trials):
+def test_missing_digit_is_nan_and_named(tmp_path, trials, caplog):
+    """Defect 13: a bag without a digit's labels is read, that digit NaN and named."""
     markers = trials[1].markers[:5].copy()
-    markers[:, LANDMARKS.index('DIP3')] = np.nan
+    gone = [LANDMARKS.index(n) for n in ('DIP3', 'MCP5', 'PIP5', 'DIP5', 'Tip5')]
+    markers[:, gone] = np.nan
     bag = write_bag(tmp_path / 'gap_bag', markers)
-    with pytest.raises(ValueError, match=r"no point for \['DIP3'\]") as info:
+    with caplog.at_level(logging.WARNING):
+        _, got = read_rosbag(bag)
+    np.testing.assert_allclose(got, markers, rtol=0, atol=1e-12, equal_nan=True)
+    assert "middle: no point for ['DIP3']" in caplog.text
+    assert "little: no point for ['MCP5', 'PIP5', 'DIP5', 'Tip5']" in caplog.text
+    markers[:, LANDMARKS.index('BHx')] = np.nan
+    bag = write_bag(tmp_path / 'no_palm_bag', markers)
+    with pytest.raises(ValueError, match=r"no point for the palm cluster \['BHx'\]") as info:
         read_rosbag(bag)
-    assert 'PIP3' in str(info.value)  # the labels found are listed
+    assert "'PIP3'" in str(info.value)  # the labels found are listed
+
+
+def test_bag_resolves_like_the_live_node(tmp_path, trials):
+    """A bag of the live topic (two subjects, prefixes) resolves as the node's resolver."""
+    from hand_kinematics.labels import LabelResolver
+    markers = trials[1].markers[:4]
+    labels = [f'RHand:{n}' for n in LANDMARKS] + [f'LHand:{n}' for n in LANDMARKS]
+    both = np.concatenate([markers, markers + 1.0], axis=1)
+    array = STORE.types[MARKER_ARRAY]
+    path = tmp_path / 'two_bag'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/markers', MARKER_ARRAY, typestore=STORE)
+        for frame, stamp in zip(both, _stamps_ns(len(both))):
+            items = [_marker(lab, xyz, stamp) for lab, xyz in zip(labels, frame)]
+            writer.write(conn, stamp, STORE.serialize_cdr(array(markers=items), MARKER_ARRAY))
+    for prefix, expected in (('RHand:', markers), ('LHand:', markers + 1.0)):
+        _, got = read_rosbag(path, label_prefix=prefix)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+        resolver = LabelResolver((), prefix)
+        live = np.full((25, 3), np.nan)
+        for label, xyz in zip(labels, both[0]):
+            if resolver(label) >= 0:
+                live[resolver(label)] = xyz
+        np.testing.assert_array_equal(got[0], live)
+    # No prefix: every label is given twice in every frame, the palm cluster too.
+    with pytest.raises(ValueError, match=r"ambiguous: {'BH0': \['LHand:BH0', 'RHand:BH0'\]"):
+        read_rosbag(path)
 
 
 def test_gaps_duplicates_and_other_frames(tmp_path, trials, caplog):
@@ -197,7 +239,7 @@ def test_label_from_text_field(tmp_path, trials):
             writer.write(conn, stamp, STORE.serialize_cdr(array(markers=items), MARKER_ARRAY))
     _, got = read_rosbag(path, label_source='text')
     np.testing.assert_allclose(got, markers, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match='no point for'):
+    with pytest.raises(ValueError, match='no point for the palm cluster'):
         read_rosbag(path)
 
 

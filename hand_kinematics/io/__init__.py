@@ -66,7 +66,7 @@ def load_label_map(path):
     return {str(k): str(v) for k, v in data.items()}
 
 
-def read_markers(path, label_map=None, topic=None):
+def read_markers(path, label_map=None, topic=None, label_prefix=''):
     """
     Read a marker trial: CSV or C3D by file name extension, or a rosbag2.
 
@@ -79,25 +79,31 @@ def read_markers(path, label_map=None, topic=None):
         ``{their_label: canonical_label}``.
     topic : str, optional
         rosbag2 only: the MarkerArray topic; default the only one in the bag.
+    label_prefix : str
+        Subject prefix of the labels (e.g. ``'RHand:'``); empty: a ``Subject:`` prefix is
+        stripped from any label that has one. Labels resolve by ``hand_kinematics.labels``,
+        the live node's rule, in every format.
 
     Returns
     -------
     time : ndarray, shape (N,)
         Sample times (s).
     markers : ndarray, shape (N, 25, 3)
-        Marker positions (m), ``LANDMARKS`` order; NaN where missing.
+        Marker positions (m), ``LANDMARKS`` order; NaN where missing, and in every frame
+        for a canonical label the file does not have (one warning line per digit).
 
     Raises
     ------
     ValueError
-        For an unknown extension or a file that does not parse.
+        For an unknown extension, a file that does not parse, or a file without the palm
+        cluster BH0, BHx, BHy.
     FileNotFoundError
         If the file does not exist.
 
     """
     if os.path.isdir(path):
         from hand_kinematics.io.rosbag import read_rosbag
-        return read_rosbag(path, topic=topic, label_map=label_map)
+        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix)
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if not ext and not os.path.exists(path):
         raise FileNotFoundError(f'no such file or rosbag2 folder: {path}')
@@ -108,12 +114,12 @@ def read_markers(path, label_map=None, topic=None):
         raise FileNotFoundError(f'no such file: {path}')
     if MARKER_FORMATS[ext] == 'rosbag2':
         from hand_kinematics.io.rosbag import read_rosbag
-        return read_rosbag(path, topic=topic, label_map=label_map)
+        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix)
     if ext == '.c3d':
         from hand_kinematics.io.c3d import read_c3d
-        return read_c3d(path, label_map)
+        return read_c3d(path, label_map, label_prefix)
     from hand_kinematics.io.markers_csv import read_marker_csv
-    return read_marker_csv(path, label_map)
+    return read_marker_csv(path, label_map, label_prefix)
 
 
 __all__ = ['MARKER_FORMATS', 'load_label_map', 'read_markers']

@@ -16,12 +16,11 @@
 """
 Marker trials from C3D files (through ezc3d), matched to the canonical labels.
 
-Label matching, for each canonical label of ``LANDMARKS``, first hit wins:
-
-1. a file label equal to it;
-2. a file label equal to it after stripping a ``Subject:`` prefix (text up to the last ':');
-3. a file label (as is, or stripped) that the optional ``label_map`` ``{their: canonical}``
-   maps to it.
+Point labels resolve to the canonical labels by the package's one rule
+(``hand_kinematics.labels``: the label map on the whole label, the canonical label itself,
+then the same after stripping the ``label_prefix`` or, with none, a ``Subject:`` prefix). A
+canonical label that no point resolves to (or that several do) is NaN, with one warning line
+per digit; only a missing palm cluster (BH0, BHx, BHy) is an error.
 
 Units come from ``POINT:UNITS`` (``mm``, ``cm`` or ``m``); the result is always metres. A
 sample whose ezc3d residual is negative, or whose three coordinates are exactly zero (the
@@ -31,10 +30,15 @@ C3D convention of older writers for an invalid point), is missing (NaN). Time is
 ``ezc3d`` is imported only when a C3D file is read or written.
 """
 
+import logging
 import os
 
+from hand_kinematics.io.atomic import atomic_target
+from hand_kinematics.labels import match_labels
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
+
+_LOG = logging.getLogger(__name__)
 
 #: POINT:UNITS values understood, and their factor to metres.
 UNIT_FACTORS = {'mm': 0.001, 'cm': 0.01, 'm': 1.0}
@@ -66,68 +70,7 @@ def _file_labels(point):
     return [str(label).strip() for label in labels]
 
 
-def _strip_prefix(label):
-    return label.rsplit(':', 1)[-1].strip()
-
-
-def match_labels(file_labels, label_map=None, what='C3D labels'):
-    """
-    Return, for each canonical label, the index of its file label.
-
-    Parameters
-    ----------
-    file_labels : sequence of str
-        Labels in the file, in its point order.
-    label_map : dict, optional
-        ``{their_label: canonical_label}``.
-    what : str
-        What the labels are, for the error message (the rosbag2 reader shares this).
-
-    Returns
-    -------
-    index : list of int, length 25
-        Position in ``file_labels`` of each label of ``LANDMARKS``.
-
-    Raises
-    ------
-    ValueError
-        If ``label_map`` maps to a non-canonical label, or a canonical label has no match
-        (the message lists the missing ones and the labels the file has).
-
-    """
-    label_map = dict(label_map or {})
-    bad = sorted(str(v) for v in label_map.values() if v not in LANDMARKS)
-    if bad:
-        raise ValueError(f'label map: {bad} are not canonical labels; expected {list(LANDMARKS)}')
-    stripped = [_strip_prefix(label) for label in file_labels]
-    index = []
-    missing = []
-    for canonical in LANDMARKS:
-        found = None
-        for i, label in enumerate(file_labels):
-            if label == canonical:
-                found = i
-                break
-        if found is None:
-            for i, label in enumerate(stripped):
-                if label == canonical:
-                    found = i
-                    break
-        if found is None:
-            for i, (label, short) in enumerate(zip(file_labels, stripped)):
-                if label_map.get(label) == canonical or label_map.get(short) == canonical:
-                    found = i
-                    break
-        if found is None:
-            missing.append(canonical)
-        index.append(found)
-    if missing:
-        raise ValueError(f'{what}: no point for {missing}; the file has {list(file_labels)}'
-                         ' (give a label map {their_label: canonical} for other names)')
-    return index
-
-
-def read_c3d(path, label_map=None):
+def read_c3d(path, label_map=None, label_prefix=''):
     """
     Read the 25 canonical markers from a C3D file.
 
@@ -136,21 +79,26 @@ def read_c3d(path, label_map=None):
     path : str or os.PathLike
         The C3D file.
     label_map : dict, optional
-        ``{their_label: canonical_label}`` (see the module docstring for the matching order).
+        ``{their_label: canonical_label}`` (``hand_kinematics.labels`` for the rule).
+    label_prefix : str
+        Subject prefix of the point labels (e.g. ``'RHand:'``); empty: a ``Subject:``
+        prefix is stripped from any label that has one.
 
     Returns
     -------
     time : ndarray, shape (N,)
         Sample times (s).
     markers : ndarray, shape (N, 25, 3)
-        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing.
+        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing, and for
+        every frame of a canonical label the file has no (unique) point for (logged).
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If the file cannot be read as C3D, its units are unknown, or labels are missing.
+        If the file cannot be read as C3D, its units are unknown, or it has no point for a
+        label of the palm cluster BH0, BHx, BHy.
 
     """
     path = os.fspath(path)
@@ -162,22 +110,26 @@ def read_c3d(path, label_map=None):
     except Exception as exc:  # noqa: BLE001 - ezc3d raises plain RuntimeError/IOError
         raise ValueError(f'{path}: cannot read as C3D ({exc})') from None
     point = c3d['parameters']['POINT']
-    labels = _file_labels(point)
-    index = match_labels(labels, label_map)
+    match = match_labels(_file_labels(point), label_map, label_prefix)
+    for line in match.check(path):
+        _LOG.warning('%s', line)
+    slots = [k for k, i in enumerate(match.index) if i >= 0]
+    index = [match.index[k] for k in slots]
     units = _param(point, 'UNITS', ['mm']) or ['mm']
     unit = str(units[0]).strip().lower() if len(units) else 'mm'
     if unit not in UNIT_FACTORS:
         raise ValueError(f'{path}: POINT:UNITS is {unit!r}; expected one of '
                          f'{sorted(UNIT_FACTORS)}')
     points = np.asarray(c3d['data']['points'], dtype=float)  # (4, n_points, n_frames)
-    xyz = points[:3][:, index].transpose(2, 1, 0) * UNIT_FACTORS[unit]  # (N, 25, 3)
+    found = points[:3][:, index].transpose(2, 1, 0) * UNIT_FACTORS[unit]  # (N, K, 3)
     meta = c3d['data'].get('meta_points') or {}
     residuals = meta.get('residuals')
-    invalid = np.all(xyz == 0.0, axis=-1)
+    invalid = np.all(found == 0.0, axis=-1)
     if residuals is not None and np.size(residuals):
-        res = np.asarray(residuals, dtype=float)[0][index].T  # (N, 25)
+        res = np.asarray(residuals, dtype=float)[0][index].T  # (N, K)
         invalid |= res < 0
-    xyz = np.where(invalid[..., None], np.nan, xyz)
+    xyz = np.full((found.shape[0], len(LANDMARKS), 3), np.nan)
+    xyz[:, slots] = np.where(invalid[..., None], np.nan, found)
     rate = float(np.ravel(_param(point, 'RATE', [0.0]) or [0.0])[0])
     if not np.isfinite(rate) or rate <= 0:
         rate = float(c3d['header']['points'].get('frame_rate', 0.0))
@@ -234,17 +186,8 @@ def write_c3d(path, time, markers, units='mm', labels=None, residuals=None):
     c3d['data']['meta_points'] = {
         'residuals': res.T[None].copy(),
         'camera_masks': np.zeros((7, len(labels), len(time)), dtype=bool)}
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f'output folder does not exist: {folder}')
-    tmp = os.path.join(folder, f'.{os.path.basename(path)}.{os.getpid()}.tmp.c3d')
-    try:
+    with atomic_target(path, suffix='.c3d') as tmp:
         c3d.write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
-__all__ = ['UNIT_FACTORS', 'match_labels', 'read_c3d', 'write_c3d']
+__all__ = ['UNIT_FACTORS', 'read_c3d', 'write_c3d']

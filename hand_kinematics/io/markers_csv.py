@@ -16,10 +16,14 @@
 """
 Marker trials as CSV files, and the numeric-table helpers the other CSV formats share.
 
-Format (fixed): a header row, then one row per frame. Column ``time`` (s), then
+Format: a header row, then one row per frame. Column ``time`` (s), then
 ``<Label>_x, <Label>_y, <Label>_z`` for the 25 canonical labels in ``LANDMARKS`` order, in
-metres. A missing marker is an empty cell (or ``nan``). Unknown extra columns are ignored
-with a warning; the column order in a file may differ from the canonical one.
+metres (as written). A missing marker is an empty cell (or ``nan``). When reading, the
+column order may differ from the canonical one, and the ``<Label>`` of each column triple
+resolves to a canonical label by the package's one rule (``hand_kinematics.labels``: label
+map, label prefix or ``Subject:`` prefix). Columns that resolve to no canonical label are
+ignored with a warning; a canonical label without its three columns is NaN in every frame,
+with one warning line per digit (only a missing palm cluster BH0, BHx, BHy is an error).
 
 Reading uses ``numpy.loadtxt`` (C parser) on the file with empty cells replaced by ``nan``,
 so 100k-frame trials load in about a second; only when that fails is the file re-read cell
@@ -33,6 +37,7 @@ import logging
 import os
 
 from hand_kinematics.io.atomic import atomic_write_text
+from hand_kinematics.labels import match_labels, parse_label_map, resolve_label
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
@@ -196,21 +201,17 @@ def select_columns(path, columns, data, wanted, what):
     return data[:, [lookup[c] for c in wanted]]
 
 
-def _rename_columns(columns, label_map):
-    """Rename ``<their>_x`` columns to ``<canonical>_x`` through ``{their: canonical}``."""
-    if not label_map:
-        return columns
-    out = []
-    for c in columns:
-        base, sep, axis = c.rpartition('_')
-        if sep and axis in AXES and base in label_map:
-            out.append(f'{label_map[base]}_{axis}')
-        else:
-            out.append(c)
-    return out
+def _column_triples(columns):
+    """Return ``{label: {axis: column index}}`` of the ``<label>_<axis>`` columns, in order."""
+    triples = {}
+    for i, name in enumerate(columns):
+        base, sep, axis = name.rpartition('_')
+        if sep and base and axis in AXES:
+            triples.setdefault(base, {})[axis] = i
+    return triples
 
 
-def read_marker_csv(path, label_map=None):
+def read_marker_csv(path, label_map=None, label_prefix=''):
     """
     Read a marker trial.
 
@@ -220,32 +221,58 @@ def read_marker_csv(path, label_map=None):
         The CSV file (format in the module docstring).
     label_map : dict, optional
         ``{their_label: canonical_label}`` for files whose columns use other labels.
+    label_prefix : str
+        Subject prefix of the column labels (e.g. ``'RHand:'``); empty: a ``Subject:``
+        prefix is stripped from any label that has one.
 
     Returns
     -------
     time : ndarray, shape (N,)
         Sample times (s).
     markers : ndarray, shape (N, 25, 3)
-        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing.
+        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing, and in
+        every frame for a canonical label without columns (logged, by digit).
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        Missing columns (named), a non-numeric cell (row and column named), or a missing or
-        non-finite time.
+        No ``time`` column, a marker with some of its three columns only (named), no columns
+        for a label of the palm cluster (BH0, BHx, BHy), a non-numeric cell (row and column
+        named), or a missing or non-finite time.
 
     """
     columns, data = read_table(path, 'marker CSV')
-    columns = _rename_columns(columns, label_map)
-    table = select_columns(path, columns, data, MARKER_COLUMNS, 'the marker CSV')
-    time = table[:, 0].copy()
+    if 'time' not in columns:
+        raise ValueError(f"{path}: the marker CSV is missing column(s) ['time']")
+    label_map = parse_label_map(label_map)
+    triples = _column_triples(columns)
+    complete = [base for base, axes in triples.items() if len(axes) == len(AXES)]
+    match = match_labels(complete, label_map, label_prefix)
+    partial = [f'{base}_{a}' for base, axes in triples.items() if len(axes) < len(AXES)
+               and resolve_label(base, label_map, label_prefix) is not None
+               for a in AXES if a not in axes]
+    if partial:
+        raise ValueError(f'{path}: the marker CSV is missing column(s) {_group_axes(partial)} '
+                         '(a marker needs all three of its _x, _y and _z columns)')
+    for line in match.check(os.fspath(path)):
+        _LOG.warning('%s', line)
+    used = {columns.index('time')}
+    markers = np.full((data.shape[0], len(LANDMARKS), 3), np.nan)
+    for k, i in enumerate(match.index):
+        if i >= 0:
+            cols = [triples[complete[i]][a] for a in AXES]
+            markers[:, k] = data[:, cols]
+            used.update(cols)
+    extra = [c for j, c in enumerate(columns) if j not in used]
+    if extra:
+        _LOG.warning('%s: ignoring unknown column(s) %s', path, extra)
+    time = data[:, columns.index('time')].copy()
     bad = np.flatnonzero(~np.isfinite(time))
     if len(bad):
         raise ValueError(f"{path}: column 'time' is empty or not finite in {len(bad)} "
                          f'row(s), first at row {bad[0] + 2}')
-    markers = table[:, 1:].reshape(len(time), len(LANDMARKS), 3)
     return time, np.ascontiguousarray(markers)
 
 

@@ -22,12 +22,15 @@ folder, or one ``.db3`` / ``.mcap`` storage file) is read here with the pure-Pyt
 
 Each message is one frame. Its time is the ``header.stamp`` of its first marker (s), or the
 bag's receive time when that stamp is zero; frames are sorted by time. The label of each
-marker is its ``ns`` (default) or ``text`` field, matched to the canonical labels exactly as
-the C3D reader does (:func:`hand_kinematics.io.c3d.match_labels`: exact, then after
-stripping a ``Subject:`` prefix, then through the label map). Positions are
-``pose.position`` times ``unit_scale`` (metres). A marker missing in a frame is NaN; a label
-given twice in one frame is NaN in that frame; markers whose ``header.frame_id`` differs from
-the first marker's of the bag are ignored. Each of these is logged once, with a count.
+marker is its ``ns`` (default) or ``text`` field, resolved by the live node's own resolver
+(:class:`hand_kinematics.labels.LabelResolver`, marker by marker and frame by frame), so a
+bag recorded from the node's topic resolves offline as the node resolved it, given the same
+``label_map`` and ``label_prefix``. Positions are ``pose.position`` times ``unit_scale``
+(metres). A marker missing in a frame is NaN; two markers resolving to one label in a frame
+are NaN in that frame; markers whose ``header.frame_id`` differs from the first marker's of
+the bag are ignored. Each of these is logged once, with a count. A canonical label that no
+frame gives is NaN throughout, with one warning line per digit; only a missing palm cluster
+(BH0, BHx, BHy) is an error.
 
 Messages are deserialised with the message definitions stored in the bag when it has them
 (mcap; sqlite3 bags of version 9), else with the ``rosbags`` type store of the bag's ROS
@@ -38,7 +41,7 @@ import logging
 import os
 from pathlib import Path
 
-from hand_kinematics.io.c3d import match_labels
+from hand_kinematics.labels import check_absent, LabelResolver, match_labels
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
@@ -168,7 +171,8 @@ def _read_frames(path, reader, typesys, connections, label_source):
     return frames, empty
 
 
-def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=1.0):
+def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=1.0,
+                label_prefix=''):
     """
     Read the 25 canonical markers from a rosbag2 recording of MarkerArray messages.
 
@@ -180,18 +184,22 @@ def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=
         The MarkerArray topic; default the only ``visualization_msgs/msg/MarkerArray``
         topic of the bag.
     label_map : dict, optional
-        ``{their_label: canonical_label}`` (see the module docstring for the matching order).
+        ``{their_label: canonical_label}`` (``hand_kinematics.labels`` for the rule).
     label_source : {'ns', 'text'}
         The marker field that carries the label.
     unit_scale : float
         Factor from the bag's unit to metres (1.0; 0.001 for millimetres).
+    label_prefix : str
+        Subject prefix of the labels (the node's ``label_prefix``); empty: a ``Subject:``
+        prefix is stripped from any label that has one.
 
     Returns
     -------
     time : ndarray, shape (N,)
         Frame times (s), increasing.
     markers : ndarray, shape (N, 25, 3)
-        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing.
+        Marker positions (m), ``LANDMARKS`` order; NaN where a marker is missing (in every
+        frame for a canonical label no frame gives: logged, by digit).
 
     Raises
     ------
@@ -199,8 +207,9 @@ def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=
         If the path does not exist.
     ValueError
         If the path is not a rosbag2, the topic is missing or ambiguous or not a MarkerArray,
-        a message does not deserialise (truncated data), or canonical labels are missing
-        from every frame (the message lists them and the labels found).
+        a message does not deserialise (truncated data), ``label_map`` does not parse, or
+        no frame gives a label of the palm cluster BH0, BHx, BHy (the message lists the
+        labels found).
 
     """
     if label_source not in LABEL_SOURCES:
@@ -211,6 +220,7 @@ def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f'no such rosbag2: {path}')
+    resolver = LabelResolver(label_map, label_prefix)  # the live node's rule, per marker
     rosbag2, typesys = _rosbags()
     reader = _open_reader(rosbag2, path)
     try:
@@ -224,43 +234,45 @@ def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=
         return np.zeros(0), np.zeros((0, len(LANDMARKS), 3))
 
     reference_frame = frames[0][2][0]
-    labels = list(dict.fromkeys(label for frame in frames for label in frame[1]))
-    try:
-        index = match_labels(labels, label_map, what=f'marker {label_source} labels')
-    except ValueError as exc:
-        raise ValueError(f'{path}: topic {topic!r}: {exc}') from None
-    slot = {labels[i]: k for k, i in enumerate(index)}
-
     frames.sort(key=lambda frame: frame[0])  # stable: equal stamps keep the bag order
     time = np.array([frame[0] for frame in frames])
     markers = np.full((len(frames), len(LANDMARKS), 3), np.nan)
+    present = np.zeros(len(LANDMARKS), dtype=bool)
+    ambiguous = {}
     other_frame = 0
     duplicated = 0
     for n, (_, frame_labels, frame_ids, xyz) in enumerate(frames):
-        seen = {}
+        hits = {}
         for label, frame_id, row in zip(frame_labels, frame_ids, xyz):
             if frame_id != reference_frame:
                 other_frame += 1
                 continue
-            k = slot.get(label)
-            if k is None:
-                continue
-            if k in seen:
-                seen[k] = None
-                continue
-            seen[k] = row
-        for k, row in seen.items():
-            if row is None:
-                duplicated += 1
+            k = resolver(label)
+            if k >= 0:
+                hits.setdefault(k, []).append((label, row))
+        for k, given in hits.items():
+            if len(given) == 1:
+                markers[n, k] = given[0][1]
+                present[k] = True
             else:
-                markers[n, k] = row
+                duplicated += 1
+                ambiguous.setdefault(LANDMARKS[k], set()).update(label for label, _ in given)
     markers *= unit_scale
+    source = f'{path}: topic {topic!r}'
     if other_frame:
         _LOG.warning("%s: %s: ignored %d marker(s) not in frame_id %r (the first marker's)",
                      path, topic, other_frame, reference_frame)
     if duplicated:
-        _LOG.warning('%s: %s: %d label(s) given more than once in a frame (set to NaN there)',
-                     path, topic, duplicated)
+        _LOG.warning('%s: %s: %d label(s) given more than once in a frame (set to NaN there): '
+                     '%s', path, topic, duplicated,
+                     {k: sorted(v) for k, v in ambiguous.items()})
+    labels = list(dict.fromkeys(label for frame in frames for label in frame[1]))
+    unknown = match_labels(labels, resolver.label_map, label_prefix).unknown
+    absent = [name for name, seen in zip(LANDMARKS, present) if not seen]
+    duplicates = {k: tuple(sorted(v)) for k, v in ambiguous.items()}
+    for line in check_absent(absent, f'{source}: marker {label_source} labels', labels,
+                             duplicates, unknown):
+        _LOG.warning('%s', line)
     return time, np.ascontiguousarray(markers)
 
 
