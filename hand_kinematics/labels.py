@@ -61,7 +61,8 @@ PALM_CLUSTER = ('BH0', 'BHx', 'BHy')
 #: The landmarks of each digit, ``DIGITS`` order: its chain markers (what processing needs),
 #: and for the thumb also the BT cluster's BTx and BTy (used by identification only).
 DIGIT_LANDMARKS = {
-    d: tuple(m for m in DIGIT_CHAINS[d].markers if m) + (('BTx', 'BTy') if d == 'thumb' else ())
+    d: tuple(sorted([m for m in DIGIT_CHAINS[d].markers if m]
+                    + (['BTx', 'BTy'] if d == 'thumb' else []), key=LANDMARKS.index))
     for d in DIGITS}
 
 #: Largest number of labels a ``LabelResolver`` remembers (a source inventing labels must not

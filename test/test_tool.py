@@ -272,7 +272,7 @@ def test_user_error_missing_columns(work, capsys):
     (work / 'cut.csv').write_text('\n'.join(cut) + '\n')
     status, out, err = run_tool(capsys, 'identify', '--reference', work / 'cut.csv',
                                 '--hand-length', HL, '--output', work / 'x.yaml')
-    _assert_user_error(status, err, 'identify', 'Tip5')
+    _assert_user_error(status, err, 'identify', "the reference has no data for little: ['Tip5']")
     assert not (work / 'x.yaml').exists()
 
 
@@ -309,3 +309,183 @@ def test_simulate_a_random_subject(tmp_path, capsys):
     status, _, err = run_tool(capsys, 'simulate', '--task', 'S1', '--oblique',
                               '--output', tmp_path / 'x.csv')
     assert status == 2 and '--subject' in err
+
+
+# ------------------------------------------ issue 11: missing digits, labels, plausibility
+
+RING = [LANDMARKS.index(n) for n in ('MCP4', 'PIP4', 'DIP4', 'Tip4')]
+RING_JOINTS = [j for j, name in enumerate(JOINTS) if name.startswith('ring_')]
+OTHER_JOINTS = [j for j, name in enumerate(JOINTS) if not name.startswith('ring_')]
+
+
+def _body_markers(n, count, seed, near=0.2, far=0.5):
+    """Markers of another body: fixed points ``near``-``far`` m off per axis, swaying 2 cm."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(near, far, (count, 3)) * rng.choice([-1.0, 1.0], (count, 3))
+    sway = 0.02 * np.sin(np.linspace(0, 6, n))[:, None, None] * rng.normal(size=(1, count, 3))
+    return base[None] + sway
+
+
+def test_process_a_trial_without_a_digits_labels(work, capsys, caplog):
+    """Defect 13: the little finger's columns are absent; the other digits are processed."""
+    lines = (work / 'd2.csv').read_text().splitlines()
+    header = lines[0].split(',')
+    drop = {i for i, c in enumerate(header) if c.split('_')[0] in ('MCP5', 'PIP5', 'DIP5',
+                                                                   'Tip5')}
+    cut = [','.join(c for i, c in enumerate(line.split(',')) if i not in drop) for line in lines]
+    (work / 'no_little.csv').write_text('\n'.join(cut) + '\n')
+    with caplog.at_level('WARNING'):
+        status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                    '--input', work / 'no_little.csv',
+                                    '--output', work / 'no_little_r.csv')
+    assert status == 0, err
+    assert ("little: no point for ['MCP5', 'PIP5', 'DIP5', 'Tip5']: that digit is invalid "
+            '(NaN) in every frame') in caplog.text
+    assert 'little: 201 frames skipped (missing markers)' in out and 'ring:' not in out
+    result = read_result_csv(work / 'no_little_r.csv')
+    truth = read_truth_csv(work / 'd2_truth.csv')
+    little = [j for j, name in enumerate(JOINTS) if name.startswith('little_')]
+    assert np.isnan(result['q'][:, little]).all()
+    rest = [j for j in range(len(JOINTS)) if j not in little]
+    assert np.degrees(np.abs(result['q'][:, rest] - truth['q'][:, rest])).max() < 0.5
+
+
+def test_process_a_c3d_without_the_thumb_and_without_the_palm(work, capsys, caplog):
+    pytest.importorskip('ezc3d', reason=EZC3D_REASON)
+    from hand_kinematics.io.c3d import write_c3d
+    time, markers = read_marker_csv(work / 'd2.csv')
+    thumb = ('BT0', 'BTx', 'BTy', 'MCP1', 'IP1', 'Tip1')
+    keep = [i for i, n in enumerate(LANDMARKS) if n not in thumb]
+    write_c3d(work / 'no_thumb.c3d', time, markers[:, keep], units='mm',
+              labels=[f'Sub:{LANDMARKS[i]}' for i in keep])
+    with caplog.at_level('WARNING'):
+        status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                    '--input', work / 'no_thumb.c3d',
+                                    '--output', work / 'no_thumb.csv')
+    assert status == 0, err
+    assert "thumb: no point for ['BT0', 'BTx', 'BTy', 'MCP1', 'IP1', 'Tip1']" in caplog.text
+    assert 'thumb: 201 frames skipped (missing markers)' in out
+    result = read_result_csv(work / 'no_thumb.csv')
+    assert np.isnan(result['thumb_ip_flex']).all() and np.isfinite(result['index_pip_flex']).all()
+    keep = [i for i, n in enumerate(LANDMARKS) if n != 'BHx']
+    write_c3d(work / 'no_palm.c3d', time, markers[:, keep], labels=[LANDMARKS[i] for i in keep])
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'no_palm.c3d', '--output', work / 'x.csv')
+    _assert_user_error(status, err, "no point for the palm cluster ['BHx']", '--label-map')
+    assert not (work / 'x.csv').exists()
+
+
+def test_label_prefix_chooses_a_subject(work, capsys):
+    lines = (work / 'd2.csv').read_text().splitlines()
+    header = lines[0].split(',')
+    n_cols = len(header) - 1
+    left = [f'LHand:{c}' for c in header[1:]]
+    right = [f'RHand:{c}' for c in header[1:]]
+    body = []
+    for line in lines[1:]:
+        cells = line.split(',')
+        shifted = [repr(float(c) + 1.0) if c else '' for c in cells[1:]]
+        body.append(','.join(cells + shifted))
+    assert len(left) == n_cols
+    (work / 'two.csv').write_text('\n'.join([','.join(['time'] + right + left)] + body) + '\n')
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'two.csv', '--output', work / 'two_r.csv')
+    _assert_user_error(status, err, 'ambiguous', 'RHand:BH0', 'LHand:BH0')
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'two.csv', '--output', work / 'two_r.csv',
+                                '--label-prefix', 'RHand:')
+    assert status == 0, err
+    result = read_result_csv(work / 'two_r.csv')
+    truth = read_truth_csv(work / 'd2_truth.csv')
+    assert np.degrees(np.abs(result['q'] - truth['q'])).max() < 0.5
+
+
+def test_one_digit_of_body_markers_is_gated(work, capsys):
+    """Defect 12: the ring's labels carry markers of another body: NaN, counted, status 2."""
+    time, markers = read_marker_csv(work / 'd2.csv')
+    markers[:, RING] = markers[:, [LANDMARKS.index('BH0')]] + _body_markers(len(time), 4, 5)
+    write_marker_csv(work / 'ring_body.csv', time, markers)
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'ring_body.csv', '--output', work / 'rb.csv')
+    assert status == 2
+    assert 'these markers do not fit this hand: check the label map (--label-map)' in err
+    assert '201 of 201 frames' in err and 'ring 201' in err and 'Traceback' not in err
+    assert 'ring: 201 frames implausible' in out and 'every digit valid' not in out
+    assert 'index:' not in out
+    # The CSV is written: the ring NaN (angles, CoRs and its marker errors), the rest right.
+    result = read_result_csv(work / 'rb.csv')
+    truth = read_truth_csv(work / 'd2_truth.csv')
+    assert np.isnan(result['q'][:, RING_JOINTS]).all()
+    assert np.isnan(result['err_Tip4']).all() and np.isnan(result['cor_ring_pip_x']).all()
+    q_err = np.degrees(np.abs(result['q'][:, OTHER_JOINTS] - truth['q'][:, OTHER_JOINTS]))
+    assert q_err.max() < 0.5
+    # The marker error reported is the valid digits' (sub-millimetre here).
+    line = next(x for x in out.splitlines() if x.startswith('marker error'))
+    assert float(line.split('max ')[1].split()[0]) < 1.0, line
+    # A few bad frames are counted but do not fail the trial.
+    _, clean = read_marker_csv(work / 'd2.csv')
+    clean[50:70, RING] = markers[50:70, RING]
+    write_marker_csv(work / 'ring_some.csv', time, clean)
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'ring_some.csv', '--output', work / 'rs.csv')
+    assert status == 0, err
+    assert 'ring: 20 frames implausible' in out
+    # --plausibility-limit 0: no gate, confident garbage (the old behaviour, on request).
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'ring_body.csv', '--output', work / 'rb0.csv',
+                                '--plausibility-limit', '0')
+    assert status == 0, err
+    assert 'plausibility gate: off' in out
+    assert np.isfinite(read_result_csv(work / 'rb0.csv')['q'][:, RING_JOINTS]).all()
+    # A generous limit lets it through as well.
+    status, out, err = run_tool(capsys, 'process', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'ring_body.csv', '--output', work / 'rb1.csv',
+                                '--plausibility-limit', '5', '--refine-steps', '0')
+    assert status == 0, err
+
+
+def test_a_whole_trial_of_wrong_markers(work, capsys):
+    """Defect 12: every label on markers of another body: nothing confident, status 2."""
+    time, markers = read_marker_csv(work / 'd2.csv')
+    wrong = markers[:, :1] + _body_markers(len(time), len(LANDMARKS), 9, 0.05, 0.2)
+    edge = np.linalg.norm(wrong[:, 1] - wrong[:, 0], axis=-1)
+    assert np.median(edge) < 0.5           # not mistaken for millimetres
+    write_marker_csv(work / 'wrong.csv', time, wrong)
+    for command in ('process', 'evaluate'):
+        argv = [command, '--calibration', work / 'cal.yaml', '--input', work / 'wrong.csv']
+        argv += (['--output', work / 'wrong_r.csv'] if command == 'process'
+                 else ['--json', work / 'wrong.json'])
+        status, out, err = run_tool(capsys, *argv)
+        assert status == 2, (out, err)
+        assert f'hand_kinematics_tool {command}: error: these markers do not fit this hand: ' \
+            'check the label map (--label-map)' in err
+        assert 'every digit valid' not in out
+    result = read_result_csv(work / 'wrong_r.csv')
+    assert np.isnan(result['q']).all() and np.isnan(result['errors']).all()
+    doc = json.loads((work / 'wrong.json').read_text())
+    assert doc['plausibility']['fails'] and doc['plausibility']['limit_mm'] == 50.0
+    assert doc['plausibility']['implausible_frames'] == doc['plausibility']['judged_frames']
+    assert doc['markers']['overall']['n'] == 0
+
+
+def test_evaluate_counts_implausible_digits(work, capsys):
+    status, out, err = run_tool(capsys, 'evaluate', '--calibration', work / 'cal.yaml',
+                                '--input', work / 'ring_body.csv',
+                                '--truth', work / 'd2_truth.csv', '--json', work / 'rb.json')
+    assert status == 2 and 'check the label map' in err
+    assert 'ring: 201 frames implausible' in out
+    doc = json.loads((work / 'rb.json').read_text())
+    assert doc['plausibility']['implausible_per_digit']['ring'] == 201
+    assert doc['markers']['Tip4']['n'] == 0 and doc['markers']['Tip2']['max_mm'] < 1.0
+    assert doc['joints']['index_pip_flex']['max_deg'] < 0.5
+
+
+@pytest.mark.parametrize('limit', ['-0.01', 'x', 'nan', 'inf'])
+def test_plausibility_limit_is_checked(work, capsys, limit):
+    for command in ('process', 'evaluate'):
+        argv = [command, '--calibration', work / 'cal.yaml', '--input', work / 'd2.csv']
+        if command == 'process':
+            argv += ['--output', work / 'x.csv']
+        status, out, err = run_tool(capsys, *argv, '--plausibility-limit', limit)
+        assert status == 2 and '--plausibility-limit' in err, err
+    assert not (work / 'x.csv').exists()

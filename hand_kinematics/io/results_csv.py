@@ -24,7 +24,9 @@ Result CSV (``write_result_csv``), one row per frame:
   the markers came in;
 - ``err_<Label>`` for every label of ``pipeline.RECONSTRUCTED``: ``||X - X-hat||`` (m).
 
-An empty cell is NaN (a digit whose markers were missing in that frame).
+An empty cell is NaN: a digit invalid in that frame, because its markers were missing or did
+not fit the hand (``HandResult.implausible``; its marker errors are blank too, the tool's
+summary reports them).
 
 Truth CSV (``write_truth_csv``, written by ``hand_kinematics_tool simulate --truth``): ``time``,
 the 26 true joint angles (rad), the 15 true CoRs ``cor_<cor>_x/_y/_z`` (m, world) and the five
@@ -34,7 +36,7 @@ true fingertips ``tip_<digit>_x/_y/_z`` (m, world).
 from hand_kinematics.io.markers_csv import (
     atomic_write_text, AXES, format_table, read_table, select_columns)
 from hand_kinematics.model.names import CORS, DIGITS, JOINTS, landmark_index
-from hand_kinematics.pipeline import RECONSTRUCTED
+from hand_kinematics.pipeline import DIGIT_INDEX, RECONSTRUCTED
 import numpy as np
 
 COR_COLUMNS = tuple(f'cor_{c}_{a}' for c in CORS for a in AXES)
@@ -66,12 +68,15 @@ def write_result_csv(path, time, result):
         Sample times (s).
     result : HandResult
         From ``HandPipeline.process`` (N frames): ``q`` (N, 26) rad, ``cors`` (N, 15, 3) m,
-        ``errors`` (N, 25) m.
+        ``errors`` (N, 25) m (written for the valid digits only, ``digit_valid`` (N, 5)).
 
     """
     n = result.q.shape[0]
     time = _time(time, n)
-    err = result.errors[:, [landmark_index(label) for label in RECONSTRUCTED]]
+    errors = np.array(result.errors, dtype=float)
+    for c, digit in enumerate(DIGITS):  # implausible digits keep errors as evidence: blank
+        errors[np.ix_(~result.digit_valid[:, c], list(DIGIT_INDEX[digit].needed))] = np.nan
+    err = errors[:, [landmark_index(label) for label in RECONSTRUCTED]]
     data = np.column_stack([time, result.q, result.cors.reshape(n, -1), err])
     atomic_write_text(path, format_table(RESULT_COLUMNS, data))
 

@@ -26,6 +26,10 @@ Two methods (``--method``):
   d(q) fits and the q-Q regression from any ``--dynamic`` trials.
 
 Nothing is written when identification fails: a file already at ``--output`` stays as it was.
+
+Labels resolve by the package's one rule (``--label-map``, ``--label-prefix``: see
+``process``). A reference trial must hold every marker: one whose file lacks a label (which
+the readers otherwise allow, that digit NaN) is refused, naming the labels and their digit.
 """
 
 import argparse
@@ -37,9 +41,11 @@ from hand_kinematics.calibration import (
     BH_FITS, COR_ORDERS, PALM_ARC_MODELS, save_calibration, THUMB_DOFS)
 from hand_kinematics.identification import identify
 from hand_kinematics.io import load_label_map, read_markers
-from hand_kinematics.model.names import DIGITS, JOINTS
+from hand_kinematics.labels import absent_by_digit
+from hand_kinematics.model.names import DIGITS, JOINTS, LANDMARKS
 from hand_kinematics.model.offsets import load_offsets
 from hand_kinematics.tools import text_table
+from hand_kinematics.tools.cmd_process import add_label_arguments
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -110,8 +116,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'the three-marker cluster construction')
     parser.add_argument('--topic', metavar='NAME',
                         help='rosbag2 input: the MarkerArray topic (default: the only one)')
-    parser.add_argument('--label-map', metavar='YAML',
-                        help='{their_label: canonical_label} for C3D/CSV labels')
+    add_label_arguments(parser)
     parser.add_argument('--output', required=True, metavar='YAML',
                         help='calibration file to write (not touched if identification fails)')
 
@@ -155,6 +160,33 @@ def _check_threshold(value):
         raise ValueError(f'--stillness-threshold {value:g} is in metres; {value:g} m looks '
                          'like millimetres (3 mm is 0.003)')
     return value
+
+
+def check_reference_complete(reference: np.ndarray, path: str) -> None:
+    """
+    Refuse a reference trial without some marker in every frame (a label the file lacks).
+
+    Parameters
+    ----------
+    reference : ndarray, shape (N, 25, 3)
+        The reference trial (m).
+    path : str
+        Its file, for the message.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, the absent labels and their digits.
+
+    """
+    present = np.isfinite(np.asarray(reference, dtype=float)).all(axis=-1).any(axis=0)
+    absent = [name for name, seen in zip(LANDMARKS, present) if not seen]
+    if not absent:
+        return
+    groups = '; '.join(f'{group}: {list(names)}' for group, names in
+                       absent_by_digit(absent).items())
+    raise ValueError(f'{path}: the reference has no data for {groups}: identification needs '
+                     'every marker of S1 (check the labels: --label-map, --label-prefix)')
 
 
 def check_reference_still(reference: np.ndarray, path: str, threshold: float) -> None:
@@ -338,9 +370,11 @@ def run(args: argparse.Namespace) -> int:
     method = resolve_method(args.method, args.dynamic)
     threshold = _check_threshold(args.stillness_threshold)
     label_map = load_label_map(args.label_map) if args.label_map else None
-    _, reference = read_markers(args.reference, label_map, args.topic)
+    prefix = args.label_prefix or ''
+    _, reference = read_markers(args.reference, label_map, args.topic, prefix)
+    check_reference_complete(reference, str(args.reference))
     check_reference_still(reference, str(args.reference), threshold)
-    dynamic = [read_markers(path, label_map, args.topic)[1] for path in args.dynamic]
+    dynamic = [read_markers(path, label_map, args.topic, prefix)[1] for path in args.dynamic]
     offsets = load_offsets(args.offsets) if args.offsets else None
     run_method = _identify_motion if method == 'motion' else _identify_table
     cal, extra, warnings = run_method(args, reference, dynamic, offsets)

@@ -21,19 +21,36 @@ per frame refine the paper's closed form on the marker residual (``hand_kinemati
 a frame stops once converged, most after one or two); 0 keeps the closed form, whose marker
 error is the paper's independent validation. With refinement the marker error is a fitted
 residual.
+
+``--plausibility-limit M`` (default ``pipeline.PLAUSIBILITY_LIMIT``, 0 = off): a digit whose
+marker error (closed form: or circle gap) exceeds M metres in a frame does not fit the hand
+there and is NaN in the result CSV (``HandPipeline(plausibility_limit=)``); the summary counts
+those frames per digit and leaves them out of the marker error. When most frames fail (more
+than ``MAX_IMPLAUSIBLE_FRACTION`` of the frames in which some digit had its markers have an
+implausible digit), the markers are not this hand's, or not labelled as its: the result CSV
+is still written (implausible digits NaN, nothing false in it), then the tool says "these
+markers do not fit this hand: check the label map (--label-map)" and exits with status 2.
+
+Labels resolve by the package's one rule (``hand_kinematics.labels``, the live node's):
+``--label-map`` and ``--label-prefix`` mean what the node's ``label_map`` and
+``label_prefix`` mean. A digit whose labels the file lacks is NaN throughout, with a warning
+naming the labels; only a missing palm cluster (BH0, BHx, BHy) is an error.
 """
 
 import argparse
-from typing import Dict, List, Optional
+import math
+import sys
+from typing import Dict, List, NamedTuple, Optional
 
 from hand_kinematics.calibration import load_calibration
 from hand_kinematics.io import load_label_map, read_markers
 from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
-from hand_kinematics.pipeline import HandPipeline
+from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, PLAUSIBILITY_LIMIT
 from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.subject import GAP_TOLERANCE
 from hand_kinematics.tools import error_stats
+from hand_kinematics.tools.cli import PROG, USER_ERROR
 import numpy as np
 
 HELP = 'process a marker trial with a calibration and write the result CSV'
@@ -42,6 +59,13 @@ HELP = 'process a marker trial with a calibration and write the result CSV'
 DEFAULT_REFINE_STEPS = DEFAULT_ITERATIONS
 #: Most ``--refine-steps`` (``HandPipeline``'s limit).
 MAX_REFINE_STEPS = 50
+#: Default of ``--plausibility-limit`` (m).
+DEFAULT_PLAUSIBILITY_LIMIT = PLAUSIBILITY_LIMIT
+#: The tool fails (status 2) when more than this fraction of the frames with some digit's
+#: markers present have an implausible digit.
+MAX_IMPLAUSIBLE_FRACTION = 0.5
+#: What to check when the markers do not fit the hand.
+LABEL_HINT = 'these markers do not fit this hand: check the label map (--label-map)'
 
 
 def _refine_steps(text):
@@ -68,6 +92,46 @@ def add_refine_argument(parser: argparse.ArgumentParser) -> None:
                              'residual')
 
 
+def _plausibility_limit(text):
+    """``argparse`` type of ``--plausibility-limit``: a finite length >= 0 (m)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(
+            f'expected a length in metres >= 0 (0: no gate), got {text!r}')
+    return value
+
+
+def add_plausibility_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--plausibility-limit`` to ``parser`` (``process`` and ``evaluate``)."""
+    parser.add_argument('--plausibility-limit', type=_plausibility_limit,
+                        default=DEFAULT_PLAUSIBILITY_LIMIT, metavar='M',
+                        help='a digit whose marker error (closed form: or circle gap) exceeds '
+                             'M metres in a frame does not fit the hand there and is NaN '
+                             f'(default {DEFAULT_PLAUSIBILITY_LIMIT:g} m; 0: no gate). When '
+                             'most frames have such a digit the tool exits with status 2 '
+                             '(the result is still written)')
+
+
+def add_label_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--label-map`` and ``--label-prefix`` to ``parser`` (every trial reader)."""
+    parser.add_argument('--label-map', metavar='YAML',
+                        help="{their_label: canonical_label} for the trial's labels (CSV, "
+                             "C3D, rosbag2), as the node's label_map (docs/conventions.md, "
+                             '"Labels")')
+    parser.add_argument('--label-prefix', default='', metavar='TEXT',
+                        help="subject prefix of the labels (e.g. RHand:), as the node's "
+                             "label_prefix; default: a Subject: prefix (up to the last ':') "
+                             'is stripped from any label that has one')
+
+
+def pipeline_limit(limit: Optional[float]) -> Optional[float]:
+    """Return ``HandPipeline``'s ``plausibility_limit`` for ``--plausibility-limit`` (0: None)."""
+    return None if not limit else float(limit)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``process`` options to ``parser``."""
     parser.add_argument('--calibration', required=True, metavar='YAML',
@@ -77,13 +141,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--output', required=True, metavar='CSV', help='result CSV to write')
     parser.add_argument('--topic', metavar='NAME',
                         help='rosbag2 input: the MarkerArray topic (default: the only one)')
-    parser.add_argument('--label-map', metavar='YAML',
-                        help='{their_label: canonical_label} for C3D/CSV labels')
+    add_label_arguments(parser)
     add_refine_argument(parser)
+    add_plausibility_argument(parser)
 
 
 def load_and_process(calibration_path, input_path, label_map_path: Optional[str] = None,
-                     topic: Optional[str] = None, refine_steps: int = DEFAULT_REFINE_STEPS):
+                     topic: Optional[str] = None, refine_steps: int = DEFAULT_REFINE_STEPS,
+                     plausibility_limit: Optional[float] = DEFAULT_PLAUSIBILITY_LIMIT,
+                     label_prefix: str = ''):
     """
     Load a calibration and a trial and process it.
 
@@ -97,6 +163,10 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
         rosbag2 input: the MarkerArray topic.
     refine_steps : int
         ``HandPipeline(..., refine_steps=)``: 0 = the closed form.
+    plausibility_limit : float or None
+        ``--plausibility-limit`` (m); 0 or None: no gate.
+    label_prefix : str
+        ``--label-prefix`` (``hand_kinematics.labels``).
 
     Returns
     -------
@@ -108,9 +178,10 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
 
     """
     cal = load_calibration(calibration_path)
-    pipeline = HandPipeline(cal, refine_steps=refine_steps)
+    pipeline = HandPipeline(cal, refine_steps=refine_steps,
+                            plausibility_limit=pipeline_limit(plausibility_limit))
     label_map = load_label_map(label_map_path) if label_map_path else None
-    time, markers = read_markers(input_path, label_map, topic)
+    time, markers = read_markers(input_path, label_map, topic, label_prefix or '')
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
     return time, markers, pipeline.process(markers)
@@ -137,6 +208,9 @@ def cor_gaps(result) -> Dict[str, Dict[str, float]]:
     """
     Count, per CoR, the frames whose two circles did not meet.
 
+    Only frames in which the CoR's digit is valid count (an implausible digit's gaps are
+    evidence against its markers, reported with it, not a fit of the model).
+
     Returns
     -------
     dict
@@ -147,7 +221,11 @@ def cor_gaps(result) -> Dict[str, Dict[str, float]]:
     gap = result.cor_gap
     if gap is None:
         gap = np.zeros((result.q.shape[0], len(CORS)))
-    gap = np.nan_to_num(np.asarray(gap, dtype=float))
+    gap = np.array(gap, dtype=float)
+    for c, digit in enumerate(DIGITS):
+        slots = [k for k in DIGIT_INDEX[digit].cor_slots if k >= 0]
+        gap[np.ix_(~result.digit_valid[:, c], slots)] = np.nan
+    gap = np.nan_to_num(gap)
     out = {}
     for i, cor in enumerate(CORS):
         column = gap[:, i]
@@ -177,11 +255,102 @@ def cor_gap_lines(gaps: Dict[str, Dict[str, float]]) -> List[str]:
             f'(largest gap {g["max_mm"]:.3f} mm)' for c, g in missed]
 
 
-def summary(result, refine_steps: int = DEFAULT_REFINE_STEPS) -> str:
+def digit_errors(result, valid: bool = True) -> np.ndarray:
+    """
+    Return the marker errors (N, 25) of the valid digits only, or of the implausible ones.
+
+    Parameters
+    ----------
+    result : HandResult
+    valid : bool
+        True: NaN outside the digits valid in each frame (the errors the summary reports);
+        False: only the implausible digits' errors (the evidence against them).
+
+    Returns
+    -------
+    ndarray, shape (N, 25)
+        m.
+
+    """
+    keep = result.digit_valid if valid else _implausible(result)
+    out = np.full(result.errors.shape, np.nan)
+    for c, digit in enumerate(DIGITS):
+        cols = list(DIGIT_INDEX[digit].needed)
+        rows = keep[:, c]
+        out[np.ix_(rows, cols)] = result.errors[np.ix_(rows, cols)]
+    return out
+
+
+def _implausible(result) -> np.ndarray:
+    flags = getattr(result, 'implausible', None)
+    if flags is None:
+        return np.zeros(result.digit_valid.shape, dtype=bool)
+    return np.asarray(flags, dtype=bool)
+
+
+class Plausibility(NamedTuple):
+    """
+    How many frames do not fit the hand (``plausibility``).
+
+    Attributes
+    ----------
+    judged : int
+        Frames in which at least one digit had all its markers and a valid {BH}.
+    failed : int
+        Of those, frames with at least one implausible digit.
+    per_digit : dict
+        ``{digit: frames implausible}`` for every digit of ``DIGITS``.
+    limit : float or None
+        The limit (m); None: no gate.
+
+    """
+
+    judged: int
+    failed: int
+    per_digit: Dict[str, int]
+    limit: Optional[float]
+
+    @property
+    def fails(self) -> bool:
+        """Return True when most judged frames have an implausible digit."""
+        return self.judged > 0 and self.failed > MAX_IMPLAUSIBLE_FRACTION * self.judged
+
+    def message(self) -> str:
+        """Return the failure text: ``LABEL_HINT``, the counts and where labels are explained."""
+        digits = ', '.join(f'{d} {n}' for d, n in self.per_digit.items() if n)
+        limit = f'{1000 * self.limit:g} mm' if self.limit else 'the limit'
+        return (f'{LABEL_HINT}: {self.failed} of {self.judged} frames have a digit whose '
+                f'marker error or circle gap exceeds {limit} (--plausibility-limit); '
+                f'implausible frames per digit: {digits}. Labels resolve by '
+                'docs/conventions.md, "Labels" (--label-map, --label-prefix)')
+
+
+def plausibility(result, limit: Optional[float] = None) -> Plausibility:
+    """
+    Count the frames whose markers do not fit the hand (``HandResult.implausible``).
+
+    Parameters
+    ----------
+    result : HandResult
+    limit : float or None
+        The limit the result was gated with (m), for the message.
+
+    """
+    implausible = _implausible(result)
+    judged = (result.digit_valid | implausible).any(axis=1)
+    failed = implausible.any(axis=1)
+    return Plausibility(int(judged.sum()), int(failed.sum()),
+                        {d: int(implausible[:, c].sum()) for c, d in enumerate(DIGITS)},
+                        pipeline_limit(limit))
+
+
+def summary(result, refine_steps: int = DEFAULT_REFINE_STEPS,
+            plausibility_limit: Optional[float] = DEFAULT_PLAUSIBILITY_LIMIT) -> str:
     """
     Format the processing summary.
 
-    The estimate used, frames skipped per digit, the marker error (mm) and the CoRs whose
+    The estimate used, frames skipped (missing markers) and implausible (markers that do not
+    fit the hand) per digit, the marker error of the valid digits (mm) and the CoRs whose
     circles did not meet.
     """
     n = result.q.shape[0]
@@ -190,26 +359,61 @@ def summary(result, refine_steps: int = DEFAULT_REFINE_STEPS) -> str:
     if bh_bad:
         lines.append(f'hand base {{BH}}: {bh_bad} frames invalid (BH0/BHx/BHy missing or '
                      'degenerate): every digit skipped there')
-    skipped = False
+    implausible = _implausible(result)
+    limit = pipeline_limit(plausibility_limit)
+    problems = bool(bh_bad)
     for j, digit in enumerate(DIGITS):
-        count = int((result.bh_valid & ~result.digit_valid[:, j]).sum())
+        count = int((result.bh_valid & ~result.digit_valid[:, j] & ~implausible[:, j]).sum())
         if count:
-            skipped = True
+            problems = True
             lines.append(f'{digit}: {count} frames skipped (missing markers)')
-    if not skipped and not bh_bad:
+        bad = int(implausible[:, j].sum())
+        if bad:
+            problems = True
+            worst = error_stats(1000.0 * digit_errors(result, valid=False)[:, list(
+                DIGIT_INDEX[digit].needed)])
+            lines.append(f'{digit}: {bad} frames implausible (the markers do not fit the hand: '
+                         f'marker error or circle gap > {1000 * limit:g} mm; NaN there; their '
+                         f'marker error up to {worst["max"]:.0f} mm)')
+    if not problems:
         lines.append('every digit valid in every frame')
-    s = error_stats(result.errors * 1000.0)
+    s = error_stats(digit_errors(result) * 1000.0)
     lines.append(f'{marker_error_caption(result.fitted)}: mean {s["mean"]:.3f}, '
-                 f'RMS {s["rms"]:.3f}, max {s["max"]:.3f} ({s["n"]} marker samples)')
+                 f'RMS {s["rms"]:.3f}, max {s["max"]:.3f} ({s["n"]} marker samples of the '
+                 'valid digits)')
     lines += cor_gap_lines(cor_gaps(result))
+    if limit is None:
+        lines.append('plausibility gate: off (--plausibility-limit 0)')
     return '\n'.join(lines)
 
 
+def fail_if_implausible(result, command: str, limit: Optional[float]) -> int:
+    """
+    Print the label-map message on stderr and return 2 if most frames do not fit the hand.
+
+    Returns
+    -------
+    int
+        0, or ``cli.USER_ERROR`` (2).
+
+    """
+    verdict = plausibility(result, limit)
+    if not verdict.fails:
+        return 0
+    print(f'{PROG} {command}: error: {verdict.message()}', file=sys.stderr)
+    return USER_ERROR
+
+
 def run(args: argparse.Namespace) -> int:
-    """Process, write the result CSV and print the summary; return 0."""
+    """
+    Process, write the result CSV and print the summary.
+
+    Returns 0, or 2 when most frames do not fit the hand (the CSV is written first).
+    """
     time, _, result = load_and_process(args.calibration, args.input, args.label_map,
-                                       args.topic, args.refine_steps)
+                                       args.topic, args.refine_steps, args.plausibility_limit,
+                                       args.label_prefix)
     write_result_csv(args.output, time, result)
-    print(summary(result, args.refine_steps))
+    print(summary(result, args.refine_steps, args.plausibility_limit))
     print(f'result: {args.output}')
-    return 0
+    return fail_if_implausible(result, 'process', args.plausibility_limit)
