@@ -58,6 +58,15 @@ def lay_out(prefix):
     return set(result.stdout.split())
 
 
+def assert_share_files_current(prefix):
+    """Assert every share file of ``prefix`` has the repository file's content."""
+    share = prefix / 'share' / PACKAGE
+    stale = [str(rel) for rel in expected_share_files()
+             if not filecmp.cmp(share / rel, REPO_ROOT / rel, shallow=False)]
+    assert not stale, (f'{share}: {stale} differ from the repository (edited since the '
+                       'set-up): re-run bash scripts/setup_venv.sh')
+
+
 def assert_prefix_layout(prefix):
     """Assert the colcon-like layout of hand_kinematics in ``prefix`` (real files only)."""
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
@@ -66,8 +75,6 @@ def assert_prefix_layout(prefix):
     for rel in expected_share_files():
         path = share / rel
         assert path.is_file() and not path.is_symlink(), path
-        assert filecmp.cmp(path, REPO_ROOT / rel, shallow=False), \
-            f'{path} differs from the repository: re-run scripts/setup_venv.sh'
     links = [p for p in share.rglob('*') if p.is_symlink()]
     assert links == [], links
     assert not share.is_symlink()
@@ -84,6 +91,7 @@ def assert_prefix_layout(prefix):
 def test_layout_in_a_fresh_prefix(tmp_path):
     written = lay_out(tmp_path)
     assert_prefix_layout(tmp_path)
+    assert_share_files_current(tmp_path)
     assert f'lib/{PACKAGE}/hand_kinematics_node' in written
     assert f'share/{PACKAGE}/launch/teleop.launch.py' in written
     script = (tmp_path / 'lib' / PACKAGE / 'hand_kinematics_node').read_text()
@@ -143,6 +151,11 @@ def test_venv_is_an_ament_prefix_for_hand_kinematics():
     assert PACKAGE in get_resources('packages')
     for name in LAUNCH_FILES:
         assert (Path(get_package_share_directory(PACKAGE)) / 'launch' / name).is_file()
+
+
+def test_venv_share_files_are_current():
+    """The venv's copies match the repository (scripts/test.sh refreshes them first)."""
+    assert_share_files_current(_venv_prefix())
 
 
 def test_venv_executable_runs():
