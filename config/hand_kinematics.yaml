@@ -16,7 +16,11 @@ hand_kinematics_node:
     # valid value in a ROS 2 params file).
     label_map: ['']
     unit_scale: 1.0              # (0, 1]: 1.0 metres, 0.001 millimetres
-    calibration_file: ''         # '' = $ROS_HOME/hand_kinematics/calibration_<side>.yaml
+    calibration_file: ''         # '' = $ROS_HOME/hand_kinematics/calibration_<side>.yaml;
+                                 # any other path must be in an existing folder
+    # Node whose robot_description gets the URDF after each identification (relative: in
+    # this node's namespace; '' = none).
+    robot_state_publisher_node: 'robot_state_publisher'
     reference_window: 1.0        # s, [0.1, 10]: frames ~/identify uses
     stillness_threshold: 0.003   # m: largest marker spread accepted by ~/identify
     thumb_dof: 6                 # 4 | 5 | 6 (next identification)
@@ -26,6 +30,7 @@ hand_kinematics_node:
     identification_method: 'motion'  # 'motion' | 'table': what ~/stop_recording identifies
     d_degree: 2                  # [0, 6]: degree of the d_k(q_k) fits ('table' only)
     refine_steps: 0              # [0, 10]: Gauss-Newton steps per frame (0 = closed form)
+    plausibility_limit: 0.05     # m, [0, 1]: digits whose markers do not fit (0 = no gate)
     qos_depth: 100               # markers subscription depth (read-only); absorbs OS stalls
     qos_reliability: 'best_effort'  # 'best_effort' | 'reliable' (read-only)
     fast_reader: true            # raw CDR reader (read-only)

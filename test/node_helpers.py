@@ -158,6 +158,8 @@ class Probe:
         self.node = rclpy.create_node(name, context=self.context)
         self._lock = threading.Lock()
         self.joint_states = []
+        #: (monotonic arrival time, stamp in s) of every JointState received.
+        self.joint_state_arrivals = []
         self.tf = []
         self.tf_static = []
         self.diagnostics = []
@@ -167,8 +169,7 @@ class Probe:
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n = self.node
         self._subs = [
-            n.create_subscription(JointState, 'joint_states', self._store(self.joint_states),
-                                  reliable),
+            n.create_subscription(JointState, 'joint_states', self._on_joint_state, reliable),
             n.create_subscription(TFMessage, '/tf', self._store(self.tf), reliable),
             n.create_subscription(TFMessage, '/tf_static', self._store(self.tf_static),
                                   latched),
@@ -199,11 +200,16 @@ class Probe:
                 target.append(msg)
         return callback
 
+    def _on_joint_state(self, msg):
+        with self._lock:
+            self.joint_states.append(msg)
+            self.joint_state_arrivals.append((time.monotonic(), stamp_seconds(msg.header.stamp)))
+
     def clear(self):
         """Forget everything received so far (static TF too)."""
         with self._lock:
-            for store in (self.joint_states, self.tf, self.tf_static, self.diagnostics,
-                          self.estimated):
+            for store in (self.joint_states, self.joint_state_arrivals, self.tf, self.tf_static,
+                          self.diagnostics, self.estimated):
                 store.clear()
 
     def snapshot(self, what):

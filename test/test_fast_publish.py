@@ -194,15 +194,18 @@ def test_node_fast_publish_equals_message_path(ros_context, tmp_path, prefix):
         Parameter('publish_markers_estimated', value=False)])
     try:
         joints, tf = _Capture(), _Capture()
-        node._pub_joints = joints
-        node._tf_send_serialized = tf.publish
+        publisher = node._publisher
+        publisher._joints = joints
+        publisher._tf_send_serialized = tf.publish
+        pipeline = node._model.pipeline
         active = prefix or 'rh_'
+        assert publisher.prefix == active
         names = prefixed_joint_names(active)
         partial = 0
         for markers, stamp, frame_id in _frames(3):
             n_joints, n_tf = len(joints.sent), len(tf.sent)
-            node._publish_result(markers, stamp, frame_id)
-            result = node._pipeline.process(markers[None])
+            node.on_frame(markers, stamp, 0.0, frame_id)
+            result = pipeline.process(markers[None])
             expected = cv.joint_state_from_result(result, stamp, active, names=names)
             if expected is None:
                 assert len(joints.sent) == n_joints
@@ -210,13 +213,14 @@ def test_node_fast_publish_equals_message_path(ros_context, tmp_path, prefix):
                 assert deserialize_message(joints.sent[-1], JointState) == expected
                 assert len(joints.sent[-1]) == len(serialize_message(expected))
                 partial += len(expected.name) < len(JOINTS)
-            transforms = cv.transforms_from_result(result, stamp, frame_id, active)
-            if not transforms:
+            if not result.bh_valid[0]:
                 assert len(tf.sent) == n_tf
-            else:
-                expected_tf = TFMessage(transforms=transforms)
-                assert deserialize_message(tf.sent[-1], TFMessage) == expected_tf
-                assert len(tf.sent[-1]) == len(serialize_message(expected_tf))
+                continue
+            transforms = cv.transforms_from_result(result, stamp, frame_id, active,
+                                                   cor2bh=publisher.model_frames(result))
+            expected_tf = TFMessage(transforms=transforms)
+            assert deserialize_message(tf.sent[-1], TFMessage) == expected_tf
+            assert len(tf.sent[-1]) == len(serialize_message(expected_tf))
         assert partial > 0  # some frames had invalid digits
     finally:
         node.destroy_node()

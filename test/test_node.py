@@ -83,6 +83,7 @@ def start_node(workdir, name, probe, **params):
 def node(workdir, probe):
     """Yield the shared node process (calibration in ``workdir/main/calibration.yaml``)."""
     path = workdir / 'main' / 'calibration.yaml'
+    path.parent.mkdir()  # a calibration_file must be in an existing folder
     proc = start_node(workdir, 'main', probe, calibration_file=str(path), qos_depth=50)
     yield proc
     proc.stop()

@@ -26,6 +26,10 @@ with the labels. Label resolution (:class:`LabelResolver`): the label is the mar
 or ``text``; a leading ``label_prefix`` (e.g. ``'RHand:'``) is stripped; the result (or, if
 that is not found, the full label) is looked up in ``label_map`` (``'their_label=canonical'``
 entries); a label that is already canonical maps to itself; anything else is unknown.
+Marker actions are honoured (:func:`live_markers`): the array is applied in order, as rviz
+does, so a DELETE removes the earlier marker of its ``ns`` and ``id``, a DELETEALL every
+earlier marker (of its ``ns`` if it has one), and neither is itself a measurement; the
+positions are in the frame of the first live marker.
 
 Output: ``sensor_msgs/JointState`` (only the joints of valid digits, never NaN),
 ``geometry_msgs/TransformStamped`` lists for TF, and the ``~/markers_estimated``
@@ -160,9 +164,24 @@ class MarkerReport:
     nonfinite : list of str
         Canonical labels with a NaN or infinite coordinate (treated as missing).
     other_frame : list of str
-        Source labels whose ``header.frame_id`` differs from the first marker's (dropped).
+        Source labels whose ``header.frame_id`` differs from the frame of the first live
+        marker (dropped).
     missing : list of str
         Canonical labels absent from the frame after all of the above.
+    deleted : list of str
+        Source labels of markers that are not measurements because of their action: the
+        DELETE and DELETEALL markers themselves, and the markers earlier in the array that
+        they remove (see :func:`markers_from_parsed`).
+    bad_action : list of str
+        Source labels of markers with an action other than ADD/MODIFY (0), DELETE (2) and
+        DELETEALL (3) (ignored).
+    live : int
+        Markers that are measurements (ADD/MODIFY and not removed).
+    frame_id : str
+        ``header.frame_id`` of the first live marker (the frame of the positions; ``''``
+        when there is none).
+    stamp : tuple of int
+        ``header.stamp`` (sec, nanosec) of the first live marker ((0, 0) when none).
 
     """
 
@@ -171,17 +190,86 @@ class MarkerReport:
     nonfinite: list = field(default_factory=list)
     other_frame: list = field(default_factory=list)
     missing: list = field(default_factory=list)
+    deleted: list = field(default_factory=list)
+    bad_action: list = field(default_factory=list)
+    live: int = 0
+    frame_id: str = ''
+    stamp: tuple = (0, 0)
 
     @property
-    def label_problems(self):
-        """Return True if any label was unknown, duplicated, non-finite or in another frame."""
-        return bool(self.unknown or self.duplicates or self.nonfinite or self.other_frame)
+    def label_problems(self) -> bool:
+        """Return True if any label was unknown, duplicated, non-finite, in another frame."""
+        return bool(self.unknown or self.duplicates or self.nonfinite or self.other_frame
+                    or self.bad_action)
+
+
+#: Marker actions (visualization_msgs/Marker).
+ADD, DELETE, DELETEALL = 0, 2, 3
+#: Labels longer than this (characters) are never resolved (always unknown): no label is
+#: that long, and a source sending ever new long labels must not fill the resolver's cache.
+MAX_LABEL_LENGTH = 256
+
+
+def live_markers(parsed):
+    """
+    Return which markers of a parsed MarkerArray are measurements, honouring their actions.
+
+    A MarkerArray is applied in order, as rviz does: ADD/MODIFY (0) adds a marker; DELETE
+    (2) removes the markers before it with the same ``ns`` and ``id``; DELETEALL (3) removes
+    every marker before it, or, when its ``ns`` is not empty, those of that ``ns`` (the
+    message definition). DELETE and DELETEALL markers are never measurements themselves, nor
+    is a marker with any other action.
+
+    Parameters
+    ----------
+    parsed : ParsedMarkers
+        A record without ``actions`` (built by hand) counts as all ADD.
+
+    Returns
+    -------
+    live : list of int or None
+        Indices of the live markers in array order; None when every marker is a plain ADD
+        (the usual case, nothing to remove).
+    deleted : list of int
+        Indices of the markers that are not measurements because of DELETE/DELETEALL.
+    bad : list of int
+        Indices of markers with an unknown action.
+
+    """
+    actions = getattr(parsed, 'actions', ())
+    if len(actions) != len(parsed.ns) or not any(actions):
+        return None, [], []
+    ids = parsed.ids
+    live, deleted, bad = [], [], []
+    for k, action in enumerate(actions):
+        if action == ADD:
+            live.append(k)
+            continue
+        if action == DELETE:
+            key = (parsed.ns[k], ids[k])
+            removed = [i for i in live if (parsed.ns[i], ids[i]) == key]
+        elif action == DELETEALL:
+            ns = parsed.ns[k]
+            removed = [i for i in live if not ns or parsed.ns[i] == ns]
+        else:
+            bad.append(k)
+            continue
+        if removed:
+            gone = set(removed)
+            live = [i for i in live if i not in gone]
+        deleted.extend(removed)
+        deleted.append(k)
+    return live, sorted(deleted), bad
 
 
 def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix='',
                         unit_scale=1.0, resolver=None, out=None):
     """
     Convert one parsed MarkerArray into the canonical (25, 3) marker array.
+
+    Only live markers are measurements (:func:`live_markers`: DELETE and DELETEALL are
+    honoured); the positions are in the frame of the first live marker, and live markers
+    in another frame are dropped. Labels longer than :data:`MAX_LABEL_LENGTH` are unknown.
 
     Parameters
     ----------
@@ -203,7 +291,7 @@ def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix=''
     Returns
     -------
     markers : ndarray, shape (25, 3)
-        Positions (m) in ``parsed.frame_id``, ``LANDMARKS`` order; NaN where missing.
+        Positions (m) in ``report.frame_id``, ``LANDMARKS`` order; NaN where missing.
     report : MarkerReport
 
     """
@@ -217,13 +305,40 @@ def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix=''
     report = MarkerReport()
     positions = np.asarray(parsed.positions, dtype=float).reshape(-1, 3)
     frame_ids = getattr(parsed, 'frame_ids', None)
-    frame_id = parsed.frame_id
+    live, deleted, bad = live_markers(parsed)
+    if live is None:
+        order = range(len(labels))
+        first = 0
+    else:
+        order = live
+        first = live[0] if live else None
+        report.deleted = [labels[k] for k in deleted]
+        report.bad_action = [labels[k] for k in bad]
+    report.live = len(order)
+    if first is None:
+        frame_id = ''
+    elif frame_ids is not None and first < len(frame_ids):
+        frame_id = frame_ids[first]
+    else:
+        frame_id = parsed.frame_id
+    stamps = getattr(parsed, 'stamps', None)
+    if first is None:
+        report.stamp = (0, 0)
+    elif stamps is not None and first < len(stamps):
+        report.stamp = (int(stamps[first][0]), int(stamps[first][1]))
+    else:
+        report.stamp = (int(parsed.stamp_sec), int(parsed.stamp_nanosec))
+    report.frame_id = frame_id
     seen = {}
     rows = []
     targets = []
-    for k, label in enumerate(labels):
+    for k in order:
+        label = labels[k]
         if frame_ids is not None and frame_ids[k] != frame_id:
             report.other_frame.append(label)
+            continue
+        if len(label) > MAX_LABEL_LENGTH:
+            report.unknown.append(label)
             continue
         index = resolver(label)
         if index < 0:
@@ -382,7 +497,7 @@ def bh_transform(bh2w, stamp, frame_id, prefix):
     return transform_from_matrix(bh2w, stamp, frame_id, prefix + 'bh')
 
 
-def transform_poses_from_result(result, index=0):
+def transform_poses_from_result(result, index=0, cor2bh=None):
     """
     Return the TF transforms of one frame as numbers: CoR slots and pose rows.
 
@@ -396,6 +511,10 @@ def transform_poses_from_result(result, index=0):
         From ``HandPipeline.process``.
     index : int
         Frame of ``result``.
+    cor2bh : ndarray, shape (N, 15, 4, 4), optional
+        The CoR frames in {BH} to publish; default ``result.cor2bh`` (the measured ones).
+        The node passes the calibrated model's forward kinematics at the published angles
+        (``pipeline.model_forward(cal, q, constant_offsets=True)``), i.e. the URDF's.
 
     Returns
     -------
@@ -414,7 +533,7 @@ def transform_poses_from_result(result, index=0):
     frames = np.empty((1 + len(slots), 4, 4))
     frames[0] = result.bh2w[index]
     if slots:
-        frames[1:] = result.cor2bh[index, slots]
+        frames[1:] = (result.cor2bh if cor2bh is None else cor2bh)[index, slots]
         finite = np.isfinite(frames[1:]).all(axis=(1, 2))
         if not finite.all():
             slots = [c for c, ok in zip(slots, finite) if ok]
@@ -436,7 +555,8 @@ def _transform_from_pose(stamp, parent, child, pose):
     return msg
 
 
-def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=None):
+def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=None,
+                           cor2bh=None):
     """
     Return the TF transforms of one frame, for ONE ``sendTransform`` call.
 
@@ -458,13 +578,15 @@ def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=
         Frame of ``result``.
     cor_frames : sequence of str, optional
         Precomputed child frame names, ``CORS`` order.
+    cor2bh : ndarray, shape (N, 15, 4, 4), optional
+        The CoR frames to publish (see :func:`transform_poses_from_result`).
 
     Returns
     -------
     list of geometry_msgs.msg.TransformStamped
 
     """
-    slots, poses = transform_poses_from_result(result, index)
+    slots, poses = transform_poses_from_result(result, index, cor2bh)
     if poses is None:
         return []
     stamp = to_time(stamp)
@@ -578,8 +700,9 @@ def marker_array_from_positions(positions, labels, stamp, frame_id, label_source
 
 
 __all__ = [
-    'COLOURS', 'DIGIT_COR_INDICES', 'DIGIT_JOINT_SLICES', 'LabelResolver', 'MarkerReport',
-    'bh_transform', 'joint_state_from_result', 'marker_array_from_positions',
+    'ADD', 'COLOURS', 'DELETE', 'DELETEALL', 'DIGIT_COR_INDICES', 'DIGIT_JOINT_SLICES',
+    'LabelResolver', 'live_markers', 'MAX_LABEL_LENGTH', 'MarkerReport', 'bh_transform',
+    'joint_state_from_result', 'marker_array_from_positions',
     'marker_array_from_result', 'markers_from_parsed', 'parse_label_map',
     'quaternion_from_matrix', 'quaternions_from_matrices', 'to_time', 'transform_from_matrix',
     'transform_poses_from_result', 'transforms_from_result', 'valid_joint_mask',

@@ -36,15 +36,31 @@ encoding rmw_fastrtps uses): a 4-byte encapsulation header (``00 00`` big endian
 aligned to its own size (at most 8) relative to the start of the body. Strings are a
 ``uint32`` length that counts a terminating NUL, then the bytes and the NUL; sequences are a
 ``uint32`` element count, then the elements.
+
+Every marker is returned, whatever its ``action``; the record carries each marker's ``id``,
+``action`` and stamp so that the conversions can honour DELETE and DELETEALL
+(``conversions.markers_from_parsed``).
+
+Limits (:data:`MAX_MESSAGE_BYTES`, :data:`MAX_MARKERS`, :data:`MAX_FRAME_ID_BYTES`): the
+node refuses larger messages before parsing them, and :class:`MarkerArrayReader` caches the
+layout of a buffer only up to ``max_cached_bytes``, so what the reader keeps between
+messages is bounded (three arrays of the buffer's size) whatever a publisher sends.
 """
 
 import struct
-from typing import List, NamedTuple
+from typing import List, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
-__all__ = ['MarkerArrayReader', 'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg',
-           'parse_marker_array']
+__all__ = ['MarkerArrayReader', 'MAX_FRAME_ID_BYTES', 'MAX_MARKERS', 'MAX_MESSAGE_BYTES',
+           'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg', 'parse_marker_array']
+
+#: Largest serialised MarkerArray the node accepts (bytes, 1 MiB; 25 markers take ~6 KB).
+MAX_MESSAGE_BYTES = 1 << 20
+#: Most markers in one MarkerArray the node accepts.
+MAX_MARKERS = 1024
+#: Longest ``header.frame_id`` the node accepts (UTF-8 bytes; it names TF frames).
+MAX_FRAME_ID_BYTES = 256
 
 #: Encapsulation identifiers (first two bytes) of plain XCDR1, mapped to struct byte order.
 _ENCAPSULATIONS = {b'\x00\x00': '>', b'\x00\x01': '<'}
@@ -73,6 +89,12 @@ class ParsedMarkers(NamedTuple):
     frame_ids : list of str
         ``header.frame_id`` of every marker, so that a consumer can drop markers given in
         another frame than ``frame_id``.
+    ids : tuple of int
+        ``id`` of every marker (empty when the record was built without them).
+    actions : tuple of int
+        ``action`` of every marker: 0 ADD/MODIFY, 2 DELETE, 3 DELETEALL (empty: all ADD).
+    stamps : numpy.ndarray or None
+        (K, 2) int64 ``header.stamp`` (sec, nanosec) of every marker (None: unknown).
 
     """
 
@@ -83,9 +105,12 @@ class ParsedMarkers(NamedTuple):
     text: List[str]
     positions: np.ndarray
     frame_ids: List[str]
+    ids: Tuple[int, ...] = ()
+    actions: Tuple[int, ...] = ()
+    stamps: Optional[np.ndarray] = None
 
 
-def _record(stamps, frame_ids, ns, text, positions):
+def _record(stamps, frame_ids, ns, text, positions, ids, actions):
     """Assemble a ParsedMarkers from per-marker lists (stamp and frame from marker 0)."""
     if stamps:
         sec, nanosec = stamps[0]
@@ -93,10 +118,12 @@ def _record(stamps, frame_ids, ns, text, positions):
     else:
         sec, nanosec, frame_id = 0, 0, ''
     pos = np.array(positions, dtype=np.float64).reshape(len(ns), 3)
-    return ParsedMarkers(int(sec), int(nanosec), frame_id, ns, text, pos, frame_ids)
+    stamp_array = np.array(stamps, dtype=np.int64).reshape(len(ns), 2)
+    return ParsedMarkers(int(sec), int(nanosec), frame_id, ns, text, pos, frame_ids,
+                         tuple(ids), tuple(actions), stamp_array)
 
 
-def parsed_from_msg(msg):
+def parsed_from_msg(msg) -> ParsedMarkers:
     """
     Return the ParsedMarkers of a deserialised MarkerArray.
 
@@ -119,22 +146,26 @@ def parsed_from_msg(msg):
     ns = []
     text = []
     positions = []
+    ids = []
+    actions = []
     for marker in markers:
         header = marker.header
         stamps.append((header.stamp.sec, header.stamp.nanosec))
         frame_ids.append(header.frame_id)
         ns.append(marker.ns)
         text.append(marker.text)
+        ids.append(marker.id)
+        actions.append(marker.action)
         p = marker.pose.position
         positions.append((p.x, p.y, p.z))
-    return _record(stamps[:1], frame_ids, ns, text, positions)
+    return _record(stamps, frame_ids, ns, text, positions, ids, actions)
 
 
 class _Malformed(Exception):
     """Internal: raised by the cursor helpers, turned into ValueError at the API boundary."""
 
 
-def parse_marker_array(buf):
+def parse_marker_array(buf: Union[bytes, bytearray, memoryview]) -> ParsedMarkers:
     """
     Parse the CDR serialisation of a MarkerArray (as a raw subscription delivers it).
 
@@ -200,14 +231,19 @@ class _CachedLayout:
         self._scratch = np.empty(n, dtype=np.uint8)
         order = _ENCAPSULATIONS[data[:2]]
         self._f8 = np.dtype(order + 'f8')
+        self._i4 = np.dtype(order + 'i4')
+        self._u4 = np.dtype(order + 'u4')
         self._stamp = struct.Struct(order + 'iI').unpack_from
         self._stamp_off = int(table[0, 0]) if len(table) else None
-        # pose offsets are 8-aligned relative to the end of the encapsulation header.
+        # Stamps are 4-aligned and poses 8-aligned relative to the end of the header.
+        self._stamp_index = (table[:, 0] - _HEADER_SIZE) // 4
         self._pos_index = ((table[:, 1] - _HEADER_SIZE) // 8)[:, None] + np.arange(3)
         self._frame_id = parsed.frame_id
         self._ns = parsed.ns
         self._text = parsed.text
         self._frame_ids = parsed.frame_ids
+        self._ids = parsed.ids
+        self._actions = parsed.actions
 
     def matches(self, data):
         """Return True if ``data`` differs from the cached buffer only in variable bytes."""
@@ -225,8 +261,15 @@ class _CachedLayout:
         doubles = np.frombuffer(data, dtype=self._f8, count=(self.size - _HEADER_SIZE) // 8,
                                 offset=_HEADER_SIZE)
         positions = doubles[self._pos_index].astype(np.float64, copy=False)
+        words = (self.size - _HEADER_SIZE) // 4
+        stamps = np.empty((len(self._stamp_index), 2), dtype=np.int64)
+        stamps[:, 0] = np.frombuffer(data, dtype=self._i4, count=words,
+                                     offset=_HEADER_SIZE)[self._stamp_index]
+        stamps[:, 1] = np.frombuffer(data, dtype=self._u4, count=words,
+                                     offset=_HEADER_SIZE)[self._stamp_index + 1]
         return ParsedMarkers(int(sec), int(nanosec), self._frame_id, list(self._ns),
-                             list(self._text), positions, list(self._frame_ids))
+                             list(self._text), positions, list(self._frame_ids), self._ids,
+                             self._actions, stamps)
 
 
 class MarkerArrayReader:
@@ -235,20 +278,29 @@ class MarkerArrayReader:
 
     A buffer of the same length whose bytes equal the last fully parsed one everywhere
     except in the markers' ``header.stamp`` and ``pose`` (position and orientation) and in
-    the bytes the parse skips (alignment padding, trailing bytes) has the same labels, frame
-    ids and layout, and is as valid as that one was; its stamp and positions are read at the
-    cached offsets. Any other buffer is fully parsed (and becomes
-    the cached layout if it is valid). The result is always the one
-    :func:`parse_marker_array` returns, including the ValueError of a malformed buffer.
+    the bytes the parse skips (alignment padding, trailing bytes) has the same labels, ids,
+    actions, frame ids and layout, and is as valid as that one was; its stamps and positions
+    are read at the cached offsets. Any other buffer is fully parsed (and becomes
+    the cached layout if it is valid and at most ``max_cached_bytes`` long). The result is
+    always the one :func:`parse_marker_array` returns, including the ValueError of a
+    malformed buffer.
+
+    Parameters
+    ----------
+    max_cached_bytes : int
+        Largest buffer whose layout is cached (the cache holds three arrays of its size);
+        larger ones are parsed every time. Default :data:`MAX_MESSAGE_BYTES`.
+
     """
 
-    def __init__(self):
+    def __init__(self, max_cached_bytes: int = MAX_MESSAGE_BYTES) -> None:
         self._layout = None
+        self.max_cached_bytes = int(max_cached_bytes)
         #: Buffers read at cached offsets / fully parsed so far.
         self.cached_reads = 0
         self.full_parses = 0
 
-    def __call__(self, buf):
+    def __call__(self, buf: Union[bytes, bytearray, memoryview]) -> ParsedMarkers:
         """Return the ParsedMarkers of ``buf`` (as :func:`parse_marker_array`)."""
         data = _as_bytes(buf)
         layout = self._layout
@@ -257,8 +309,11 @@ class MarkerArrayReader:
             return layout.read(data)
         offsets, padding = [], []
         parsed = _checked_parse(data, offsets, padding)
-        self._layout = _CachedLayout(data, parsed, offsets, padding)
         self.full_parses += 1
+        if len(data) <= self.max_cached_bytes:
+            self._layout = _CachedLayout(data, parsed, offsets, padding)
+        else:
+            self._layout = None  # nothing of a large buffer is kept
         return parsed
 
 
@@ -333,6 +388,7 @@ def _parse(data, offsets=None, padding=None):
 
     u32 = struct.Struct(order + 'I').unpack_from
     stamp_s = struct.Struct(order + 'iI').unpack_from
+    id_type_action_s = struct.Struct(order + 'iii').unpack_from
     # pose.position (3 d) after the 3 int32 id/type/action at an 8-aligned offset.
     xyz_s = struct.Struct(order + '3d').unpack_from
     base = _HEADER_SIZE  # alignment origin: end of the encapsulation header
@@ -396,30 +452,34 @@ def _parse(data, offsets=None, padding=None):
     # Each marker needs at least ~200 bytes: reject absurd counts before allocating.
     if count > (n - off) // 100 + 1:
         raise _Malformed(f'{count} markers cannot fit in {n} bytes')
-    first_stamp = None
+    stamps = []
     frame_ids = []
     ns_list = []
     text_list = []
     positions = []
+    ids = []
+    actions = []
     for i in range(count):
         what = f'marker {i}'
         # header.stamp (int32 sec, uint32 nanosec), header.frame_id
         off = align(off, 4)
         if off + 8 > n:
             raise _Malformed(f'{what} header.stamp at byte {off} past the end ({n} bytes)')
-        if first_stamp is None:
-            first_stamp = stamp_s(data, off)
+        stamps.append(stamp_s(data, off))
         stamp_off = off
         frame_id, off = read_string(off + 8, what + ' header.frame_id')
         ns, off = read_string(off, what + ' ns')
         # id, type, action (int32), then pose, scale (10 float64), color (4 float32),
         # lifetime (int32, uint32), frame_locked (bool): one contiguous block from the
         # 8-aligned pose (all members are naturally aligned inside it).
-        off = align(off, 4) + 12
-        off = align(off, 8)
+        id_off = align(off, 4)
+        off = align(id_off + 12, 8)
         if off + 105 > n:
             raise _Malformed(f'{what} pose..frame_locked at byte {off} past the end '
                              f'({n} bytes)')
+        marker_id, _, action = id_type_action_s(data, id_off)
+        ids.append(marker_id)
+        actions.append(action)
         positions.append(xyz_s(data, off))
         if offsets is not None:
             offsets.append((stamp_off, off))
@@ -448,5 +508,4 @@ def _parse(data, offsets=None, padding=None):
         text_list.append(text)
     if padding is not None and off < n:
         padding.append((off, n))  # trailing bytes (ignored)
-    stamps = [first_stamp] if first_stamp is not None else []
-    return _record(stamps, frame_ids, ns_list, text_list, positions)
+    return _record(stamps, frame_ids, ns_list, text_list, positions, ids, actions)

@@ -48,13 +48,11 @@ from hand_kinematics.model.names import JOINTS
 from hand_kinematics.retargeting import (
     ConfigError, load_robot_hand, make_retargeter, METHODS)
 from hand_kinematics.retargeting.keypoints import human_from_q
+from hand_kinematics.ros.main import run_node
 from hand_kinematics.ros.parameters import (
     choice_reason, declare_table, validated_update, value_range)
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -409,26 +407,9 @@ class HandRetargetingNode(Node):
         return list(self._names)
 
 
-def main(args=None):
-    """Run the node until Ctrl-C or SIGTERM."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = HandRetargetingNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (InvalidParameterValueException, ValueError) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(exc))
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+def main(args=None) -> int:
+    """Run the node until Ctrl-C or SIGTERM (console script ``hand_retargeting_node``)."""
+    return run_node(HandRetargetingNode, args)
 
 
 if __name__ == '__main__':

@@ -57,18 +57,20 @@ of bursting.
 import math
 import threading
 import time
+from typing import Any, Dict, List, Optional
 
 from hand_kinematics.model import CORS, LANDMARKS, prefixed_joint_names
+from hand_kinematics.ros.main import run_node
 from hand_kinematics.ros.marker_reader import marker_field_offsets
+from hand_kinematics.ros.parameters import (
+    choice_reason, declare_table, validated_update, value_range)
 from hand_kinematics.simulator import (
     DEFAULT_DURATIONS, random_subject, simulate_sequence, TASKS)
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
-import rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -77,7 +79,8 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
-__all__ = ['HOLD', 'MocapSimulatorNode', 'SIM_TASKS', 'SUBJECTS', 'main']
+__all__ = ['HOLD', 'main', 'MocapSimulatorNode', 'PARAMETERS', 'SIM_TASKS', 'SUBJECTS',
+           'validate_parameter']
 
 #: Frames a late thread may fall behind before it re-anchors its schedule.
 _MAX_LAG_FRAMES = 10
@@ -93,87 +96,78 @@ HOLD_DEFAULT_DURATION = 1.0
 SIM_TASKS = TASKS + (HOLD,)
 #: Simulated subjects: anthropometric table, or random_subject.
 SUBJECTS = ('table', 'random')
+#: Seeds are 31-bit.
+_SEED_RANGE = value_range(0, 2**31 - 1, integer=True)
 
 
-def _float_range(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+def _fixed(extra: Optional[Dict[str, Any]] = None, constraints: str = '') -> Dict[str, Any]:
+    """Return descriptor fields of a read-only parameter (it fixes the precomputed trial)."""
+    out = dict(extra or {}, read_only=True)
+    if constraints:
+        out['additional_constraints'] = constraints
+    return out
 
 
-def _descriptor(description, read_only=True, float_range=None, integer_range=None,
-                additional=''):
-    d = ParameterDescriptor(description=description, read_only=read_only,
-                            additional_constraints=additional)
-    if float_range is not None:
-        d.floating_point_range = _float_range(*float_range)
-    if integer_range is not None:
-        d.integer_range = [IntegerRange(from_value=integer_range[0],
-                                        to_value=integer_range[1], step=1)]
-    return d
+#: (name, default, description, extra descriptor fields), as the other nodes' tables
+#: (``parameters.declare_table``). All but ``loop`` fix the precomputed trial: read-only.
+PARAMETERS = [
+    ('rate', 100.0, 'Publish rate = simulation sample rate (Hz), [1, 5000]. Read-only.',
+     _fixed(value_range(1.0, 5000.0))),
+    ('tasks', ['S1', 'D1', 'D2', 'D3'], 'Tasks of the simulated trial, in order; HOLD = the '
+     'hand still in S1 until ~/advance. Read-only.',
+     _fixed(constraints='each of ' + ' '.join(SIM_TASKS))),
+    ('durations', [0.0], 'Duration of each task (s; for HOLD the least hold); [0.0] = the '
+     f'simulator defaults {DEFAULT_DURATIONS} and {HOLD_DEFAULT_DURATION:g} s for HOLD. '
+     'Read-only.', _fixed(constraints='one positive value per task')),
+    ('noise', 0.0005, 'Standard deviation of the marker noise per coordinate (m), [0, 0.01]. '
+     'Read-only.', _fixed(value_range(0.0, 0.01))),
+    ('seed', 0, 'Seed of every random draw (pose, noise), [0, 2^31 - 1]. Read-only.',
+     _fixed(_SEED_RANGE)),
+    ('side', 'right', "Simulated hand side: 'right' or 'left'. Read-only.",
+     _fixed(constraints='right or left')),
+    ('hand_length', 0.1838, 'Hand length HL (m) of the simulated subject, [0.10, 0.30]. '
+     'Read-only.', _fixed(value_range(0.10, 0.30))),
+    ('subject', 'table', "Simulated subject: 'table' (bones from the anthropometric table, "
+     "default skin offsets) or 'random' (random_subject: bones and offsets differ from the "
+     'tables). Read-only.', _fixed(constraints='table or random')),
+    ('subject_seed', 0, 'Seed of the random subject (subject random), [0, 2^31 - 1]. '
+     'Read-only.', _fixed(_SEED_RANGE)),
+    ('bone_sd', 0.05, 'Relative standard deviation of each bone from the table (fraction, '
+     'subject random), [0, 0.15]. Read-only.', _fixed(value_range(0.0, 0.15))),
+    ('offset_sd', 0.002, 'Standard deviation of each skin offset ||h|| from its default (m, '
+     'subject random), [0, 0.005]. Read-only.', _fixed(value_range(0.0, 0.005))),
+    ('oblique', False, 'Tilted (non-ideal) joint axes (bool, subject random). Read-only.',
+     _fixed()),
+    ('world_motion', True, 'Slow motion of the whole hand during dynamic tasks (bool). '
+     'Read-only.', _fixed()),
+    ('frame_id', 'mocap', 'header.frame_id of every marker (the mocap frame). Read-only.',
+     _fixed(constraints='not empty')),
+    ('label_format', '{label}', 'Python format string of each marker label (ns and text), '
+     'e.g. RHand:{label}. Read-only.', _fixed(constraints='must contain {label}')),
+    ('prefix', '', "Prefix of the truth joint names; '' = rh_ (right) or lh_ (left). "
+     'Read-only.', _fixed()),
+    ('scheduler', 'thread', "'thread': a dedicated thread sleeps until each deadline; "
+     "'timer': an rclpy timer. Read-only.", _fixed(constraints='thread or timer')),
+    ('wait_for_subscribers', 0, 'Hold frame 0 until the markers topic has this many '
+     'subscriptions (count), [0, 100]; 0 = start at once. Read-only.',
+     _fixed(value_range(0, 100, integer=True))),
+    ('wait_timeout', 30.0, 'Longest wait for wait_for_subscribers (s), [0, 3600]; then start '
+     'anyway. Read-only.', _fixed(value_range(0.0, 3600.0))),
+    ('loop', False, 'Restart the trial after its last frame (bool); false: stop publishing.',
+     {}),
+]
+
+_CHOICES = {'side': ('right', 'left'), 'subject': SUBJECTS, 'scheduler': ('thread', 'timer')}
 
 
-#: name -> (default, descriptor); all but ``loop`` fix the precomputed trial (read-only).
-PARAMETERS = {
-    'rate': (100.0, _descriptor(
-        'Publish rate = simulation sample rate (Hz)', float_range=(1.0, 5000.0))),
-    'tasks': (['S1', 'D1', 'D2', 'D3'], _descriptor(
-        'Tasks of the simulated trial, in order; HOLD = the hand still in S1 until ~/advance',
-        additional='each of ' + ' '.join(SIM_TASKS))),
-    'durations': ([0.0], _descriptor(
-        'Duration of each task (s; for HOLD the least hold); [0.0] = the simulator defaults '
-        + str(DEFAULT_DURATIONS) + f' and {HOLD_DEFAULT_DURATION:g} s for HOLD',
-        additional='one positive value per task')),
-    'noise': (0.0005, _descriptor(
-        'Standard deviation of the marker noise per coordinate (m)', float_range=(0.0, 0.01))),
-    'seed': (0, _descriptor('Seed of every random draw (pose, noise)',
-                            integer_range=(0, 2**31 - 1))),
-    'side': ('right', _descriptor('Simulated hand side', additional='right or left')),
-    'hand_length': (0.1838, _descriptor(
-        'Hand length HL (m) of the simulated subject', float_range=(0.10, 0.30))),
-    'subject': ('table', _descriptor(
-        'Simulated subject: table (bones from the anthropometric table, default skin offsets) '
-        'or random (random_subject: bones and offsets differ from the tables)',
-        additional='table or random')),
-    'subject_seed': (0, _descriptor('Seed of the random subject (subject random)',
-                                    integer_range=(0, 2**31 - 1))),
-    'bone_sd': (0.05, _descriptor(
-        'Relative standard deviation of each bone from the table (subject random)',
-        float_range=(0.0, 0.15))),
-    'offset_sd': (0.002, _descriptor(
-        'Standard deviation of each skin offset ||h|| from its default (m, subject random)',
-        float_range=(0.0, 0.005))),
-    'oblique': (False, _descriptor(
-        'Tilted (non-ideal) joint axes (bool, subject random)')),
-    'world_motion': (True, _descriptor(
-        'Slow motion of the whole hand during dynamic tasks (bool)')),
-    'frame_id': ('mocap', _descriptor('header.frame_id of every marker (the mocap frame)')),
-    'label_format': ('{label}', _descriptor(
-        'Python format string of each marker label (ns and text), e.g. RHand:{label}',
-        additional='must contain {label}')),
-    'prefix': ('', _descriptor(
-        'Prefix of the truth joint names; empty = rh_ (right) or lh_ (left)')),
-    'scheduler': ('thread', _descriptor(
-        'thread: a dedicated thread sleeps until each deadline; timer: an rclpy timer',
-        additional='thread or timer')),
-    'wait_for_subscribers': (0, _descriptor(
-        'Hold frame 0 until the markers topic has this many subscriptions (count); 0 = start '
-        'at once', integer_range=(0, 100))),
-    'wait_timeout': (30.0, _descriptor(
-        'Longest wait for wait_for_subscribers (s); then start anyway',
-        float_range=(0.0, 3600.0))),
-    'loop': (False, _descriptor(
-        'Restart the trial after its last frame (bool); false: stop publishing',
-        read_only=False)),
-}
-
-
-def validate_parameter(name, value):
+def validate_parameter(name: str, value: Any) -> Optional[str]:
     """
     Return an error message for a bad parameter value, or None if it is acceptable.
 
     Parameters
     ----------
     name : str
-        Parameter name (a key of PARAMETERS).
+        Parameter name (a name of PARAMETERS).
     value : object
         Proposed value.
 
@@ -183,6 +177,9 @@ def validate_parameter(name, value):
         Why the value is rejected.
 
     """
+    reason = choice_reason(name, value, _CHOICES)
+    if reason is not None:
+        return reason
     if name == 'rate' and not 1.0 <= value <= 5000.0:
         return f'rate must be in [1, 5000] Hz, got {value}'
     if name == 'tasks':
@@ -195,12 +192,6 @@ def validate_parameter(name, value):
         return f'noise must be in [0, 0.01] m, got {value}'
     if name == 'hand_length' and not 0.10 <= value <= 0.30:
         return f'hand_length must be in [0.10, 0.30] m (metres, not mm), got {value}'
-    if name == 'subject' and value not in SUBJECTS:
-        return f'subject must be one of {SUBJECTS}, got {value!r}'
-    if name == 'side' and value not in ('right', 'left'):
-        return f'side must be right or left, got {value!r}'
-    if name == 'scheduler' and value not in ('thread', 'timer'):
-        return f'scheduler must be thread or timer, got {value!r}'
     if name == 'label_format':
         if '{label}' not in value:
             return f'label_format must contain {{label}}, got {value!r}'
@@ -256,7 +247,7 @@ def _subject_yaml(kind, seed, trial):
 class MocapSimulatorNode(Node):
     """Publish a precomputed simulated hand trial as MarkerArray frames, with its truth."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         self._stop = threading.Event()
         self._thread = None
         super().__init__('mocap_simulator', **kwargs)
@@ -265,7 +256,6 @@ class MocapSimulatorNode(Node):
         except ValueError:
             self.destroy_node()
             raise
-        self.add_on_set_parameters_callback(self.on_set_parameters)
         self._rate = float(values['rate'])
         self._loop = bool(values['loop'])
         tasks = list(values['tasks'])
@@ -368,20 +358,16 @@ class MocapSimulatorNode(Node):
             return True
         return False
 
-    def _declare_parameters(self):
-        """Declare every parameter and return the validated values (ValueError if bad)."""
-        values = {}
-        for name, (default, descriptor) in PARAMETERS.items():
-            try:
-                value = self.declare_parameter(name, default, descriptor).value
-            except ParameterException as exc:
-                raise ValueError(f'mocap_simulator: parameter {name}: {exc}') from None
-            if name in ('tasks', 'durations'):
-                value = list(value)
-            error = validate_parameter(name, value)
-            if error:
-                raise ValueError(f'mocap_simulator: {error}')
-            values[name] = value
+    def _declare_parameters(self) -> Dict[str, Any]:
+        """Declare the parameter table; return the values (ValueError naming a bad one)."""
+        self._values: Dict[str, Any] = {}
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        try:
+            self._values.update(declare_table(self, PARAMETERS))
+        except ParameterException as exc:
+            raise ValueError(f'mocap_simulator: {exc}') from None
+        values = dict(self._values, tasks=list(self._values['tasks']),
+                      durations=list(self._values['durations']))
         durations = values['durations']
         if durations != [0.0] and len(durations) != len(values['tasks']):
             raise ValueError(f'mocap_simulator: durations must have one value per task '
@@ -418,17 +404,12 @@ class MocapSimulatorNode(Node):
         """Return the 25 published marker labels, formatted, in LANDMARKS order."""
         return list(self._labels)
 
-    def on_set_parameters(self, params):
-        """Validate runtime parameter changes (only ``loop`` is writable)."""
-        for param in params:
-            if param.name in PARAMETERS:
-                error = validate_parameter(param.name, param.value)
-                if error:
-                    return SetParametersResult(successful=False, reason=error)
-        for param in params:
-            if param.name == 'loop':
-                self._loop = bool(param.value)
-        return SetParametersResult(successful=True)
+    def on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """Validate parameter values (at start too); only ``loop`` changes at run time."""
+        result = validated_update(params, validate_parameter, self._values)
+        if result.successful:
+            self._loop = bool(self._values.get('loop', False))
+        return result
 
     def on_timer(self):
         """Publish the next frame (timer scheduler)."""
@@ -549,24 +530,9 @@ class MocapSimulatorNode(Node):
         return super().destroy_node()
 
 
-def main(args=None):
-    """Run the mocap simulator node until Ctrl-C (console script ``mocap_simulator``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MocapSimulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(exc)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+def main(args=None) -> int:
+    """Run the simulator until Ctrl-C or SIGTERM (console script ``mocap_simulator``)."""
+    return run_node(MocapSimulatorNode, args)
 
 
 if __name__ == '__main__':

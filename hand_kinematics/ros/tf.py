@@ -16,6 +16,14 @@
 """
 TF broadcasters: the real ``tf2_ros`` ones when available, else a minimal stand-in.
 
+:class:`StaticTransformPublisher` is the one the node uses for ``/tf_static`` on every distro
+(tf2_ros or not): it keeps every static transform by child frame, replaces one that is sent
+again, and publishes the whole set in one message each time. tf2_ros_py's own
+``StaticTransformBroadcaster`` differs between versions: the oldest publish only the
+transforms of the last call (a late joiner misses the others), and some keep the FIRST
+transform of a child frame and silently drop every later one (so a second identification's
+bh -> bt never reaches ``/tf_static``).
+
 On a ROS 2 distro ``tf2_ros`` exists and :data:`TransformBroadcaster` /
 :data:`StaticTransformBroadcaster` are tf2_ros's own classes. On a machine without a distro
 (this project's dev and CI machines: rclpy from PyPI wheels, no tf2_ros) they are the
@@ -27,6 +35,10 @@ TFMessage (``bytes``): the stand-in's :meth:`StandInTransformBroadcaster.send_se
 the ``publish`` of tf2_ros's own ``/tf`` publisher (its ``pub_tf``, a plain rclpy publisher).
 """
 
+from typing import Callable, Dict, Iterable, Optional, Union
+
+from geometry_msgs.msg import TransformStamped
+from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from tf2_msgs.msg import TFMessage
@@ -52,6 +64,42 @@ def _as_list(transforms):
     return list(transforms) if isinstance(transforms, (list, tuple)) else [transforms]
 
 
+class StaticTransformPublisher:
+    """
+    The static transforms of a node, always published whole on ``/tf_static``.
+
+    ``/tf_static`` is transient local with depth 1: a subscriber gets the LAST message only,
+    so that message must hold every static transform of the node. Each
+    :meth:`sendTransform` adds the given transforms (replacing any of the same child frame)
+    and publishes the whole set in one ``TFMessage``, so an existing subscriber and a late
+    joiner both see the newest transform of every child frame, whatever the tf2_ros version.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that publishes.
+    qos : QoSProfile, optional
+        Default :data:`TF_STATIC_QOS` (reliable, transient local, depth 1).
+
+    """
+
+    def __init__(self, node: Node, qos: Optional[QoSProfile] = None) -> None:
+        self._pub = node.create_publisher(TFMessage, '/tf_static', qos or TF_STATIC_QOS)
+        self._transforms: Dict[str, TransformStamped] = {}
+
+    def sendTransform(  # noqa: N802 - tf2_ros's name
+            self, transform: Union[TransformStamped, Iterable[TransformStamped]]) -> None:
+        """Add (or replace by child frame) one or more transforms; publish them all."""
+        for t in _as_list(transform):
+            self._transforms[t.child_frame_id] = t
+        self._pub.publish(TFMessage(transforms=list(self._transforms.values())))
+
+    @property
+    def transforms(self) -> Dict[str, TransformStamped]:
+        """Return the transforms held, by child frame (a copy)."""
+        return dict(self._transforms)
+
+
 class StandInTransformBroadcaster:
     """
     Stand-in for ``tf2_ros.TransformBroadcaster``, used ONLY because tf2_ros is absent here.
@@ -66,46 +114,28 @@ class StandInTransformBroadcaster:
 
     """
 
-    def __init__(self, node, qos=None):
+    def __init__(self, node: Node, qos: Optional[QoSProfile] = None) -> None:
         self._pub = node.create_publisher(TFMessage, '/tf', qos or TF_QOS)
 
-    def sendTransform(self, transform):  # noqa: N802 - tf2_ros's name
+    def sendTransform(  # noqa: N802 - tf2_ros's name
+            self, transform: Union[TransformStamped, Iterable[TransformStamped]]) -> None:
         """Publish one ``TransformStamped`` or a list of them in ONE TFMessage."""
         self._pub.publish(TFMessage(transforms=_as_list(transform)))
 
-    def send_serialized(self, data):
+    def send_serialized(self, data: bytes) -> None:
         """Publish one already serialised TFMessage (CDR ``bytes``, as rclpy serialises)."""
         self._pub.publish(data)
 
 
-class StandInStaticTransformBroadcaster:
+class StandInStaticTransformBroadcaster(StaticTransformPublisher):
     """
     Stand-in for ``tf2_ros.StaticTransformBroadcaster``, used ONLY because tf2_ros is absent.
 
-    Publishes on ``/tf_static`` (reliable, transient local, depth 1). Like tf2_ros it keeps
-    every static transform sent so far (keyed by child frame; a new transform of the same
-    child replaces the old one) and re-publishes them all in one TFMessage, so a late joiner
-    receives the whole static tree.
-
-    Parameters
-    ----------
-    node : rclpy.node.Node
-    qos : QoSProfile, optional
-
+    The same as :class:`StaticTransformPublisher` (which the node uses everywhere).
     """
 
-    def __init__(self, node, qos=None):
-        self._pub = node.create_publisher(TFMessage, '/tf_static', qos or TF_STATIC_QOS)
-        self._transforms = {}
 
-    def sendTransform(self, transform):  # noqa: N802 - tf2_ros's name
-        """Add (or replace by child frame) one or more transforms and publish them all."""
-        for t in _as_list(transform):
-            self._transforms[t.child_frame_id] = t
-        self._pub.publish(TFMessage(transforms=list(self._transforms.values())))
-
-
-def serialized_sender(broadcaster):
+def serialized_sender(broadcaster: object) -> Optional[Callable[[bytes], None]]:
     """
     Return a callable that publishes a serialised TFMessage through ``broadcaster``, or None.
 
@@ -136,5 +166,5 @@ if not HAVE_TF2_ROS:
     StaticTransformBroadcaster = StandInStaticTransformBroadcaster  # noqa: F811
 
 __all__ = ['HAVE_TF2_ROS', 'StandInStaticTransformBroadcaster', 'StandInTransformBroadcaster',
-           'serialized_sender', 'StaticTransformBroadcaster', 'TF_QOS', 'TF_STATIC_QOS',
-           'TransformBroadcaster']
+           'serialized_sender', 'StaticTransformBroadcaster', 'StaticTransformPublisher',
+           'TF_QOS', 'TF_STATIC_QOS', 'TransformBroadcaster']
