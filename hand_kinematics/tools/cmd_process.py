@@ -262,6 +262,8 @@ def digit_errors(result, valid: bool = True) -> np.ndarray:
     Parameters
     ----------
     result : HandResult
+        From ``HandPipeline.process``: ``errors`` (N, 25) m, ``digit_valid`` and
+        ``implausible`` (N, 5).
     valid : bool
         True: NaN outside the digits valid in each frame (the errors the summary reports);
         False: only the implausible digits' errors (the evidence against them).
@@ -332,6 +334,7 @@ def plausibility(result, limit: Optional[float] = None) -> Plausibility:
     Parameters
     ----------
     result : HandResult
+        From ``HandPipeline.process``: ``digit_valid`` and ``implausible`` (N, 5).
     limit : float or None
         The limit the result was gated with (m), for the message.
 
