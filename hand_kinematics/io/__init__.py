@@ -20,16 +20,21 @@ All arrays are SI (m, s, rad) and use the canonical orders of ``hand_kinematics.
 """
 
 import os
+from typing import Dict, Mapping, Optional, Tuple, Union
 
 from hand_kinematics.model.names import LANDMARKS
+import numpy as np
 import yaml
+
+#: A file name: ``str`` or ``os.PathLike``.
+PathLike = Union[str, os.PathLike]
 
 #: File name extensions of the marker trial formats, and their reader's name. A folder is
 #: read as a rosbag2 (its ``metadata.yaml`` names the storage files).
 MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d', '.db3': 'rosbag2', '.mcap': 'rosbag2'}
 
 
-def load_label_map(path):
+def load_label_map(path: PathLike) -> Dict[str, str]:
     """
     Load a label map ``{their_label: canonical_label}`` from a YAML file.
 
@@ -66,7 +71,9 @@ def load_label_map(path):
     return {str(k): str(v) for k, v in data.items()}
 
 
-def read_markers(path, label_map=None, topic=None, label_prefix=''):
+def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
+                 topic: Optional[str] = None,
+                 label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
     """
     Read a marker trial: CSV or C3D by file name extension, or a rosbag2.
 

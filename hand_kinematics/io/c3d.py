@@ -32,6 +32,7 @@ C3D convention of older writers for an invalid point), is missing (NaN). Time is
 
 import logging
 import os
+from typing import Mapping, Optional, Tuple, Union
 
 from hand_kinematics.io.atomic import atomic_target
 from hand_kinematics.labels import match_labels
@@ -39,6 +40,9 @@ from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
 _LOG = logging.getLogger(__name__)
+
+#: A file name: ``str`` or ``os.PathLike``.
+PathLike = Union[str, os.PathLike]
 
 #: POINT:UNITS values understood, and their factor to metres.
 UNIT_FACTORS = {'mm': 0.001, 'cm': 0.01, 'm': 1.0}
@@ -70,7 +74,8 @@ def _file_labels(point):
     return [str(label).strip() for label in labels]
 
 
-def read_c3d(path, label_map=None, label_prefix=''):
+def read_c3d(path: PathLike, label_map: Optional[Mapping] = None,
+             label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
     """
     Read the 25 canonical markers from a C3D file.
 

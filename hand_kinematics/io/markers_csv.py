@@ -35,6 +35,7 @@ import csv
 import io
 import logging
 import os
+from typing import Mapping, Optional, Tuple, Union
 
 from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.labels import match_labels, parse_label_map, resolve_label
@@ -42,6 +43,9 @@ from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
 _LOG = logging.getLogger(__name__)
+
+#: A file name: ``str`` or ``os.PathLike``.
+PathLike = Union[str, os.PathLike]
 
 AXES = ('x', 'y', 'z')
 
@@ -211,7 +215,8 @@ def _column_triples(columns):
     return triples
 
 
-def read_marker_csv(path, label_map=None, label_prefix=''):
+def read_marker_csv(path: PathLike, label_map: Optional[Mapping] = None,
+                    label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
     """
     Read a marker trial.
 

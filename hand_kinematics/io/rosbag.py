@@ -40,12 +40,16 @@ distribution (the latest one if the bag does not name it).
 import logging
 import os
 from pathlib import Path
+from typing import Mapping, Optional, Tuple, Union
 
 from hand_kinematics.labels import check_absent, LabelResolver, match_labels
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
 _LOG = logging.getLogger(__name__)
+
+#: A file name: ``str`` or ``os.PathLike``.
+PathLike = Union[str, os.PathLike]
 
 #: The message type read.
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
@@ -171,8 +175,10 @@ def _read_frames(path, reader, typesys, connections, label_source):
     return frames, empty
 
 
-def read_rosbag(path, topic=None, label_map=None, label_source='ns', unit_scale=1.0,
-                label_prefix=''):
+def read_rosbag(path: PathLike, topic: Optional[str] = None,
+                label_map: Optional[Mapping] = None, label_source: str = 'ns',
+                unit_scale: float = 1.0,
+                label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
     """
     Read the 25 canonical markers from a rosbag2 recording of MarkerArray messages.
 
