@@ -102,7 +102,8 @@ def check_marker_units(markers):
     if np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE:
         raise ValueError(
             f'markers: the BH cluster edge BH0-BHx is {np.median(edge):.1f} "m"; the data '
-            'look like millimetres given as metres (scale them by 0.001)')
+            'look like millimetres given as metres (scale them by 0.001), or the markers '
+            'labelled BH0/BHx are not the hand cluster (check the label map)')
 
 
 def to_bh(markers, bh2w, side):
