@@ -82,11 +82,13 @@ class NodeProcess:
         Module run with ``python -m``.
     extra_args : sequence of str
         Appended after the parameters (inside ``--ros-args``).
+    env : dict, optional
+        Variables added to (or replacing those of) the inherited environment.
 
     """
 
     def __init__(self, log_path, params=None, module='hand_kinematics.ros.node',
-                 extra_args=()):
+                 extra_args=(), env=None):
         self.log_path = str(log_path)
         cmd = [sys.executable, '-m', module, '--ros-args']
         for name, value in (params or {}).items():
@@ -94,7 +96,8 @@ class NodeProcess:
         cmd += list(extra_args)
         self.cmd = cmd
         self._log = open(self.log_path, 'wb')
-        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0')
+        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0',
+                   **(env or {}))
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=env)
 
     @property

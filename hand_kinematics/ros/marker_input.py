@@ -49,7 +49,8 @@ from hand_kinematics.ros import conversions
 from hand_kinematics.ros.diagnostics import HandDiagnostics
 from hand_kinematics.ros.frame_buffer import FrameBuffer
 from hand_kinematics.ros.marker_reader import (
-    MarkerArrayReader, MAX_FRAME_ID_BYTES, MAX_MARKERS, MAX_MESSAGE_BYTES, parsed_from_msg)
+    declared_marker_count, MarkerArrayReader, MAX_FRAME_ID_BYTES, MAX_MARKERS,
+    MAX_MESSAGE_BYTES, parsed_from_msg)
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -141,14 +142,18 @@ class MarkerInput:
                 f'{MAX_MESSAGE_BYTES} bytes)'))
             return
         try:
+            count = declared_marker_count(msg) if self._fast else len(msg.markers)
+        except (TypeError, AttributeError):
+            count = None
+        if count is not None and count > MAX_MARKERS:
+            diagnostics.reject('too many markers', (
+                f'dropped a MarkerArray of {count} markers (at most {MAX_MARKERS} are '
+                'accepted)'))
+            return
+        try:
             parsed = self._reader(msg) if self._fast else parsed_from_msg(msg)
         except (ValueError, AttributeError, TypeError) as exc:
             diagnostics.reject('malformed message', f'dropped a malformed MarkerArray: {exc}')
-            return
-        if len(parsed.ns) > MAX_MARKERS:
-            diagnostics.reject('too many markers', (
-                f'dropped a MarkerArray of {len(parsed.ns)} markers (at most {MAX_MARKERS} are '
-                'accepted)'))
             return
         if not parsed.ns:
             diagnostics.reject('empty MarkerArray', 'dropped an empty MarkerArray')

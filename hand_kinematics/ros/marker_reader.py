@@ -52,8 +52,9 @@ from typing import List, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
-__all__ = ['MarkerArrayReader', 'MAX_FRAME_ID_BYTES', 'MAX_MARKERS', 'MAX_MESSAGE_BYTES',
-           'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg', 'parse_marker_array']
+__all__ = ['declared_marker_count', 'MarkerArrayReader', 'MAX_FRAME_ID_BYTES', 'MAX_MARKERS',
+           'MAX_MESSAGE_BYTES', 'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg',
+           'parse_marker_array']
 
 #: Largest serialised MarkerArray the node accepts (bytes, 1 MiB; 25 markers take ~6 KB).
 MAX_MESSAGE_BYTES = 1 << 20
@@ -315,6 +316,26 @@ class MarkerArrayReader:
         else:
             self._layout = None  # nothing of a large buffer is kept
         return parsed
+
+
+def declared_marker_count(buf: Union[bytes, bytearray, memoryview]) -> Optional[int]:
+    """
+    Return the marker count a serialised MarkerArray declares, without parsing it.
+
+    Lets a consumer refuse a message with too many markers before any work on it.
+
+    Returns
+    -------
+    int or None
+        The ``markers`` sequence count; None if the buffer is too short or its
+        encapsulation is not plain XCDR1 (the full parse then says why).
+
+    """
+    head = bytes(memoryview(buf)[:_HEADER_SIZE + 4])
+    order = _ENCAPSULATIONS.get(head[:2])
+    if order is None or len(head) < _HEADER_SIZE + 4:
+        return None
+    return struct.unpack_from(order + 'I', head, _HEADER_SIZE)[0]
 
 
 def _as_bytes(buf):
