@@ -37,15 +37,21 @@ Output: ``sensor_msgs/JointState`` (only the joints of valid digits, never NaN),
 """
 
 from dataclasses import dataclass, field
+from typing import List, Optional, Sequence, Tuple, Union
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, TransformStamped
 from hand_kinematics.model.names import (
     CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names)
+from hand_kinematics.pipeline import HandResult
+from hand_kinematics.ros.marker_reader import ParsedMarkers
 import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
+
+#: A stamp: a ``builtin_interfaces/Time``, a ``(sec, nanosec)`` pair, or seconds.
+Stamp = Union[Time, Tuple[int, int], float]
 
 #: Colours (r, g, b, a) of the three ``~/markers_estimated`` namespaces.
 COLOURS = {
@@ -210,7 +216,7 @@ ADD, DELETE, DELETEALL = 0, 2, 3
 MAX_LABEL_LENGTH = 256
 
 
-def live_markers(parsed):
+def live_markers(parsed: ParsedMarkers) -> Tuple[Optional[List[int]], List[int], List[int]]:
     """
     Return which markers of a parsed MarkerArray are measurements, honouring their actions.
 
@@ -262,8 +268,10 @@ def live_markers(parsed):
     return live, sorted(deleted), bad
 
 
-def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix='',
-                        unit_scale=1.0, resolver=None, out=None):
+def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_map=(),
+                        label_prefix: str = '', unit_scale: float = 1.0,
+                        resolver: Optional[LabelResolver] = None,
+                        out: Optional[np.ndarray] = None) -> Tuple[np.ndarray, MarkerReport]:
     """
     Convert one parsed MarkerArray into the canonical (25, 3) marker array.
 
@@ -368,7 +376,7 @@ def markers_from_parsed(parsed, label_source='ns', label_map=(), label_prefix=''
 
 # ------------------------------------------------------------------------------- rotations
 
-def quaternions_from_matrices(R):
+def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
     """
     Return unit quaternions (x, y, z, w), w >= 0, of rotation matrices.
 
@@ -409,14 +417,14 @@ def quaternions_from_matrices(R):
     return q
 
 
-def quaternion_from_matrix(R):
+def quaternion_from_matrix(R: np.ndarray) -> Tuple[float, float, float, float]:
     """Return the unit quaternion ``(x, y, z, w)`` (ROS order, w >= 0) of a 3x3 rotation."""
     return tuple(float(v) for v in quaternions_from_matrices(np.asarray(R)[:3, :3]))
 
 
 # ------------------------------------------------------------------------------- messages
 
-def to_time(stamp):
+def to_time(stamp: Stamp) -> Time:
     """Return a ``builtin_interfaces/Time`` from a Time, a ``(sec, nanosec)`` pair or seconds."""
     if isinstance(stamp, Time):
         return stamp
@@ -427,7 +435,8 @@ def to_time(stamp):
     return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999999999))
 
 
-def transform_from_matrix(T, stamp, parent, child, quaternion=None):
+def transform_from_matrix(T: np.ndarray, stamp: Stamp, parent: str, child: str,
+                          quaternion: Optional[Sequence[float]] = None) -> TransformStamped:
     """Return a ``TransformStamped`` of the 4x4 pose ``T`` of ``child`` in ``parent``."""
     msg = TransformStamped()
     msg.header.stamp = to_time(stamp)
@@ -441,7 +450,7 @@ def transform_from_matrix(T, stamp, parent, child, quaternion=None):
     return msg
 
 
-def valid_joint_mask(result, index=0):
+def valid_joint_mask(result: HandResult, index: int = 0) -> np.ndarray:
     """Return the (26,) bool mask of joints to publish: valid digit and finite angle."""
     mask = np.zeros(len(JOINTS), dtype=bool)
     for j, digit in enumerate(DIGITS):
@@ -450,7 +459,8 @@ def valid_joint_mask(result, index=0):
     return mask & np.isfinite(result.q[index])
 
 
-def joint_state_from_result(result, stamp, prefix, index=0, names=None):
+def joint_state_from_result(result: HandResult, stamp: Stamp, prefix: str, index: int = 0,
+                            names: Optional[Sequence[str]] = None) -> Optional[JointState]:
     """
     Return the ``JointState`` of one frame: only the joints of valid digits, never NaN.
 
@@ -492,12 +502,14 @@ def joint_state_from_result(result, stamp, prefix, index=0, names=None):
     return msg
 
 
-def bh_transform(bh2w, stamp, frame_id, prefix):
+def bh_transform(bh2w: np.ndarray, stamp: Stamp, frame_id: str, prefix: str) -> TransformStamped:
     """Return the ``{marker frame} -> {prefix}bh`` transform of a 4x4 {BH} pose."""
     return transform_from_matrix(bh2w, stamp, frame_id, prefix + 'bh')
 
 
-def transform_poses_from_result(result, index=0, cor2bh=None):
+def transform_poses_from_result(
+        result: HandResult, index: int = 0,
+        cor2bh: Optional[np.ndarray] = None) -> Tuple[Tuple[int, ...], Optional[np.ndarray]]:
     """
     Return the TF transforms of one frame as numbers: CoR slots and pose rows.
 
@@ -555,8 +567,9 @@ def _transform_from_pose(stamp, parent, child, pose):
     return msg
 
 
-def transforms_from_result(result, stamp, frame_id, prefix, index=0, cor_frames=None,
-                           cor2bh=None):
+def transforms_from_result(result: HandResult, stamp: Stamp, frame_id: str, prefix: str,
+                           index: int = 0, cor_frames: Optional[Sequence[str]] = None,
+                           cor2bh: Optional[np.ndarray] = None) -> List[TransformStamped]:
     """
     Return the TF transforms of one frame, for ONE ``sendTransform`` call.
 
@@ -620,7 +633,8 @@ def _sphere_list(ns, points, stamp, frame_id):
     return marker
 
 
-def marker_array_from_result(result, markers, stamp, frame_id, index=0):
+def marker_array_from_result(result: HandResult, markers: np.ndarray, stamp: Stamp,
+                             frame_id: str, index: int = 0) -> MarkerArray:
     """
     Return the ``~/markers_estimated`` MarkerArray of one frame (in the marker frame).
 
@@ -656,7 +670,8 @@ def marker_array_from_result(result, markers, stamp, frame_id, index=0):
     return msg
 
 
-def marker_array_from_positions(positions, labels, stamp, frame_id, label_source='ns'):
+def marker_array_from_positions(positions: np.ndarray, labels: Sequence[str], stamp: Stamp,
+                                frame_id: str, label_source: str = 'ns') -> MarkerArray:
     """
     Build a MarkerArray with one SPHERE marker per labelled position (tests, simulators).
 

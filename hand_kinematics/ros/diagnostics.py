@@ -33,6 +33,7 @@ from typing import Callable, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hand_kinematics.model.names import CORS, DIGITS, LANDMARKS
 from hand_kinematics.pipeline import DIGIT_INDEX, HandResult
+from hand_kinematics.ros.conversions import MarkerReport
 from hand_kinematics.subject import GAP_TOLERANCE
 import numpy as np
 from rclpy.node import Node
@@ -213,7 +214,7 @@ class HandDiagnostics:
             self._last_log[reason] = now
             self._node.get_logger().warning(log)
 
-    def note_labels(self, report) -> None:
+    def note_labels(self, report: MarkerReport) -> None:
         """Keep the label problems of one frame (a ``conversions.MarkerReport``); log them."""
         stats = self.stats
         for target, values in ((stats.unknown, report.unknown),

@@ -40,7 +40,8 @@ class FrameBuffer:
 
     A frame is written in place into :meth:`next_slot` (the conversions fill it directly)
     and becomes part of the buffer only when :meth:`commit` is called; an uncommitted slot
-    is simply overwritten by the next frame.
+    is simply overwritten by the next frame. The slot is a spare one (the array has
+    ``capacity + 1`` slots), so a frame written and then refused never overwrites a kept one.
 
     Parameters
     ----------
@@ -52,8 +53,9 @@ class FrameBuffer:
     """
 
     def __init__(self, capacity: int = BUFFER_FRAMES, n_markers: int = len(LANDMARKS)) -> None:
-        self._frames = np.full((capacity, n_markers, 3), np.nan)
-        self._times = np.full(capacity, -np.inf)
+        self._capacity = int(capacity)
+        self._frames = np.full((self._capacity + 1, n_markers, 3), np.nan)
+        self._times = np.full(self._capacity + 1, -np.inf)
         self._next = 0
         self._count = 0
         self._last_time = -math.inf
@@ -77,7 +79,7 @@ class FrameBuffer:
         self._times[slot] = t
         self._last_time = t
         self._next = (slot + 1) % len(self._times)
-        self._count = min(self._count + 1, len(self._times))
+        self._count = min(self._count + 1, self._capacity)
 
     def clear(self) -> None:
         """Forget every frame (the time of the last one too)."""
@@ -97,8 +99,7 @@ class FrameBuffer:
         n = self._count
         if n == 0:
             return np.empty((0,) + self._frames.shape[1:])
-        capacity = len(self._times)
-        idx = (self._next - 1 - np.arange(n)) % capacity
+        idx = (self._next - 1 - np.arange(n)) % len(self._times)
         times = self._times[idx]
         keep = idx[times >= times[0] - seconds]
         return self._frames[keep[::-1]].copy()

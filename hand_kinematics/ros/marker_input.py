@@ -42,7 +42,7 @@ a publisher sends (see ``marker_reader`` and the diagnostics).
 
 import math
 import time
-from typing import Callable, Dict, Tuple
+from typing import Callable, Dict, Tuple, Union
 
 from hand_kinematics.pipeline import MAX_PLAUSIBLE_CLUSTER_EDGE
 from hand_kinematics.ros import conversions
@@ -129,7 +129,7 @@ class MarkerInput:
         """Resolve labels with the current ``label_map`` and ``label_prefix``."""
         self._resolver = self.make_resolver()
 
-    def on_markers(self, msg) -> None:
+    def on_markers(self, msg: Union[bytes, MarkerArray]) -> None:
         """Read one MarkerArray (raw CDR bytes with ``fast_reader``) into a frame."""
         t_start = time.perf_counter()
         diagnostics = self._diagnostics

@@ -48,9 +48,12 @@ messages is bounded (three arrays of the buffer's size) whatever a publisher sen
 """
 
 import struct
-from typing import List, NamedTuple, Optional, Tuple, Union
+from typing import List, NamedTuple, Optional, Tuple, TYPE_CHECKING, Union
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from visualization_msgs.msg import MarkerArray
 
 __all__ = ['declared_marker_count', 'MarkerArrayReader', 'MAX_FRAME_ID_BYTES', 'MAX_MARKERS',
            'MAX_MESSAGE_BYTES', 'ParsedMarkers', 'marker_field_offsets', 'parsed_from_msg',
@@ -124,7 +127,7 @@ def _record(stamps, frame_ids, ns, text, positions, ids, actions):
                          tuple(ids), tuple(actions), stamp_array)
 
 
-def parsed_from_msg(msg) -> ParsedMarkers:
+def parsed_from_msg(msg: 'MarkerArray') -> ParsedMarkers:
     """
     Return the ParsedMarkers of a deserialised MarkerArray.
 
@@ -354,7 +357,8 @@ def _checked_parse(data, offsets=None, padding=None):
         raise ValueError(f'truncated or malformed MarkerArray: {exc}') from None
 
 
-def marker_field_offsets(buf):
+def marker_field_offsets(
+        buf: Union[bytes, bytearray, memoryview]) -> Tuple[str, np.ndarray, np.ndarray]:
     """
     Return where each marker's stamp and position sit in a serialised MarkerArray.
 

@@ -40,7 +40,7 @@ Threads: every callback runs in the executor's one thread; identifications run i
 thread awaited by the service coroutines (``calibration_services``).
 """
 
-from typing import Any, List, Tuple
+from typing import Any, List, Optional, Tuple
 
 from hand_kinematics.calibration import Calibration
 from hand_kinematics.kinematics.frames import bh_from_markers
@@ -190,7 +190,7 @@ class HandKinematicsNode(Node):
         self._diagnostics.add_result(result)
 
 
-def main(args=None) -> int:
+def main(args: Optional[List[str]] = None) -> int:
     """Run the node until Ctrl-C or SIGTERM (console script ``hand_kinematics_node``)."""
     return run_node(HandKinematicsNode, args)
 

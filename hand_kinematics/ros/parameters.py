@@ -23,11 +23,18 @@ A node describes its parameters once, as rows ``(name, default, description, ext
 first and none is applied unless all are acceptable.
 """
 
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
+
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+#: A row of a parameter table: (name, default, description, extra descriptor fields).
+Row = Tuple[str, Any, str, Dict[str, Any]]
 
 
-def value_range(lo, hi, integer=False):
+def value_range(lo: float, hi: float, integer: bool = False) -> Dict[str, list]:
     """Return the descriptor fields of a closed range [lo, hi] (float, or integer step 1)."""
     if integer:
         return {'integer_range': [IntegerRange(from_value=lo, to_value=hi, step=1)]}
@@ -35,7 +42,7 @@ def value_range(lo, hi, integer=False):
                                                         to_value=float(hi), step=0.0)]}
 
 
-def declare_table(node, table):
+def declare_table(node: Node, table: Sequence[Row]) -> Dict[str, Any]:
     """
     Declare every parameter of ``table`` on ``node`` and return ``{name: value}``.
 
@@ -54,14 +61,17 @@ def declare_table(node, table):
     return values
 
 
-def choice_reason(name, value, choices):
+def choice_reason(name: str, value: Any,
+                  choices: Mapping[str, Sequence[Any]]) -> Optional[str]:
     """Return why ``value`` is not one of ``choices[name]`` (None if it is, or no choice)."""
     if name in choices and value not in choices[name]:
         return f'{name} must be one of {list(choices[name])}, got {value!r}'
     return None
 
 
-def validated_update(params, validate, values):
+def validated_update(params: Sequence[Parameter],
+                     validate: Callable[[str, Any], Optional[str]],
+                     values: Dict[str, Any]) -> SetParametersResult:
     """
     Check all changed parameters with ``validate(name, value)``; apply them only if all pass.
 

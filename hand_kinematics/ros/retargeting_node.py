@@ -40,6 +40,7 @@ docs/retargeting.md.
 import math
 import os
 import time
+from typing import Any, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hand_kinematics.calibration import CalibrationError, load_calibration
@@ -52,8 +53,10 @@ from hand_kinematics.ros.main import run_node
 from hand_kinematics.ros.parameters import (
     choice_reason, declare_table, validated_update, value_range)
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
@@ -108,7 +111,7 @@ PARAMETERS = [
 _CHOICES = {'method': METHODS, 'output': OUTPUTS}
 
 
-def validate_parameter(name, value):
+def validate_parameter(name: str, value: Any) -> Optional[str]:
     """Return None if ``value`` is acceptable for parameter ``name``, else the reason."""
     reason = choice_reason(name, value, _CHOICES)
     if reason is not None:
@@ -118,7 +121,7 @@ def validate_parameter(name, value):
     return None
 
 
-def default_calibration_path(side):
+def default_calibration_path(side: str) -> str:
     """Return ``$ROS_HOME/hand_kinematics/calibration_<side>.yaml`` (ROS_HOME: ~/.ros)."""
     ros_home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
     return os.path.join(ros_home, 'hand_kinematics', f'calibration_{side}.yaml')
@@ -140,7 +143,7 @@ class HandRetargetingNode(Node):
 
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._cfg = {}
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -203,7 +206,7 @@ class HandRetargetingNode(Node):
 
     # ----------------------------------------------------------------- parameters
 
-    def on_set_parameters(self, params):
+    def on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
         """Validate parameter changes; apply them if all are acceptable."""
         result = validated_update(params, validate_parameter, self._cfg)
         if not result.successful:
@@ -266,7 +269,8 @@ class HandRetargetingNode(Node):
 
     # ----------------------------------------------------------------- callbacks
 
-    def on_enable(self, request, response):
+    def on_enable(self, request: SetBool.Request,
+                  response: SetBool.Response) -> SetBool.Response:
         """Enable (true) or disable (false) the commands."""
         was = self._enabled
         self._enabled = bool(request.data)
@@ -279,7 +283,7 @@ class HandRetargetingNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def on_joint_states(self, msg):
+    def on_joint_states(self, msg: JointState) -> None:
         """Retarget one human JointState and publish the robot command (when enabled)."""
         now = time.monotonic()
         q = np.full(len(JOINTS), np.nan)
@@ -307,12 +311,12 @@ class HandRetargetingNode(Node):
         self._held_fingers = [f for f, ok in valid.items() if not ok]
         self._publish(self._limit(target, now), now)
 
-    def on_hold_timer(self):
+    def on_hold_timer(self) -> None:
         """Re-publish the last command while the human input is stale."""
         if self._enabled and self._command is not None and self._stale():
             self._publish(self._command, time.monotonic())
 
-    def on_diagnostics_timer(self):
+    def on_diagnostics_timer(self) -> None:
         """Publish the node's status on /diagnostics."""
         self._load_calibration()
         level, message = DiagnosticStatus.OK, 'following the human hand'
@@ -402,12 +406,12 @@ class HandRetargetingNode(Node):
         self._pub.publish(msg)
 
     @property
-    def joint_names(self):
+    def joint_names(self) -> List[str]:
         """Return the commanded robot joints (the order of Float64MultiArray ``data``)."""
         return list(self._names)
 
 
-def main(args=None) -> int:
+def main(args: Optional[List[str]] = None) -> int:
     """Run the node until Ctrl-C or SIGTERM (console script ``hand_retargeting_node``)."""
     return run_node(HandRetargetingNode, args)
 

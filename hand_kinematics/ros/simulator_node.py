@@ -207,7 +207,7 @@ def validate_parameter(name: str, value: Any) -> Optional[str]:
 class _MarkerTemplate:
     """A serialised MarkerArray whose stamps and positions are overwritten in its bytes."""
 
-    def __init__(self, serialized):
+    def __init__(self, serialized: bytes) -> None:
         template = bytearray(serialized)
         order, stamp_offsets, position_offsets = marker_field_offsets(bytes(template))
         # Views whose element k sits at byte 4 + k * size: body offsets are aligned to the
@@ -222,7 +222,7 @@ class _MarkerTemplate:
         self._pos_idx = ((position_offsets - 4) // 8)[:, None] + np.arange(3)
         self._template = template
 
-    def fill(self, sec, nanosec, positions):
+    def fill(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
         """Return the serialised message with these stamps and (K, 3) positions (bytes)."""
         self._stamps[self._sec_idx] = np.uint32(sec & 0xFFFFFFFF)
         self._stamps[self._nanosec_idx] = nanosec
@@ -395,12 +395,12 @@ class MocapSimulatorNode(Node):
         return _MarkerTemplate(serialize_message(msg))
 
     @property
-    def n_frames(self):
+    def n_frames(self) -> int:
         """Return the number of frames of the precomputed trial."""
         return self._n_frames
 
     @property
-    def labels(self):
+    def labels(self) -> List[str]:
         """Return the 25 published marker labels, formatted, in LANDMARKS order."""
         return list(self._labels)
 
@@ -411,7 +411,7 @@ class MocapSimulatorNode(Node):
             self._loop = bool(self._values.get('loop', False))
         return result
 
-    def on_timer(self):
+    def on_timer(self) -> None:
         """Publish the next frame (timer scheduler)."""
         if not self._subscribers_ready():
             return
@@ -454,7 +454,7 @@ class MocapSimulatorNode(Node):
             return k
         return k + 1
 
-    def publish_next(self):
+    def publish_next(self) -> bool:
         """
         Publish the next frame (markers, truth, phase on change).
 
@@ -500,7 +500,8 @@ class MocapSimulatorNode(Node):
                                        f'{elapsed:.3f} s (achieved rate {rate:.1f} Hz)')
             return True
 
-    def on_advance(self, request, response):
+    def on_advance(self, request: Trigger.Request,
+                   response: Trigger.Response) -> Trigger.Response:
         """End the current HOLD (after its least duration); refuse outside a HOLD."""
         with self._lock:
             phase = self._last_phase
@@ -522,7 +523,7 @@ class MocapSimulatorNode(Node):
         self.get_logger().info(f'~/advance: {response.message}')
         return response
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         """Stop the publishing thread, then destroy the node."""
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
@@ -530,7 +531,7 @@ class MocapSimulatorNode(Node):
         return super().destroy_node()
 
 
-def main(args=None) -> int:
+def main(args: Optional[List[str]] = None) -> int:
     """Run the simulator until Ctrl-C or SIGTERM (console script ``mocap_simulator``)."""
     return run_node(MocapSimulatorNode, args)
 

@@ -31,6 +31,8 @@ against sentinel values of the prototype, so a layout mismatch fails loudly when
 is made, never silently at publish time.
 """
 
+from typing import Any, Callable, Dict, Hashable, Sequence, Tuple
+
 from geometry_msgs.msg import TransformStamped
 import numpy as np
 from rclpy.serialization import serialize_message
@@ -164,7 +166,7 @@ class TFMessageTemplate(_Template):
 
     """
 
-    def __init__(self, frames):
+    def __init__(self, frames: Sequence[Tuple[str, str]]) -> None:
         frames = tuple((str(parent), str(child)) for parent, child in frames)
         n = len(frames)
         if not n:
@@ -193,7 +195,7 @@ class TFMessageTemplate(_Template):
         self.frames = frames
         super().__init__(serialize_message(msg), layout, stamps, poses, sentinels)
 
-    def fill(self, sec, nanosec, poses):
+    def fill(self, sec: int, nanosec: int, poses: np.ndarray) -> bytes:
         """
         Return the serialised message with the given stamp and poses.
 
@@ -223,7 +225,7 @@ class JointStateTemplate(_Template):
 
     """
 
-    def __init__(self, names):
+    def __init__(self, names: Sequence[str]) -> None:
         names = tuple(str(name) for name in names)
         n = len(names)
         sentinels = (np.arange(n, dtype=float) + 1.0) * 0.7654321
@@ -246,7 +248,7 @@ class JointStateTemplate(_Template):
         self.names = names
         super().__init__(serialize_message(msg), layout, [stamp], positions, sentinels)
 
-    def fill(self, sec, nanosec, positions):
+    def fill(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
         """
         Return the serialised message with the given stamp and positions.
 
@@ -279,12 +281,12 @@ class TemplateCache:
 
     """
 
-    def __init__(self, factory, max_size=256):
+    def __init__(self, factory: Callable[[Hashable], Any], max_size: int = 256) -> None:
         self._factory = factory
         self._max_size = max_size
-        self._templates = {}
+        self._templates: Dict[Hashable, Any] = {}
 
-    def __call__(self, key):
+    def __call__(self, key: Hashable) -> Any:
         """Return the template of ``key``."""
         try:
             return self._templates[key]
@@ -296,6 +298,6 @@ class TemplateCache:
         self._templates[key] = template
         return template
 
-    def __len__(self):
+    def __len__(self) -> int:
         """Return the number of cached templates."""
         return len(self._templates)
