@@ -37,7 +37,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 @pytest.fixture(scope='module')
 def frame():
-    """Return one D2 frame (m)."""
+    """Return the markers (m) of one simulated D2 sample."""
     return simulate('D2', duration=0.1, rate=100.0, seed=3).markers[0]
 
 
