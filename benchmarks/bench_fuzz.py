@@ -44,12 +44,18 @@ A node that dies counts as a crash (the batch is saved for reproduction with ``-
 is restarted. At the end, the same valid frames are sent again; their JointStates must equal
 the ones recorded before the fuzz byte for byte (apart from the stamp), and ``~/identify``
 must answer. Printed: cases, crashes, stalls, cases the node received (its /diagnostics),
-its rejection reasons, node RSS before/after (and peak), whether the outputs were identical,
+its rejection reasons, node RSS before/after (and peak) next to that of a control
+process subscribed to the same messages with the same QoS that does nothing with them (what
+DDS itself keeps, told apart from the node's own growth), whether the outputs were identical,
 and the machine. Nothing is asserted on a timing; the exit code is 0 unless the benchmark
 itself could not run. ``--replay DIR`` publishes saved cases one by one, each followed by a
 sentinel, to find the case after which the node stops answering.
 
-``--reliability reliable`` runs the node's subscription reliable; empty (zero-length)
+``--dynamic-reader-history`` gives every DDS reader the DYNAMIC history memory policy (the
+setting ``docs/node.md`` recommends where untrusted publishers can reach the topic: with
+rmw_fastrtps' default, reader buffers grow to the largest message received and stay so, which
+the control subscriber shows). ``--reliability reliable`` runs the node's subscription
+reliable; empty (zero-length)
 payloads are then not sent: with rmw_fastrtps (Kilted), a zero-length serialised sample from a
 reliable writer is never delivered and every later sample of that writer to that reader is
 held back (a DDS-level stall, below the node; a best-effort subscription drops the empty
@@ -447,6 +453,7 @@ class Fuzz:
         self.batches = self.sentinels = self.answered = self.identical = 0
         self.crashes = []
         self.stalls = []
+        self.sink = None  # the control subscriber (live_node.MarkerSink)
 
     def start(self):
         """Start (or restart) the node and identify it; return the ~/identify answer."""
@@ -597,6 +604,8 @@ def run(args, out_dir):
     finally:
         if fuzz.node is not None and fuzz.node.alive():
             fuzz.node.stop()
+        if fuzz.sink is not None:
+            fuzz.sink.stop()
         fuzz.peer.close()
 
 
@@ -613,8 +622,14 @@ def fuzz_and_report(args, out_dir, fuzz):
     if missing:
         print(f'warning: {missing} of {len(before)} valid frames gave no JointState before '
               'the fuzz', flush=True)
+    sink = None
+    if not args.no_control:
+        sink = fuzz.sink = live_node.MarkerSink(args.qos_depth, args.reliability)
+        if not peer.wait_for_subscribers(2):
+            print('warning: the control subscriber did not subscribe', flush=True)
     time.sleep(1.5)
     rss_before = live_node.rss_kib(fuzz.node.pid)
+    sink_before = live_node.rss_kib(sink.pid) if sink else None
     diag_start = len(peer.diagnostics_since())
     fuzz.before = before
     maker = CaseMaker(fuzz.rng, fuzz.valid, args.huge_max)
@@ -641,6 +656,9 @@ def fuzz_and_report(args, out_dir, fuzz):
                   f'{mib(live_node.rss_kib(fuzz.node.pid))}', flush=True)
     elapsed = time.monotonic() - t0
     time.sleep(1.5)  # the last diagnostics period
+    sink_after = live_node.rss_kib(sink.pid) if sink else None
+    if sink:
+        sink.stop()
     statuses = peer.diagnostics_since(diag_start)
     rss_after_fuzz = live_node.rss_kib(fuzz.node.pid)
     after = fuzz.valid_outputs(AFTER_STAMP)
@@ -689,6 +707,11 @@ def fuzz_and_report(args, out_dir, fuzz):
              if rss_before and rss_after_fuzz else 'n/a')
     print(f'node RSS: before the fuzz {mib(rss_before)}, after it {mib(rss_after_fuzz)} '
           f'({grown}), at the end {mib(rss_after)}; peak (VmHWM) {mib(peak)}')
+    if sink_before and sink_after:
+        print(f'control subscriber RSS (a raw markers subscription that does nothing, same '
+              f'QoS: what DDS and rclpy keep): {mib(sink_before)} -> {mib(sink_after)} '
+              f'({(sink_after - sink_before) / 1024:+.1f} MiB); the node beyond it: '
+              f'{(rss_after_fuzz - rss_before - sink_after + sink_before) / 1024:+.1f} MiB')
     largest = max((d for d in diffs if d is not None), default=None)
     print(f'valid frames after the fuzz: node alive {"yes" if alive else "NO"}, '
           f'{sum(identical)} of {len(before)} JointStates identical to before the fuzz, '
@@ -733,6 +756,12 @@ def main(argv=None):
     parser.add_argument('--qos-depth', type=int, default=100,
                         help="the node's qos_depth (default 100, its default); a batch is at "
                              'most depth - 10 cases')
+    parser.add_argument('--no-control', action='store_true',
+                        help='no control subscriber (a process with a plain raw markers '
+                             'subscription, whose RSS growth is what DDS itself keeps)')
+    parser.add_argument('--dynamic-reader-history', action='store_true',
+                        help='give every DDS reader (node, control) the DYNAMIC history memory '
+                             "policy (docs/node.md: what bounds the middleware's own growth)")
     parser.add_argument('--replay', default=None, metavar='DIR',
                         help='publish the saved cases (*.bin) of DIR one by one instead, and '
                              'report the first one after which the node stops answering')
@@ -747,17 +776,19 @@ def main(argv=None):
     # SIGTERM unwinds like Ctrl-C, so that the node process is stopped.
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     live_node.prepare_environment()
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    print(live_node.describe_machine(), flush=True)
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        with tempfile.TemporaryDirectory(prefix='hk-fuzz-') as tmp:
-            out_dir = Path(args.logs or tmp)
-            out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix='hk-fuzz-') as tmp:
+        out_dir = Path(args.logs or tmp)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if args.dynamic_reader_history:
+            live_node.use_dynamic_reader_history(out_dir)
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        print(live_node.describe_machine(), flush=True)
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        try:
             return run(args, out_dir)
-    finally:
-        rclpy.try_shutdown()
+        finally:
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

@@ -33,7 +33,10 @@ anything imports rclpy.
 
 import os
 from pathlib import Path
+import signal
 import struct
+import subprocess
+import sys
 import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -46,13 +49,61 @@ NODE_NAME = 'hand_kinematics_node'
 #: Status name of the node's own entry in /diagnostics.
 NODE_STATUS = 'hand_kinematics: node'
 
-__all__ = ['BenchPeer', 'MarkerTemplate', 'NODE_NAME', 'cpu_seconds', 'describe_machine',
-           'load_average', 'prepare_environment', 'rss_kib', 'start_node']
+__all__ = ['BenchPeer', 'MarkerSink', 'MarkerTemplate', 'NODE_NAME', 'SINK_NAME',
+           'cpu_seconds', 'describe_machine', 'load_average', 'prepare_environment',
+           'rss_kib', 'start_node']
+
+#: Name of the control subscriber (MarkerSink).
+SINK_NAME = 'hk_bench_markers_sink'
+#: The control subscriber's program: a raw MarkerArray subscription that does nothing.
+_SINK_PROGRAM = """
+import sys
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+rclpy.init()
+node = rclpy.create_node(sys.argv[1])
+reliability = (ReliabilityPolicy.RELIABLE if sys.argv[3] == 'reliable'
+               else ReliabilityPolicy.BEST_EFFORT)
+node.create_subscription(MarkerArray, 'markers', lambda data: None,
+                         QoSProfile(depth=int(sys.argv[2]), reliability=reliability), raw=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
 
 
 def prepare_environment() -> None:
     """Apply the loopback-only ROS defaults of scripts/ros_env.sh (if not sourced)."""
     _ensure_loopback_environment()
+
+
+def use_dynamic_reader_history(out_dir: Path) -> Path:
+    """
+    Give every DDS reader the DYNAMIC history memory policy (for this and child processes).
+
+    rmw_fastrtps gives readers PREALLOCATED_WITH_REALLOC, whose sample buffers grow to the
+    largest message received and stay so (``docs/node.md``). This writes a copy of the
+    current Fast DDS profile with a default ``data_reader`` profile whose
+    ``historyMemoryPolicy`` is ``DYNAMIC`` into ``out_dir``, points
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` at it and sets ``RMW_FASTRTPS_USE_QOS_FROM_XML=1`` (both
+    are needed). Call it before rclpy is initialised. Returns the profile's path.
+    """
+    source = Path(os.environ['FASTDDS_DEFAULT_PROFILES_FILE'])
+    text = source.read_text(encoding='utf-8')
+    reader = ('    <data_reader profile_name="hk_bench_dynamic_reader"'
+              ' is_default_profile="true">\n'
+              '      <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>\n'
+              '    </data_reader>\n  </profiles>')
+    if '</profiles>' not in text:
+        raise ValueError(f'{source}: no </profiles> to add a data_reader profile to')
+    path = Path(out_dir) / 'fastdds_dynamic_reader_history.xml'
+    path.write_text(text.replace('  </profiles>', reader, 1), encoding='utf-8')
+    os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(path)
+    os.environ['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'
+    return path
 
 
 def _status_kib(pid: int, key: str) -> Optional[int]:
@@ -104,6 +155,45 @@ def describe_machine() -> str:
 def start_node(params: Dict, log_path: Path) -> ChildProcess:
     """Start ``hand_kinematics_node`` (``python -m hand_kinematics.ros.node``) with ``params``."""
     return ChildProcess(NODE_NAME, 'hand_kinematics.ros.node', params, log_path)
+
+
+class MarkerSink:
+    """
+    A control subscriber: a process whose only job is a raw ``markers`` subscription.
+
+    It receives what the node receives, with the same QoS, and does nothing with it: its RSS
+    growth is what DDS and rclpy themselves keep (e.g. history buffers grown to the largest
+    samples), to be told apart from the node's own.
+
+    Parameters
+    ----------
+    depth : int
+        History depth of the subscription.
+    reliability : {'best_effort', 'reliable'}
+        Its reliability.
+
+    """
+
+    def __init__(self, depth: int, reliability: str) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, '-c', _SINK_PROGRAM, SINK_NAME, str(depth), reliability],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        """Return the process id."""
+        return self.proc.pid
+
+    def stop(self) -> None:
+        """Stop the process (SIGINT, then SIGKILL)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
 
 
 class MarkerTemplate:
@@ -236,7 +326,7 @@ class BenchPeer:
 
     def others(self) -> List[str]:
         """Return the names of nodes on this domain other than the benchmark's two."""
-        ours = {self.node.get_name(), NODE_NAME}
+        ours = {self.node.get_name(), NODE_NAME, SINK_NAME}
         return sorted({n for n, _ in self.node.get_node_names_and_namespaces()} - ours)
 
     def wait_for_node(self, node: ChildProcess, timeout: float = 30.0) -> None:
@@ -247,6 +337,15 @@ class BenchPeer:
             if time.monotonic() > deadline or not node.alive():
                 raise RuntimeError(f'{NODE_NAME} did not come up:\n{node.log_tail()}')
             time.sleep(0.05)
+
+    def wait_for_subscribers(self, count: int, timeout: float = 30.0) -> bool:
+        """Wait until ``markers`` has ``count`` subscriptions; return whether it has."""
+        deadline = time.monotonic() + timeout
+        while self.pub.get_subscription_count() < count:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
 
     def _client(self, service: str):
         client = self._clients.get(service)
