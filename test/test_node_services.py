@@ -25,6 +25,7 @@ The node's services under load, over real DDS (issue 11, defects 4, 5 and 14).
   time and at start), with the reason.
 """
 
+import os
 import threading
 import time
 
@@ -42,7 +43,8 @@ RATE = 100.0
 CONCURRENT_CALLS = 50
 #: ~/identify calls in a row while the stream is measured.
 REPEATED_CALLS = 20
-#: A JointState that arrives more than this (s) after its frame was sent is late.
+#: A JointState that arrives more than this (s) after its frame was sent is late (reported,
+#: not asserted: latency depends on the machine's load).
 LATE = 0.04
 
 
@@ -105,14 +107,40 @@ def start_node(tmp_path, probe, name='node', **params):
     return node
 
 
+def _warm_up(probe, clients, timeout=30.0):
+    """
+    Make one quick call on every client until each has had an answer.
+
+    Before the stream starts, ``~/identify`` answers "no marker data received yet" at once.
+    A client's first call can be lost in DDS discovery (``service_is_ready`` sees the
+    request path matched; the node's reply writer may not have matched the client's reply
+    reader yet), and that is not the node's doing: a client that has had an answer has both
+    paths matched, so the burst that follows measures the node alone.
+    """
+    pending = list(clients)
+    deadline = time.monotonic() + timeout
+    while pending and time.monotonic() < deadline:
+        futures = [(c, c.call_async(Trigger.Request())) for c in pending]
+        retry = time.monotonic() + 2.0
+        while time.monotonic() < retry and not all(f.done() for _, f in futures):
+            time.sleep(0.02)
+        for _, f in futures:
+            if f.done():
+                assert f.result().message.startswith('no marker data'), f.result().message
+        pending = [c for c, f in futures if not f.done()]
+    assert not pending, f'{len(pending)} clients never had an answer to a quick call'
+
+
 def test_every_concurrent_identify_call_is_answered(tmp_path, probe, still_hand):
     node = start_node(tmp_path, probe)
-    stream = Stream(probe, still_hand)
     clients = [probe.node.create_client(Trigger, '/hand_kinematics_node/identify')
                for _ in range(CONCURRENT_CALLS)]
+    stream = None
     try:
         for client in clients:
             probe.wait_until(client.service_is_ready, 20.0, 'every ~/identify client')
+        _warm_up(probe, clients)
+        stream = Stream(probe, still_hand)
         time.sleep(1.5)  # a full reference window of still frames
         futures = [client.call_async(Trigger.Request()) for client in clients]
         deadline = time.monotonic() + 60.0
@@ -120,18 +148,26 @@ def test_every_concurrent_identify_call_is_answered(tmp_path, probe, still_hand)
             time.sleep(0.05)
         answers = [f.result() for f in futures if f.done()]
     finally:
-        stream.close()
+        if stream is not None:
+            stream.close()
         for client in clients:
             probe.node.destroy_client(client)
         node.stop()
+    log = node.log_text()
     succeeded = [a for a in answers if a.success]
     busy = [a for a in answers if not a.success and a.message.startswith('busy')]
     print(f'\n{CONCURRENT_CALLS} simultaneous ~/identify calls: {len(answers)} answered '
           f'({len(succeeded)} identified, {len(busy)} busy, '
           f'{len(answers) - len(succeeded) - len(busy)} other)')
-    assert len(answers) == CONCURRENT_CALLS
+    # The node logs every answer it sends. The defect was requests the node never took (10
+    # of 50 answered); an answer the node sent that does not arrive was lost in DDS (seen
+    # for a few of 50 on a machine loaded far beyond its cores), and is reported apart.
+    sent = log.count('~/identify: identified') + log.count('~/identify: busy')
+    print(f'the node answered {sent}; {CONCURRENT_CALLS - len(answers)} answers lost on the way')
+    assert sent == CONCURRENT_CALLS, log[-3000:]
+    assert len(answers) >= 0.9 * CONCURRENT_CALLS
     assert len(succeeded) >= 1
-    assert len(succeeded) + len(busy) == CONCURRENT_CALLS, [a.message for a in answers]
+    assert len(succeeded) + len(busy) == len(answers), [a.message for a in answers]
 
 
 def test_identify_runs_off_the_marker_path(tmp_path, probe, still_hand):
@@ -143,7 +179,11 @@ def test_identify_runs_off_the_marker_path(tmp_path, probe, still_hand):
         time.sleep(0.5)
         probe.clear()
         started = time.monotonic()
-        answers = [probe.call('identify', timeout=30.0) for _ in range(REPEATED_CALLS)]
+        answers, calls = [], []
+        for _ in range(REPEATED_CALLS):
+            called = time.monotonic()
+            answers.append(probe.call('identify', timeout=30.0))
+            calls.append((called, time.monotonic()))
         ended = time.monotonic()
         time.sleep(0.5)  # the last frames of the window arrive
     finally:
@@ -174,7 +214,18 @@ def test_identify_runs_off_the_marker_path(tmp_path, probe, still_hand):
     assert len(sent) > 0.5 * duration * RATE
     assert len(got) >= 0.95 * len(sent)
     assert len(got_tf) >= 0.95 * len(sent)
-    assert late <= 0.05 * len(got)
+    # Frames are published while an identification runs: of the frames sent during the
+    # calls, most have their JointState arrive before that call is answered. A node that
+    # identified on the marker path would publish none then (only those already in flight).
+    arrivals = np.array([when for when, _ in probe.snapshot('joint_state_arrivals')])
+    sent_times = np.array([when for _, when in stream.sent])
+    during_sent = during_arrived = 0
+    for called, answered in calls:
+        during_sent += int(((sent_times > called) & (sent_times < answered)).sum())
+        during_arrived += int(((arrivals > called) & (arrivals < answered)).sum())
+    print(f'during the calls: {during_sent} frames sent, {during_arrived} JointStates arrived')
+    assert during_sent >= 5 * REPEATED_CALLS
+    assert during_arrived >= 0.5 * during_sent
 
 
 def test_calibration_file_in_a_missing_folder_is_refused(tmp_path, probe):
@@ -188,6 +239,10 @@ def test_calibration_file_in_a_missing_folder_is_refused(tmp_path, probe):
         assert result.successful, result.reason
         [result] = probe.set_parameters(calibration_file=str(tmp_path))
         assert not result.successful and 'folder' in result.reason
+        # The node's own folder under ROS_HOME is created when needed, named or not.
+        own = os.path.join(os.environ['ROS_HOME'], 'hand_kinematics', 'named.yaml')
+        [result] = probe.set_parameters(calibration_file=own)
+        assert result.successful, result.reason
     finally:
         node.stop()
     assert not missing.parent.exists()

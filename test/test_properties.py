@@ -47,6 +47,7 @@ from hand_kinematics.identification import identify_reference
 from hand_kinematics.model.names import LANDMARKS, prefixed_joint_names
 from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.ros import conversions as cv
+from hand_kinematics.ros import marker_reader
 from hand_kinematics.ros.marker_reader import (
     MarkerArrayReader, parse_marker_array, parsed_from_msg, ParsedMarkers)
 from hand_kinematics.simulator import simulate
@@ -154,16 +155,20 @@ def assert_same_record(parsed, expected):
     assert isinstance(parsed, ParsedMarkers)
     assert parsed._fields == expected._fields
     for name, ours, theirs in zip(parsed._fields, parsed, expected):
-        if isinstance(theirs, np.ndarray):
+        if isinstance(ours, np.ndarray) or isinstance(theirs, np.ndarray):
+            assert isinstance(ours, np.ndarray) and isinstance(theirs, np.ndarray), name
             assert ours.dtype == theirs.dtype, name
             assert ours.shape == theirs.shape, name
-            assert np.array_equal(_bits(ours), _bits(theirs)), name
+            if ours.dtype.kind == 'f':
+                assert np.array_equal(_bits(ours), _bits(theirs)), name
+            else:
+                assert np.array_equal(ours, theirs), name
         else:
             assert ours == theirs, name
 
 
 def assert_matches_rclpy(parsed, msg):
-    """Assert the record holds exactly the labels and positions of rclpy's message."""
+    """Assert the record holds exactly the labels, positions (and ids, actions, stamps)."""
     ms = msg.markers
     assert parsed.ns == [m.ns for m in ms]
     assert parsed.text == [m.text for m in ms]
@@ -176,6 +181,11 @@ def assert_matches_rclpy(parsed, msg):
                          for m in ms], dtype=np.float64).reshape(-1, 3)
     assert parsed.positions.dtype == np.float64 and parsed.positions.shape == (len(ms), 3)
     assert np.array_equal(_bits(parsed.positions), _bits(expected))
+    # The ids, actions and per-marker stamps are rclpy's too.
+    assert list(parsed.ids) == [m.id for m in ms]
+    assert list(parsed.actions) == [m.action for m in ms]
+    assert parsed.stamps.shape == (len(ms), 2)
+    assert parsed.stamps.tolist() == [[m.header.stamp.sec, m.header.stamp.nanosec] for m in ms]
 
 
 def assert_well_formed(parsed):
@@ -252,6 +262,8 @@ def test_reader_round_trips_what_rclpy_serialises(msg):
     reader = MarkerArrayReader()
     assert_same_record(reader(buf), parsed)
     assert_same_record(reader(buf), parsed)
+    # The count a consumer checks before parsing.
+    assert marker_reader.declared_marker_count(buf) == len(oracle.markers)
 
 
 @settings(BASE, max_examples=40)
@@ -285,6 +297,11 @@ def test_arbitrary_bytes_give_a_record_or_the_documented_error(buf):
     expected = parse_bounded(parse_marker_array, buf)
     got = parse_bounded(MarkerArrayReader(), buf)
     assert got[0] == expected[0]
+    # The declared count never raises: an int, or None for a buffer it cannot read.
+    count = marker_reader.declared_marker_count(buf)
+    assert count is None or 0 <= count < 2**32
+    if expected[0] == 'ok':
+        assert count == len(expected[1].ns)
 
 
 #: Length prefixes and counts a hostile or broken publisher might send.

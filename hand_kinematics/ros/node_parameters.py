@@ -36,8 +36,8 @@ from hand_kinematics.ros import conversions
 from hand_kinematics.ros.parameters import choice_reason, value_range
 from rcl_interfaces.msg import ParameterType
 
-__all__ = ['default_calibration_path', 'PARAMETERS', 'PLAUSIBILITY_RANGE',
-           'REFINE_STEPS_RANGE', 'validate_parameter']
+__all__ = ['default_calibration_folder', 'default_calibration_path', 'PARAMETERS',
+           'PLAUSIBILITY_RANGE', 'REFINE_STEPS_RANGE', 'validate_parameter']
 
 _NEXT_ID = ' Takes effect at the next identification.'
 #: Range of ``refine_steps`` (also in its descriptor).
@@ -63,8 +63,8 @@ PARAMETERS = [
      '0.001 for millimetres.', value_range(0.0, 1.0)),
     ('calibration_file', '', 'Calibration YAML loaded at start and written by the services; '
      "'' = $ROS_HOME/hand_kinematics/calibration_<side>.yaml (ROS_HOME default ~/.ros; that "
-     'folder is created when needed). Any other path must be in an existing folder. A change '
-     'takes effect at the next save (it is not loaded).', {}),
+     'folder is created when needed). A path in any other folder must be in an existing '
+     'one. A change takes effect at the next save (it is not loaded).', {}),
     ('robot_state_publisher_node', 'robot_state_publisher', 'Node whose robot_description '
      'is set to the new URDF after each identification: a relative name is resolved in this '
      "node's namespace (default: the robot_state_publisher next to this node), an absolute "
@@ -143,12 +143,19 @@ def default_calibration_path(side: str) -> str:
     return os.path.join(ros_home, 'hand_kinematics', f'calibration_{side}.yaml')
 
 
+def default_calibration_folder() -> str:
+    """Return ``$ROS_HOME/hand_kinematics``, the folder the node creates when it needs it."""
+    return os.path.dirname(default_calibration_path('right'))
+
+
 def _calibration_file_reason(value: str) -> Optional[str]:
     """Return why ``value`` cannot be the calibration file (None if it can)."""
     path = os.path.abspath(os.path.expanduser(value))
     folder = os.path.dirname(path)
     if os.path.isdir(path):
         return f'calibration_file {value!r} is a folder; give a file name (e.g. {path}/cal.yaml)'
+    if folder == os.path.abspath(default_calibration_folder()):
+        return None  # the node's own folder (a launch file may name the default explicitly)
     if not os.path.isdir(folder):
         what = 'is not a folder' if os.path.exists(folder) else 'does not exist'
         return (f'calibration_file {value!r}: its folder {folder} {what}; create it first '
