@@ -22,10 +22,9 @@ is the one place that knows the ROS quaternion order (x, y, z, w).
 Input: a :class:`hand_kinematics.ros.marker_reader.ParsedMarkers` record (from the raw CDR
 reader or from a deserialised ``visualization_msgs/MarkerArray``) becomes a (25, 3) array of
 canonical markers (metres, NaN where missing) and a :class:`MarkerReport` of what was wrong
-with the labels. Label resolution (:class:`LabelResolver`): the label is the marker's ``ns``
-or ``text``; a leading ``label_prefix`` (e.g. ``'RHand:'``) is stripped; the result (or, if
-that is not found, the full label) is looked up in ``label_map`` (``'their_label=canonical'``
-entries); a label that is already canonical maps to itself; anything else is unknown.
+with the labels. The label is the marker's ``ns`` or ``text``, resolved by the one rule of
+:mod:`hand_kinematics.labels` (``LabelResolver``, the same as every file reader's; written
+down in docs/conventions.md, "Labels").
 Marker actions are honoured (:func:`live_markers`): the array is applied in order, as rviz
 does, so a DELETE removes the earlier marker of its ``ns`` and ``id``, a DELETEALL every
 earlier marker (of its ``ns`` if it has one), and neither is itself a measurement; the
@@ -41,6 +40,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, TransformStamped
+from hand_kinematics.labels import LabelResolver, parse_label_map  # noqa: F401
 from hand_kinematics.model.names import (
     CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names)
 from hand_kinematics.pipeline import HandResult
@@ -62,8 +62,6 @@ COLOURS = {
 #: Sphere diameters (m) of the three namespaces.
 SIZES = {'measured': 0.008, 'estimated': 0.006, 'cors': 0.006}
 
-_LANDMARK_INDEX = {name: i for i, name in enumerate(LANDMARKS)}
-
 #: Joint slice of each digit in ``JOINTS`` order.
 DIGIT_JOINT_SLICES = {}
 _start = 0
@@ -78,83 +76,6 @@ DIGIT_COR_INDICES = {d: tuple(CORS.index(c) for c in DIGIT_CHAINS[d].cor_names i
 
 
 # ------------------------------------------------------------------------------- labels
-
-def parse_label_map(entries):
-    """
-    Parse ``'their_label=canonical'`` entries into a dict.
-
-    Parameters
-    ----------
-    entries : sequence of str or mapping
-        A mapping is taken as ``{their_label: canonical}`` directly.
-
-    Returns
-    -------
-    dict
-        ``{their_label: canonical}``.
-
-    Raises
-    ------
-    ValueError
-        If an entry has no ``=``, an empty side, a canonical label that is not one of the 25
-        ``LANDMARKS``, or repeats a label.
-
-    """
-    if isinstance(entries, dict):
-        items = list(entries.items())
-    else:
-        items = []
-        for entry in entries or ():
-            if not isinstance(entry, str) or '=' not in entry:
-                raise ValueError(f'label_map entry {entry!r} must read "their_label=canonical"')
-            theirs, _, canonical = entry.partition('=')
-            items.append((theirs.strip(), canonical.strip()))
-    out = {}
-    for theirs, canonical in items:
-        if not theirs or not canonical:
-            raise ValueError(f'label_map entry {theirs!r}={canonical!r} has an empty side')
-        if canonical not in _LANDMARK_INDEX:
-            raise ValueError(f'label_map entry {theirs}={canonical}: {canonical!r} is not a '
-                             f'canonical label; expected one of {list(LANDMARKS)}')
-        if theirs in out:
-            raise ValueError(f'label_map: label {theirs!r} is mapped twice')
-        out[theirs] = canonical
-    return out
-
-
-class LabelResolver:
-    """
-    Map a source label to its canonical landmark index (cached: labels repeat every frame).
-
-    Parameters
-    ----------
-    label_map : sequence of str or mapping
-        ``'their_label=canonical'`` entries (see :func:`parse_label_map`).
-    label_prefix : str
-        Stripped from the start of every label that has it (e.g. ``'RHand:'``).
-
-    """
-
-    def __init__(self, label_map=(), label_prefix=''):
-        self.label_map = parse_label_map(label_map)
-        self.label_prefix = label_prefix or ''
-        self._cache = {}
-
-    def __call__(self, label):
-        """Return the ``LANDMARKS`` index of ``label``, or -1 if it is unknown."""
-        try:
-            return self._cache[label]
-        except KeyError:
-            pass
-        name = label
-        if self.label_prefix and name.startswith(self.label_prefix):
-            name = name[len(self.label_prefix):]
-        canonical = self.label_map.get(name, self.label_map.get(label, name))
-        index = _LANDMARK_INDEX.get(canonical, -1)
-        if len(self._cache) < 10000:  # a source inventing labels must not grow it forever
-            self._cache[label] = index
-        return index
-
 
 @dataclass
 class MarkerReport:

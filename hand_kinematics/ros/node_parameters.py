@@ -29,10 +29,10 @@ from typing import Any, Dict, Optional, Tuple
 
 from hand_kinematics.calibration import (
     BH_FITS, COR_ORDERS, IDENTIFICATION_METHODS, PALM_ARC_MODELS, SIDES)
+from hand_kinematics.labels import parse_label_map
 from hand_kinematics.model.names import CORS
 from hand_kinematics.model.offsets import load_offsets, OFFSET_RANGE
 from hand_kinematics.pipeline import PLAUSIBILITY_LIMIT
-from hand_kinematics.ros import conversions
 from hand_kinematics.ros.parameters import choice_reason, value_range
 from rcl_interfaces.msg import ParameterType
 
@@ -55,8 +55,9 @@ PARAMETERS = [
     ('offsets_file', '', "YAML of marker-to-CoR distances ||h|| (m) per CoR; '' = the "
      'packaged config/marker_offsets.yaml.' + _NEXT_ID, {}),
     ('label_source', 'ns', "Marker field that carries the label: 'ns' or 'text'.", {}),
-    ('label_prefix', '', "Prefix stripped from every label (e.g. 'RHand:', a Vicon subject "
-     "name + ':').", {}),
+    ('label_prefix', '', "Subject prefix of the labels (e.g. 'RHand:', a Vicon subject "
+     "name + ':'): labels with another prefix are ignored; '' = any 'Subject:' prefix is "
+     'stripped. The rule: docs/conventions.md, Labels.', {}),
     ('label_map', [''], "Entries 'their_label=canonical' (canonical: BH0 ... Tip5); empty "
      'entries are ignored.', {'type': ParameterType.PARAMETER_STRING_ARRAY}),
     ('unit_scale', 1.0, 'Factor from the source unit to metres, (0, 1]: 1.0 for metres, '
@@ -201,7 +202,7 @@ def validate_parameter(name: str, value: Any) -> Optional[str]:
         return f'unit_scale must be > 0 (0.001 for millimetres), got {value!r}'
     if name == 'label_map':
         try:
-            conversions.parse_label_map([e for e in (value or []) if e])
+            parse_label_map([e for e in (value or []) if e])
         except ValueError as exc:
             return str(exc)
     if name == 'offsets_file' and value:
