@@ -30,6 +30,7 @@ import threading
 import time
 
 from hand_kinematics.model.names import CORS
+from hand_kinematics.ros.calibration_services import SERVICE_QOS
 from hand_kinematics.simulator import simulate
 from node_helpers import NodeProcess, Probe, stamp_seconds
 import numpy as np
@@ -133,7 +134,11 @@ def _warm_up(probe, clients, timeout=30.0):
 
 def test_every_concurrent_identify_call_is_answered(tmp_path, probe, still_hand):
     node = start_node(tmp_path, probe)
-    clients = [probe.node.create_client(Trigger, '/hand_kinematics_node/identify')
+    # Each client's reply reader has the node's deep service QoS: with rclpy's default (keep
+    # last 10) a client that is slow to take can lose its reply behind the others' replies
+    # (the replies of one service share a topic), and that is not the node's doing.
+    clients = [probe.node.create_client(Trigger, '/hand_kinematics_node/identify',
+                                        qos_profile=SERVICE_QOS)
                for _ in range(CONCURRENT_CALLS)]
     stream = None
     try:
@@ -159,13 +164,13 @@ def test_every_concurrent_identify_call_is_answered(tmp_path, probe, still_hand)
     print(f'\n{CONCURRENT_CALLS} simultaneous ~/identify calls: {len(answers)} answered '
           f'({len(succeeded)} identified, {len(busy)} busy, '
           f'{len(answers) - len(succeeded) - len(busy)} other)')
-    # The node logs every answer it sends. The defect was requests the node never took (10
-    # of 50 answered); an answer the node sent that does not arrive was lost in DDS (seen
-    # for a few of 50 on a machine loaded far beyond its cores), and is reported apart.
+    # The node logs every answer it sends (the defect was requests it never took: 10 of 50
+    # answered); rclpy warns when a reply cannot be sent.
     sent = log.count('~/identify: identified') + log.count('~/identify: busy')
-    print(f'the node answered {sent}; {CONCURRENT_CALLS - len(answers)} answers lost on the way')
+    print(f'the node answered {sent}; {CONCURRENT_CALLS - len(answers)} answers did not arrive')
     assert sent == CONCURRENT_CALLS, log[-3000:]
-    assert len(answers) >= 0.9 * CONCURRENT_CALLS
+    assert 'failed to send response' not in log, log[-3000:]
+    assert len(answers) == CONCURRENT_CALLS
     assert len(succeeded) >= 1
     assert len(succeeded) + len(busy) == len(answers), [a.message for a in answers]
 
