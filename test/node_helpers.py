@@ -136,6 +136,26 @@ class NodeProcess:
         return self.proc.returncode
 
 
+def dynamic_reader_history_env(out_dir):
+    """
+    Return the environment that gives a process's DDS readers the DYNAMIC history policy.
+
+    The setting docs/node.md recommends where untrusted publishers reach the markers topic
+    (rmw_fastrtps' default policy grows reader buffers to the largest message received and
+    keeps them): the current (loopback) Fast DDS profile plus a default ``data_reader``
+    profile, and ``RMW_FASTRTPS_USE_QOS_FROM_XML=1`` (both are needed).
+    """
+    text = open(os.environ['FASTDDS_DEFAULT_PROFILES_FILE'], encoding='utf-8').read()
+    reader = ('    <data_reader profile_name="hk_test_dynamic_reader" is_default_profile="true">\n'
+              '      <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>\n'
+              '    </data_reader>\n  </profiles>')
+    assert '  </profiles>' in text
+    path = os.path.join(str(out_dir), 'fastdds_dynamic_reader_history.xml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write(text.replace('  </profiles>', reader, 1))
+    return {'FASTDDS_DEFAULT_PROFILES_FILE': path, 'RMW_FASTRTPS_USE_QOS_FROM_XML': '1'}
+
+
 def stamp_seconds(stamp):
     """Return a ``builtin_interfaces/Time`` as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

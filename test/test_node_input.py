@@ -43,7 +43,7 @@ from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.ros.conversions import marker_array_from_positions
 from hand_kinematics.ros.marker_reader import MAX_MESSAGE_BYTES
 from hand_kinematics.simulator import simulate
-from node_helpers import NodeProcess, Probe, stamp_seconds
+from node_helpers import dynamic_reader_history_env, NodeProcess, Probe, stamp_seconds
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
@@ -54,8 +54,9 @@ pytestmark = pytest.mark.ros
 SEED = 5
 RATE = 100.0
 NAMES = list(prefixed_joint_names('rh_'))
-#: Fuzz rounds; the first warms the node up. After it, the node may grow by at most this
-#: (MB) more than a plain subscriber of the same messages (what DDS itself keeps).
+#: Fuzz rounds; the first warms the node up. After it, the node (its DDS readers with the
+#: DYNAMIC history policy that docs/node.md recommends for untrusted publishers) may grow by
+#: at most this (MB). A plain subscriber with rmw_fastrtps' default policy is reported beside.
 FUZZ_ROUNDS = 4
 RSS_GROWTH_LIMIT = 5.0
 
@@ -312,7 +313,8 @@ def test_fuzz_is_refused_with_reasons_and_memory_stays_bounded(tmp_path, probe, 
     fuzzed = NodeProcess(tmp_path / 'fuzzed.log', {
         'calibration_file': str(calibration_file), 'diagnostics_period': 0.3,
         'publish_markers_estimated': False, 'qos_reliability': 'reliable'},
-        extra_args=['-r', f'__node:={FUZZED}', '-r', 'markers:=fuzz/markers'])
+        extra_args=['-r', f'__node:={FUZZED}', '-r', 'markers:=fuzz/markers'],
+        env=dynamic_reader_history_env(tmp_path))
     sink = subprocess.Popen([sys.executable, '-c', SINK], stdout=subprocess.PIPE, text=True)
     pub = probe.node.create_publisher(type(marker_array_from_positions(
         frames[0], LANDMARKS, 0.0, 'mocap')), 'fuzz/markers', 1000)
@@ -362,10 +364,11 @@ def test_fuzz_is_refused_with_reasons_and_memory_stays_bounded(tmp_path, probe, 
     dds_growth = rss[-1][1] - rss[0][1]
     print(f'\nRSS after each fuzz round ({len(payloads)} messages), node / control sink: '
           f'{", ".join(f"{a:.1f}/{b:.1f}" for a, b in rss)} MB; growth after the first round: '
-          f'node {node_growth:+.1f} MB, DDS alone (sink) {dds_growth:+.1f} MB; largest '
+          f'node {node_growth:+.1f} MB (DYNAMIC reader history), a plain subscriber with the '
+          f'default policy {dds_growth:+.1f} MB; largest '
           f'message refused {refused} bytes (the largest accepted is {MAX_MESSAGE_BYTES})')
     assert int(refused) > MAX_MESSAGE_BYTES
-    assert node_growth - dds_growth < RSS_GROWTH_LIMIT
+    assert node_growth < RSS_GROWTH_LIMIT
 
 
 # ----------------------------------------------------------------------- defect 12
