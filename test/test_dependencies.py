@@ -45,6 +45,8 @@ ROS_PARTS = ('ros',)
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy',
     'scipy': 'python3-scipy',
+    'numba': 'python3-numba',
+    'llvmlite': 'python3-numba',
     'yaml': 'python3-yaml',
     'lxml': 'python3-lxml',
     'matplotlib': 'python3-matplotlib',
