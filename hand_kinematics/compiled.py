@@ -1,0 +1,104 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+The one compiled kernel's loader: numba if it can be used, else the numpy reference.
+
+The per-frame arithmetic may run in one compiled kernel (numba, ``cache=True``); the numpy
+implementation stays the readable reference and is the fallback when the kernel cannot load
+(numba missing or broken, or ``HAND_KINEMATICS_KERNEL=numpy`` in the environment). The
+fallback is said once, in the log (logger ``hand_kinematics.compiled``), with the reason.
+
+Usage in a kernel module::
+
+    from hand_kinematics.compiled import jit, kernel_available
+
+    @jit
+    def _solve_frame(...):
+        ...
+
+``jit`` compiles with ``nopython=True, cache=True, fastmath=False`` (results must equal the
+reference to 1e-9), ``jit(parallel=True)`` for a ``prange`` batch. Where numba is unavailable
+``jit`` returns the function unchanged; callers check :func:`kernel_available` and use the
+numpy reference instead of calling an uncompiled kernel.
+"""
+
+import logging
+import os
+from typing import Callable, Optional
+
+__all__ = ['ENVIRONMENT_VARIABLE', 'jit', 'kernel_available', 'kernel_unavailable_reason',
+           'prange']
+
+#: Set to ``numpy`` to force the reference (e.g. to compare, or where numba misbehaves).
+ENVIRONMENT_VARIABLE = 'HAND_KINEMATICS_KERNEL'
+
+_LOG = logging.getLogger(__name__)
+
+
+def _load():
+    """Return (numba module or None, reason it is not used or '')."""
+    choice = os.environ.get(ENVIRONMENT_VARIABLE, '').strip().lower()
+    if choice == 'numpy':
+        return None, f'{ENVIRONMENT_VARIABLE}=numpy'
+    if choice not in ('', 'numba'):
+        return None, (f'{ENVIRONMENT_VARIABLE}={choice!r} is neither numba nor numpy; using '
+                      'numpy')
+    try:
+        import numba
+    except Exception as exc:  # noqa: BLE001 - any import failure: the reference runs
+        return None, f'numba cannot be imported ({exc.__class__.__name__}: {exc})'
+    return numba, ''
+
+
+_NUMBA, _REASON = _load()
+_SAID = False
+
+if _NUMBA is not None:
+    prange = _NUMBA.prange
+else:
+    prange = range
+
+
+def kernel_available() -> bool:
+    """
+    Return True if the compiled kernel can be used; say once in the log if it cannot.
+
+    The message names the reason and that the numpy reference runs instead (slower).
+    """
+    global _SAID
+    if _NUMBA is None and not _SAID:
+        _SAID = True
+        _LOG.warning('compiled kernel unavailable: %s; using the numpy reference (same '
+                     'results, slower)', _REASON)
+    return _NUMBA is not None
+
+
+def kernel_unavailable_reason() -> Optional[str]:
+    """Return why the kernel is not used, or None if it is."""
+    return None if _NUMBA is not None else _REASON
+
+
+def jit(function: Optional[Callable] = None, *, parallel: bool = False):
+    """
+    Compile ``function`` with numba (nopython, cached); unchanged where numba is unavailable.
+
+    Usable as ``@jit`` or ``@jit(parallel=True)``.
+    """
+    def wrap(f):
+        if _NUMBA is None:
+            return f
+        return _NUMBA.njit(cache=True, fastmath=False, parallel=parallel, nogil=True)(f)
+    return wrap if function is None else wrap(function)
