@@ -36,44 +36,13 @@ hand_kinematics_node is left running without it.
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from hand_kinematics.launch_support import (
+    default_calibration_path as _default_calibration_path, require_packages as _require_packages)
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
-
-def _require_packages(packages):
-    """
-    Raise before anything is started if a package that an enabled action runs is missing.
-
-    Parameters
-    ----------
-    packages : list of (str, str)
-        ``(package, how to do without it)`` for every enabled action's package.
-
-    Raises
-    ------
-    RuntimeError
-        Naming every missing package (launch reports it and exits non-zero).
-
-    """
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
-
-    missing = []
-    for package, hint in packages:
-        try:
-            get_package_prefix(package)
-        except PackageNotFoundError:
-            missing.append(f'{package} (install it, or {hint})')
-    if missing:
-        raise RuntimeError('hand_kinematics: package(s) not found: ' + '; '.join(missing)
-                           + '. Nothing was started.')
-
-
-def _default_calibration_path(side):
-    ros_home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
-    return os.path.join(ros_home, 'hand_kinematics', f'calibration_{side}.yaml')
 
 
 def _robot_description(context):
