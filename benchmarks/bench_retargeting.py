@@ -19,7 +19,7 @@ Benchmark of the retargeting methods, optionally side by side with dex-retargeti
 Usage::
 
     .venv/bin/python benchmarks/bench_retargeting.py [--robots allegro_right leap_right ...]
-        [--robot-dir ../shared/robot_hands] [--peer-python /tmp/dexvenv/bin/python]
+        [--robot-dir test/data/robot_hands] [--peer-python /tmp/dexvenv/bin/python]
 
 Per robot hand: the human motions (simulated D2 and D3 grasps, truth joint angles through the
 default hand's model, 100 Hz; and the synthetic thumb-index pinch of
@@ -175,7 +175,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+',
                         default=['allegro_right', 'leap_right', 'svh_right'])
-    parser.add_argument('--robot-dir', default=str(REPO.parent / 'shared' / 'robot_hands'))
+    parser.add_argument('--robot-dir', default=str(REPO / 'test' / 'data' / 'robot_hands'))
     parser.add_argument('--peer-python', default=None,
                         help='interpreter with dex-retargeting installed (else: not run)')
     parser.add_argument('--peer-worker', nargs=2, metavar=('IN', 'OUT'),

@@ -42,8 +42,8 @@ from std_srvs.srv import SetBool
 
 pytestmark = pytest.mark.ros
 
-URDF = (Path(__file__).resolve().parent.parent.parent / 'shared' / 'robot_hands'
-        / 'allegro_hand' / 'allegro_hand_right.urdf')
+URDF = (Path(__file__).resolve().parent / 'data' / 'robot_hands' / 'allegro_hand'
+        / 'allegro_hand_right.urdf')
 #: The signals of each round (a list: sent in order, 50 ms apart).
 ROUNDS = [[signal.SIGINT], [signal.SIGTERM], [signal.SIGINT, signal.SIGINT],
           [signal.SIGTERM], [signal.SIGINT]]
@@ -104,13 +104,12 @@ def _start_all(tmp_path, calibration_file, round_index):
             # Its markers would reach the hand node too: publish them elsewhere.
             extra_args=['-r', 'markers:=sim_markers']),
     }
-    if URDF.is_file():
-        procs['hand_retargeting_node'] = NodeProcess(
-            tmp_path / f'retarget_{round_index}.log',
-            {'robot': 'allegro_right', 'robot_urdf': str(URDF),
-             'calibration_file': str(calibration_file), 'hold_rate': 200.0,
-             'diagnostics_period': 0.2},
-            module='hand_kinematics.ros.retargeting_node')
+    procs['hand_retargeting_node'] = NodeProcess(
+        tmp_path / f'retarget_{round_index}.log',
+        {'robot': 'allegro_right', 'robot_urdf': str(URDF),
+         'calibration_file': str(calibration_file), 'hold_rate': 200.0,
+         'diagnostics_period': 0.2},
+        module='hand_kinematics.ros.retargeting_node')
     return procs
 
 
@@ -119,15 +118,14 @@ def _wait_until_streaming(probe, procs):
     probe.wait_for_node(timeout=START_TIMEOUT)
     procs['hand_kinematics_node'].wait_for_log('loaded calibration', START_TIMEOUT)
     procs['mocap_simulator'].wait_for_log('frames of D1', START_TIMEOUT)
-    if 'hand_retargeting_node' in procs:
-        client = probe.node.create_client(SetBool, '/hand_retargeting_node/enable')
-        try:
-            probe.wait_until(client.service_is_ready, START_TIMEOUT, 'the retargeting node')
-            future = client.call_async(SetBool.Request(data=True))
-            probe.wait_until(future.done, 10.0, '~/enable')
-            assert future.result().success
-        finally:
-            probe.node.destroy_client(client)
+    client = probe.node.create_client(SetBool, '/hand_retargeting_node/enable')
+    try:
+        probe.wait_until(client.service_is_ready, START_TIMEOUT, 'the retargeting node')
+        future = client.call_async(SetBool.Request(data=True))
+        probe.wait_until(future.done, 10.0, '~/enable')
+        assert future.result().success
+    finally:
+        probe.node.destroy_client(client)
     # The hand node publishes JointState for the flood.
     probe.clear()
     probe.wait_until(lambda: len(probe.snapshot('joint_states')) > 20, 10.0,

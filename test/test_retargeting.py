@@ -31,8 +31,8 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-#: The robot URDFs: shared/robot_hands beside the repository (CI lays a copy there).
-ROBOT_DIR = REPO.parent / 'shared' / 'robot_hands'
+#: The robot URDFs the tests use, shipped with their licences (test/data/robot_hands/README.md).
+ROBOT_DIR = REPO / 'test' / 'data' / 'robot_hands'
 URDFS = {
     'allegro': 'allegro_hand/allegro_hand_{side}.urdf',
     'leap': 'leap_hand/leap_hand_{side}.urdf',
@@ -40,10 +40,6 @@ URDFS = {
 }
 SIDES = ('right', 'left')
 ROBOTS = [f'{r}_{s}' for r in URDFS for s in SIDES]
-
-needs_robots = pytest.mark.skipif(
-    not ROBOT_DIR.is_dir(), reason=f'robot hand URDFs not found at {ROBOT_DIR} (shared/ '
-    'must sit beside the repository)')
 
 #: Fingertip error thresholds on simulated D2/D3 motion (measured: mean 10-20 mm per
 #: finger, max 45 mm (LEAP index, D3)); robot hands are not human-shaped, so the floor is the
@@ -68,8 +64,7 @@ def calibrations():
 
 @pytest.fixture(scope='module')
 def hands():
-    return {robot: load_robot_hand(robot, urdf_path(robot)) for robot in ROBOTS} \
-        if ROBOT_DIR.is_dir() else {}
+    return {robot: load_robot_hand(robot, urdf_path(robot)) for robot in ROBOTS}
 
 
 def test_shipped_configs():
@@ -78,10 +73,9 @@ def test_shipped_configs():
 
 # ------------------------------------------------------------------------ robot model
 
-@needs_robots
 @pytest.mark.parametrize('robot', ROBOTS)
 def test_fk_equals_yourdfpy(robot):
-    yourdfpy = pytest.importorskip('yourdfpy')
+    import yourdfpy
     path = urdf_path(robot)
     model = RobotModel(path)
     ref = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False,
@@ -97,7 +91,6 @@ def test_fk_equals_yourdfpy(robot):
                                        atol=1e-9, err_msg=f'{robot} {link}')
 
 
-@needs_robots
 @pytest.mark.parametrize('robot', ROBOTS)
 def test_jacobian_matches_finite_differences(robot, hands):
     rh = hands[robot]
@@ -110,7 +103,6 @@ def test_jacobian_matches_finite_differences(robot, hands):
     np.testing.assert_allclose(jac, num, atol=1e-8)
 
 
-@needs_robots
 def test_svh_mimic_joints_are_not_commanded(hands):
     rh = hands['svh_right']
     assert len(rh.model.mimic_joints) == 11
@@ -192,7 +184,6 @@ def test_unknown_robot_name_lists_the_shipped_ones():
         load_config('shadow_right')
 
 
-@needs_robots
 def test_wrong_urdf_for_config_names_what_is_missing():
     with pytest.raises(ValueError, match=r"lacks the configured links \[.*'link_15.0_tip'"):
         load_robot_hand('allegro_right', urdf_path('leap_right'))
@@ -219,7 +210,6 @@ def motions(calibrations):
     return out
 
 
-@needs_robots
 @pytest.mark.parametrize('robot', [r for r in ROBOTS if r.endswith('_right')])
 @pytest.mark.parametrize('task', ['D2', 'D3'])
 def test_task_space_on_simulated_grasps(robot, task, hands, motions, calibrations):
@@ -239,7 +229,6 @@ def test_task_space_on_simulated_grasps(robot, task, hands, motions, calibration
     assert np.abs(np.diff(q[10:], axis=0)).max() <= MAX_STEP + 1e-9
 
 
-@needs_robots
 @pytest.mark.parametrize('robot', ROBOTS)
 def test_pinch_is_preserved(robot, hands, calibrations):
     rh = hands[robot]
@@ -257,7 +246,6 @@ def test_pinch_is_preserved(robot, hands, calibrations):
     assert ok >= 0.95, f'{robot}: pinch kept in {ok:.1%} of the pinch frames'
 
 
-@needs_robots
 @pytest.mark.parametrize('method', METHODS)
 def test_missing_digits_hold(method, hands, calibrations, motions):
     rh = hands['allegro_right']
@@ -277,7 +265,6 @@ def test_missing_digits_hold(method, hands, calibrations, motions):
     np.testing.assert_array_equal(rt.q, rh.rest)
 
 
-@needs_robots
 def test_side_mismatch_is_refused(hands, calibrations):
     with pytest.raises(ValueError, match='left hand'):
         make_retargeter(hands['allegro_right'], 'task_space', calibrations['left'])

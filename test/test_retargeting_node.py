@@ -37,14 +37,11 @@ from std_srvs.srv import SetBool
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOT_DIR = REPO.parent / 'shared' / 'robot_hands'
+ROBOT_DIR = REPO / 'test' / 'data' / 'robot_hands'
 URDF = ROBOT_DIR / 'allegro_hand' / 'allegro_hand_right.urdf'
 NODE = '/hand_retargeting_node'
 TIMEOUT = 0.3   # s, the node's stale-input timeout in these tests
 RATE = 50.0     # Hz of the human joint states sent
-
-needs_robots = pytest.mark.skipif(not URDF.is_file(),
-                                  reason=f'robot hand URDFs not found at {ROBOT_DIR}')
 
 
 class Harness:
@@ -135,7 +132,6 @@ def last_message(diagnostics):
     return diagnostics[-1].status[0].message if diagnostics else ''
 
 
-@needs_robots
 def test_enable_limits_stale_hold_and_missing_digits(ros_context, tmp_path):
     model = RobotModel(URDF)
     h = Harness(ros_context, tmp_path=tmp_path)
@@ -185,7 +181,6 @@ def test_enable_limits_stale_hold_and_missing_digits(ros_context, tmp_path):
         h.close()
 
 
-@needs_robots
 @pytest.mark.parametrize('output', ['float64_multi_array', 'joint_trajectory'])
 def test_output_modes(output, ros_context, tmp_path):
     if output == 'joint_trajectory':

@@ -22,7 +22,7 @@ retargets every frame to the robot and writes a picture sequence of the human sk
 beside the robot skeleton (its link origins from the palm to each fingertip)::
 
     hand_kinematics_tool retarget --robot allegro_right \\
-        --robot-urdf ../shared/robot_hands/allegro_hand/allegro_hand_right.urdf \\
+        --robot-urdf test/data/robot_hands/allegro_hand/allegro_hand_right.urdf \\
         --task D2 --method task_space --output out/
 
 Writes ``retarget_<robot>_<task>.gif`` (matplotlib's PillowWriter, when Pillow is installed)
