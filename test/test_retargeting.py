@@ -286,3 +286,30 @@ def test_config_is_not_mutated_between_robots():
     b = copy.deepcopy(a)
     a.task_space['pinch_weight'] = 0.0
     assert load_config('allegro_right').task_space == b.task_space
+
+
+#: Human poses that should move every mapped robot joint (rad): a fist with the thumb across,
+#: and the fingers spread. A mapped joint must move at least MIN_MOVE (rad) in one of them.
+FIST = {name: 1.2 for name in JOINTS if name.endswith('_flex')}
+FIST.update(thumb_cmc_abd=0.6)
+SPREAD = {'index_mcp_abd': -0.35, 'little_mcp_abd': 0.35, 'middle_mcp_abd': 0.15,
+          'ring_mcp_abd': 0.2, 'thumb_cmc_abd': 0.8}
+MIN_MOVE = 0.1
+
+
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_joint_mapping_moves_every_mapped_joint(robot, hands):
+    # A gain whose sign disagrees with the URDF's range (a left hand's mirrored axes) clips
+    # the command to the limit at rest, and that joint never moves.
+    from hand_kinematics.retargeting import JointMappingRetargeter
+    rt = JointMappingRetargeter(hands[robot])
+    model = hands[robot].model
+    lower, upper = model.lower, model.upper
+    rest = model.clip(rt.offsets)
+    moved = np.zeros(len(rest))
+    for pose in (FIST, SPREAD):
+        moved = np.maximum(moved, np.abs(model.clip(rt.apply(human_q(**pose))) - rest))
+    stuck = [f'{name} (moved {m:.2f} of [{lo:.2f}, {hi:.2f}] rad)'
+             for name, m, lo, hi, mapped in zip(rt.joint_names, moved, lower, upper, rt.mapped)
+             if mapped and m < MIN_MOVE]
+    assert not stuck, f'{robot}: joints that fist and spread poses do not move: {stuck}'
