@@ -22,8 +22,9 @@ never imports this module.
 The kinematic tree is the generated URDF's (``hand_kinematics.urdf``, docs/urdf.md), built
 from the same ``urdf.digit_geometry`` transforms:
 
-- a body ``bh`` (the hand base {BH}), on a ``FreeJoint`` to ground (``base='free'``, six
-  more coordinates ``bh_rx ... bh_tz``) or welded to it (``base='fixed'``, markers given in
+- a body ``bh`` (the hand base {BH}), on a six-DoF ``CustomJoint`` to ground
+  (``base='free'``: body-fixed X-Y-Z rotations and translations, coordinates ``bh_rx ...
+  bh_tz``, as OpenSim's gait models' pelvis) or welded to it (``base='fixed'``, markers given in
   {BH});
 - one body per revolute URDF joint, on a ``PinJoint`` whose coordinate carries the joint's
   name (``JOINTS``): 26 coordinates in the URDF order. The pin's parent frame is the URDF
@@ -56,7 +57,7 @@ from scipy.spatial.transform import Rotation
 
 #: The BH cluster markers, rigid with {BH} (the first three rows of ``palm_template``).
 BH_CLUSTER = ('BH0', 'BHx', 'BHy')
-#: The six coordinates of the free base (FreeJoint: body-fixed X-Y-Z rotation, translation).
+#: The six coordinates of the free base (body-fixed X-Y-Z rotations, then translations).
 BASE_COORDINATES = ('bh_rx', 'bh_ry', 'bh_rz', 'bh_tx', 'bh_ty', 'bh_tz')
 #: Mass (kg) and inertia (kg m^2) of every body: inverse kinematics does not use them, but
 #: Simbody wants bodies with mass.
@@ -83,6 +84,27 @@ def _axis_frame(axis):
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
+
+
+def _free_joint(parent, child):
+    """
+    Return a six-DoF CustomJoint: body-fixed X-Y-Z rotations, then X-Y-Z translations.
+
+    OpenSim's FreeJoint is parameterised by a quaternion (33 q for 32 u); this is the Euler
+    angle form OpenSim's own whole-body models use for their root (the pelvis joint).
+    """
+    transform = osim.SpatialTransform()
+    axes = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)) * 2
+    for k, name in enumerate(BASE_COORDINATES):
+        axis = transform.updTransformAxis(k)
+        names = osim.ArrayStr()
+        names.append(name)
+        axis.setCoordinateNames(names)
+        axis.setAxis(osim.Vec3(*axes[k]))
+        function = osim.LinearFunction(1.0, 0.0)
+        function.thisown = False   # the transform axis owns (and deletes) its function
+        axis.setFunction(function)
+    return osim.CustomJoint('bh_free', parent, child, transform)
 
 
 class HandModel:
@@ -124,11 +146,7 @@ class HandModel:
         self._bodies = {}
         bh = self._body(model, 'bh')
         if base == 'free':
-            joint = osim.FreeJoint('bh_free', model.getGround(), bh)
-            for k, name in enumerate(BASE_COORDINATES):
-                coord = joint.upd_coordinates(k)
-                coord.setName(name)
-                coord.setDefaultClamped(False)
+            joint = _free_joint(model.getGround(), bh)
         else:
             joint = osim.WeldJoint('bh_weld', model.getGround(), bh)
         model.addJoint(joint)
@@ -144,6 +162,12 @@ class HandModel:
             body, location = placements[label]
             model.addMarker(osim.Marker(label, self._bodies[body], _vec3(location)))
         model.finalizeConnections()
+        coords = model.updCoordinateSet()
+        for k, name in enumerate(BASE_COORDINATES if base == 'free' else ()):
+            coord = coords.get(name)
+            coord.setDefaultClamped(False)
+            coord.setRangeMin(-math.pi if k < 3 else -10.0)
+            coord.setRangeMax(math.pi if k < 3 else 10.0)
         self.model = model
         self.state = model.initSystem()
         coords = model.getCoordinateSet()

@@ -1,0 +1,357 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+OpenSim benchmark: the same simulated trial through OpenSim's IK and through HandPipeline.
+
+Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
+
+    .venv-opensim/bin/python benchmarks/bench_opensim.py [--quick]
+
+1. A subject is identified with our table method from a noise-free S1 of the simulated
+   subject (as ``bench_core.py``'s speed table does), and an OpenSim model equivalent to the
+   calibration is built (``benchmarks/opensim/osim_model.py``). Its forward kinematics is
+   checked against ``pipeline.model_forward`` (the run fails if they differ by 1e-6 m).
+2. The independent simulator's D2 grasp (100 Hz, 0.5 mm marker noise) goes to
+   - OpenSim's ``InverseKinematicsSolver`` (accuracy 1e-8, frame by frame, each frame
+     warm-started from the last, as the IK tool runs), on the free-base model (32
+     coordinates: 26 joints + 6 of {BH}, 23 markers in {W}) and on the fixed-base model (26
+     coordinates, the 20 model markers mapped into {BH} by our palm fit). Only ``track`` is
+     timed;
+   - ``HandPipeline(cal).process``, one call per frame and one batch call (with the numba
+     kernel too where ``HandPipeline`` has a ``kernel`` option and the kernel loads).
+3. Side by side: ms per frame, frames/s, our speed over OpenSim's, joint-angle RMS against
+   the simulator's truth (by joint name) and marker RMS over the 20 model markers.
+
+OpenSim minimises the marker error, so its marker RMS is the model's least-squares fit;
+ours is the paper's independent validation error ``||X - X-hat||`` (not fitted). The machine
+is shared and timings are noisy; the benchmark never fails on a timing.
+"""
+
+import argparse
+import inspect
+import os
+import sys
+import time
+
+# One BLAS/OpenMP thread: set before numpy is imported (below, hence the E402 waivers).
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS',
+             'NUMEXPR_NUM_THREADS', 'VECLIB_MAXIMUM_THREADS', 'NUMBA_NUM_THREADS'):
+    os.environ[_var] = '1'
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), 'opensim'))
+
+from hand_kinematics import compiled  # noqa: E402
+from hand_kinematics.identification import identify  # noqa: E402
+from hand_kinematics.kinematics.frames import bh_from_palm  # noqa: E402
+from hand_kinematics.model.names import JOINTS, landmark_index  # noqa: E402
+from hand_kinematics.pipeline import HandPipeline, RECONSTRUCTED  # noqa: E402
+from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, simulate  # noqa: E402
+from hand_kinematics.tools import machine_description, rms_max  # noqa: E402
+from hand_kinematics.tools import text_table as table  # noqa: E402
+from hand_kinematics.urdf import joint_limits  # noqa: E402
+import numpy as np  # noqa: E402
+import opensim as osim  # noqa: E402
+from osim_model import check_equivalence, HandModel  # noqa: E402
+
+SEED = 7
+HL = DEFAULT_HAND_LENGTH
+NOISE = 0.0005
+RATE = 100.0
+ACCURACY = 1e-8
+EQUIVALENCE_TOLERANCE = 1e-6
+RECON_IDX = [landmark_index(m) for m in RECONSTRUCTED]
+#: Targets of issue 12 against converged OpenSim IK.
+TARGET_SINGLE = 50.0
+TARGET_BATCH = 1000.0
+#: The issue's baseline (OpenSim 4.6, 26 DoF, 25 markers, accuracy 1e-8), ms per frame.
+ISSUE_BASELINE_MS = (4.7, 5.6)
+
+
+def markers_table(times, markers, labels):
+    """
+    Return an OpenSim ``TimeSeriesTableVec3`` of marker trajectories (m).
+
+    Parameters
+    ----------
+    times : ndarray, shape (N,)
+        Sample times (s).
+    markers : ndarray, shape (N, len(labels), 3)
+        Marker positions (m).
+    labels : sequence of str
+        Column labels (the model's marker names).
+
+    """
+    out = osim.TimeSeriesTableVec3()
+    out.setColumnLabels(osim.StdVectorString(list(labels)))
+    for n, t in enumerate(times):
+        row = osim.RowVectorVec3(len(labels))
+        for k in range(len(labels)):
+            x, y, z = (float(v) for v in markers[n, k])
+            row[k] = osim.Vec3(x, y, z)
+        out.appendRow(float(t), row)
+    out.addTableMetaDataString('Units', 'm')
+    return out
+
+
+def run_opensim(hand, times, markers, accuracy=ACCURACY):
+    """
+    Run OpenSim's IK frame by frame on ``markers`` (the model's markers, in its ground).
+
+    Parameters
+    ----------
+    hand : HandModel
+        The OpenSim model.
+    times : ndarray, shape (N,)
+        Sample times (s).
+    markers : ndarray, shape (N, len(hand.markers), 3)
+        Measured markers (m) in the model's ground, ``hand.markers`` order.
+    accuracy : float
+        The solver's accuracy (1e-8: converged).
+
+    Returns
+    -------
+    q : ndarray, shape (N, 26)
+        Joint angles (rad), ``JOINTS`` order.
+    errors : ndarray, shape (N, len(hand.markers))
+        Distance (m) of each model marker from its measured marker after the solve.
+    solve : ndarray, shape (N,)
+        Time (s) of each frame's solve (``track``; the first frame's ``assemble``).
+
+    """
+    weights = osim.SetMarkerWeights()
+    for label in hand.markers:
+        weights.cloneAndAppend(osim.MarkerWeight(label, 1.0))
+    reference = osim.MarkersReference(markers_table(times, markers, hand.markers), weights)
+    solver = osim.InverseKinematicsSolver(hand.model, reference,
+                                          osim.SimTKArrayCoordinateReference(), float('inf'))
+    solver.setAccuracy(accuracy)
+    state = hand.model.initSystem()
+    n = len(times)
+    q = np.empty((n, len(JOINTS)))
+    errors = np.empty((n, len(hand.markers)))
+    solve = np.empty(n)
+    for i, t in enumerate(times):
+        state.setTime(float(t))
+        t0 = time.perf_counter()
+        if i == 0:
+            solver.assemble(state)
+        else:
+            solver.track(state)
+        solve[i] = time.perf_counter() - t0
+        hand.model.realizePosition(state)
+        q[i] = hand.get_q(state)
+        errors[i] = np.linalg.norm(hand.marker_positions(state) - markers[i], axis=-1)
+    return q, errors, solve
+
+
+def time_calls(fn, n):
+    """Call ``fn(i)`` for i in range(n); return the per-call times (s)."""
+    out = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter()
+        fn(i)
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def pipelines(cal):
+    """Return ``[(label, HandPipeline)]``: the default, and each kernel where selectable."""
+    has_kernel = 'kernel' in inspect.signature(HandPipeline).parameters
+    if not has_kernel:
+        note = 'numba kernel ' + ('loadable' if compiled.kernel_available() else
+                                  f'unavailable: {compiled.kernel_unavailable_reason()}')
+        return [(f'ours (HandPipeline; no kernel= option; {note})', HandPipeline(cal))], []
+    out, skipped = [], []
+    for kernel in ('numpy', 'numba'):
+        if kernel == 'numba' and not compiled.kernel_available():
+            skipped.append(f'numba: {compiled.kernel_unavailable_reason()}')
+            continue
+        try:
+            out.append((f'ours (HandPipeline, kernel={kernel})', HandPipeline(cal, kernel=kernel)))
+        except Exception as exc:  # noqa: BLE001 - reported, not fatal
+            skipped.append(f'{kernel}: {exc.__class__.__name__}: {exc}')
+    return out, skipped
+
+
+def run_ours(pipe, markers, repeats):
+    """
+    Time and run ``pipe`` on ``markers`` (N, 25, 3): single frames and one batch.
+
+    Returns
+    -------
+    result : HandResult
+        The batch result.
+    single : ndarray, shape (N,)
+        Time (s) of each one-frame call.
+    batch : float
+        Best time (s) of ``repeats`` batch calls over all N frames.
+
+    """
+    pipe.process(markers[:10])              # warm-up (and a kernel's compilation)
+    for i in range(min(50, len(markers))):
+        pipe.process(markers[i])
+    single = time_calls(lambda i: pipe.process(markers[i]), len(markers))
+    best = np.inf
+    result = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = pipe.process(markers)
+        best = min(best, time.perf_counter() - t0)
+    return result, single, best
+
+
+def equivalence(cal, trial, n_random, seed):
+    """Return ``[(base, postures, max distance m)]`` of the OpenSim models against ours."""
+    limits = joint_limits()
+    rng = np.random.default_rng(seed)
+    random_q = np.array([[rng.uniform(*limits[j]) for j in JOINTS] for _ in range(n_random)])
+    postures = np.vstack([np.zeros((1, len(JOINTS))), trial.q[::max(1, len(trial.q) // 50)],
+                          random_q])
+    out = []
+    for base in ('free', 'fixed'):
+        out.append((base, len(postures), check_equivalence(HandModel(cal, base), postures)))
+    return out
+
+
+def met(ok):
+    """Return ``'met'`` or ``'NOT met'``."""
+    return 'met' if ok else 'NOT met'
+
+
+def main(argv=None):
+    """Run the benchmark and print the tables; return 0 (1 if the models disagree)."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='2 s of data (about 30 s)')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='trial duration (s); default 10, or 2 with --quick')
+    parser.add_argument('--seed', type=int, default=SEED, help=f'trial seed (default {SEED})')
+    parser.add_argument('--base', choices=('free', 'fixed', 'both'), default='both',
+                        help='OpenSim model(s) to run (default both)')
+    parser.add_argument('--accuracy', type=float, default=ACCURACY,
+                        help=f'OpenSim IK accuracy (default {ACCURACY:g}, converged)')
+    parser.add_argument('--write-model', metavar='PATH',
+                        help='also write the free-base OpenSim model (.osim) to PATH')
+    args = parser.parse_args(argv)
+    duration = args.duration or (2.0 if args.quick else 10.0)
+    t_start = time.perf_counter()
+    print('hand_kinematics vs OpenSim IK' + (' (quick)' if args.quick else ''))
+    print('machine:', machine_description(), '(benchmark uses 1 thread)')
+    numba_version = 'not installed'
+    try:
+        import numba
+        numba_version = numba.__version__
+    except ImportError:
+        pass
+    print(f'opensim {osim.__version__}, numba {numba_version}; kernel_available() = '
+          f'{compiled.kernel_available()}')
+    s1 = simulate('S1', duration=0.5, rate=RATE, noise=0.0, seed=args.seed + 100,
+                  hand_length=HL)
+    cal = identify(s1.markers, HL)
+    trial = simulate('D2', duration=duration, rate=RATE, noise=NOISE, seed=args.seed,
+                     hand_length=HL)
+    n = len(trial.time)
+    print(f'subject: simulated right hand, HL {HL * 1000:.1f} mm, table identification from '
+          f'a noise-free S1 (seed {args.seed + 100}); trial D2, {duration:g} s at '
+          f'{RATE:g} Hz = {n} frames, {NOISE * 1000:g} mm marker noise, seed {args.seed}\n')
+
+    print('a. Model equivalence: OpenSim forward kinematics vs pipeline.model_forward')
+    eq = equivalence(cal, trial, 20, args.seed)
+    ok = all(d <= EQUIVALENCE_TOLERANCE for _, _, d in eq)
+    print(table(['OpenSim model', 'postures', 'max marker distance (m)', 'check'],
+                [[f'{b} base', str(p), f'{d:.2e}',
+                  'ok' if d <= EQUIVALENCE_TOLERANCE else 'FAILED'] for b, p, d in eq]))
+    print(f'(q = 0, every {max(1, n // 50)}th truth posture of the trial and 20 uniform '
+          f'postures within the URDF limits; the 20 model markers and, free base, the BH '
+          f'cluster; tolerance {EQUIVALENCE_TOLERANCE:g} m)')
+    if args.write_model:
+        HandModel(cal, 'free').model.printToXML(args.write_model)
+        print(f'(free-base model written to {args.write_model})')
+
+    rows = []
+    speed = {}
+    truth = {name: trial.q[:, k] for k, name in enumerate(JOINTS)}
+    bases = ('free', 'fixed') if args.base == 'both' else (args.base,)
+    for base in bases:
+        hand = HandModel(cal, base)
+        idx = [landmark_index(m) for m in hand.markers]
+        if base == 'free':
+            markers = trial.markers[:, idx]
+        else:   # {BH} by our palm fit, then the model markers in it
+            bh2w, _ = bh_from_palm(trial.markers, cal.palm_template)
+            R, t = bh2w[:, :3, :3], bh2w[:, :3, 3]
+            markers = np.einsum('nji,nkj->nki', R, trial.markers[:, idx] - t[:, None])
+        q, errors, solve = run_opensim(hand, trial.time, markers, args.accuracy)
+        recon = [k for k, m in enumerate(hand.markers) if m in RECONSTRUCTED]
+        dq = np.degrees(np.stack([q[:, JOINTS.index(j)] - truth[j] for j in JOINTS], axis=1))
+        ms = np.median(solve[1:]) * 1e3
+        fps = (n - 1) / solve[1:].sum()
+        speed[base] = (ms, fps)
+        label = (f'OpenSim IK, free base ({len(hand.coordinates)} coords, '
+                 f'{len(hand.markers)} markers)' if base == 'free' else
+                 f'OpenSim IK, fixed base ({len(hand.coordinates)} coords, '
+                 f'{len(hand.markers)} markers in {{BH}})')
+        rows.append([label, f'{ms:.3f}', f'{np.percentile(solve[1:], 99) * 1e3:.3f}',
+                     f'{fps:,.0f}', '1x', '1x', *rms_max(dq),
+                     *(v * 1000.0 for v in rms_max(errors[:, recon]))])
+    ours, skipped = pipelines(cal)
+    repeats = 3 if args.quick else 5
+    for label, pipe in ours:
+        result, single, batch = run_ours(pipe, trial.markers, repeats)
+        dq = np.degrees(np.abs(result.q - trial.q))
+        ms = np.median(single) * 1e3
+        fps = n / batch
+        ratios = []
+        for base in bases:
+            o_ms, o_fps = speed[base]
+            ratios.append((o_ms / ms, fps / o_fps))
+        rows.append([label, f'{ms:.4f}', f'{np.percentile(single, 99) * 1e3:.4f}',
+                     f'{fps:,.0f}', ' / '.join(f'{r[0]:,.0f}x' for r in ratios),
+                     ' / '.join(f'{r[1]:,.0f}x' for r in ratios), *rms_max(dq),
+                     *(v * 1000.0 for v in rms_max(result.errors[:, RECON_IDX]))])
+        speed[label] = ratios
+    print('\nb. Speed and accuracy on the same frames')
+    print(table(['path', 'single ms/frame (median)', 'p99 ms', 'batch frames/s',
+                 'single speed-up', 'batch speed-up', 'q RMS deg', 'q max deg',
+                 'X RMS mm', 'X max mm'], rows))
+    vs = ' / '.join(f'{b} base' for b in bases)
+    print(f'(speed-ups: ours over OpenSim ({vs}); OpenSim single = median solve time per '
+          f'frame after the first (assemble), batch = frames per second of solve time, '
+          f'frame by frame, accuracy {args.accuracy:g}; fixed base: the markers mapped '
+          f'into {{BH}} by our palm fit beforehand, untimed; ours single = one process() '
+          f'call on one (25, 3) frame, batch = one call on all {n} frames, best of '
+          f'{repeats}; q against the simulator truth by '
+          f'joint name, all 26 joints; X over the {len(RECONSTRUCTED)} model markers: '
+          "OpenSim's fitted residual, our independent validation error)")
+    for note in skipped:
+        print(f'(not run: {note})')
+    print(f'(issue 12 baseline: OpenSim 4.6 IK, 26 DoF, 25 markers, accuracy 1e-8: '
+          f'{ISSUE_BASELINE_MS[0]}-{ISSUE_BASELINE_MS[1]} ms per frame on its machine)')
+
+    print(f'\nc. Targets of issue 12 (against OpenSim IK at accuracy {args.accuracy:g} on '
+          'this machine)')
+    trows = []
+    for label, _ in ours:
+        for base, (single_x, batch_x) in zip(bases, speed[label]):
+            trows.append([label, f'{base} base',
+                          f'{single_x:,.0f}x ({met(single_x >= TARGET_SINGLE)})',
+                          f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})'])
+    print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x',
+                 f'batch >= {TARGET_BATCH:.0f}x'], trows))
+    print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
