@@ -32,11 +32,18 @@ available (``HandPipeline(..., refine=0)``).
 
 A calibration whose ``d_k(q_k)`` is a polynomial (older files, ``identify_dynamic``) has d
 evaluated at the closed-form q and held there during the steps.
+
+Two implementations: the compiled kernel (``kinematics.refine_kernel``, numba, the default
+where ``compiled.kernel_available()``), and the numpy code here (``fit_frames`` on
+``kinematics.hand_model``), the readable reference and the fallback. They agree to 1e-9
+(``test/test_refine_kernel.py``). ``Refiner(calibration, kernel=...)`` chooses.
 """
 
 from dataclasses import dataclass
-from typing import Dict
+from typing import Dict, Tuple
 
+from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.kinematics import refine_kernel
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.frames import SIDE_REFLECTION
 from hand_kinematics.kinematics.hand_model import (
@@ -46,6 +53,8 @@ import numpy as np
 
 #: Most Gauss-Newton steps per frame (frames stop earlier once converged; docs/method.md).
 DEFAULT_ITERATIONS = 10
+#: ``Refiner(kernel=...)``: the compiled kernel where available, the kernel, or numpy.
+KERNELS = ('auto', 'numba', 'numpy')
 
 
 def _poly(coeffs, x):
@@ -214,15 +223,41 @@ class Refiner:
     """
     The refinement step of ``pipeline.HandPipeline``: closed-form results in, fitted out.
 
+    The calibration's constants are computed once here; with the compiled kernel it is also
+    compiled (or loaded from numba's cache) here (``warm_up``), not on the first frame.
+
     Parameters
     ----------
     calibration : Calibration
         The identified model.
+    kernel : {'auto', 'numba', 'numpy'}
+        ``'numba'``: the compiled kernel (``kinematics.refine_kernel``); ``'numpy'``: the
+        numpy reference (``fit_frames``); ``'auto'`` (default): the kernel where
+        ``compiled.kernel_available()``, else numpy. Both give the same results (1e-9).
+
+    Attributes
+    ----------
+    kernel : str
+        The implementation in use: ``'numba'`` or ``'numpy'``.
+
+    Raises
+    ------
+    ValueError
+        If ``kernel`` is not one of ``KERNELS``.
+    RuntimeError
+        If ``kernel='numba'`` and the compiled kernel cannot be used (the reason is named).
 
     """
 
-    def __init__(self, calibration):
+    def __init__(self, calibration, kernel: str = 'auto'):
         from hand_kinematics.pipeline import DIGIT_INDEX
+        if not isinstance(kernel, str) or kernel not in KERNELS:
+            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
+        if kernel == 'numba' and not kernel_available():
+            raise RuntimeError("kernel='numba': the compiled kernel cannot be used: "
+                               f'{kernel_unavailable_reason()}')
+        self.kernel = 'numba' if kernel == 'numba' or (
+            kernel == 'auto' and kernel_available()) else 'numpy'
         self.calibration = calibration
         self.side = calibration.side
         self.refl = SIDE_REFLECTION[calibration.side]
@@ -237,6 +272,26 @@ class Refiner:
                                self.locked)
         # Per digit: (digit column in DIGITS, joint slice, [(chain point, CoR slot)], rows).
         self.index = [(c, DIGIT_INDEX[d]) for c, d in enumerate(DIGITS)]
+        self._constants = None
+        if self.kernel == 'numba':
+            self._constants = refine_kernel.kernel_constants(
+                self.model, self.theta_offset, self.refl,
+                {d: DIGIT_INDEX[d].cor_slots for d in DIGITS},
+                None if self.constant_d else
+                {d: [np.asarray(c, dtype=float) for c in calibration.digits[d].d_poly]
+                 for d in DIGITS})
+            self.warm_up()
+
+    def warm_up(self) -> None:
+        """
+        Compile the kernel (or load it from numba's cache) before the first frame.
+
+        Called by the constructor; a no-op with the numpy reference. The first call in a
+        process compiles or loads (seconds or tens of milliseconds); later ones are
+        microseconds.
+        """
+        if self._constants is not None:
+            refine_kernel.warm_up(self._constants)
 
     def model_markers(self, theta):
         """
@@ -273,6 +328,13 @@ class Refiner:
             (markers and CoRs in normalised {BH}, cor2bh in the real corrected {BH}).
 
         """
+        if self._constants is not None:
+            out = refine_kernel.refine_frames(self._constants, X, q, digit_valid, bh2w, steps)
+            return out[:7]
+        return self.refine_reference(X, q, digit_valid, bh2w, steps)
+
+    def refine_reference(self, X, q, digit_valid, bh2w, steps) -> Tuple[np.ndarray, ...]:
+        """``refine`` by the numpy reference (``fit_frames``), whatever ``kernel`` is."""
         from hand_kinematics.model.names import CORS, JOINTS, LANDMARKS
         n = len(q)
         theta0 = q + self.theta_offset
