@@ -38,7 +38,13 @@ joint values:
 * limits: joint values beyond the URDF position limits by more than 1e-6 rad (count) and the
   largest excess (rad);
 * step (rad): largest joint change between consecutive frames (after the first 10);
-* time (ms per frame, median / p99), measured around each method's per-frame call.
+* time (ms per frame, median / p99), measured around each method's per-frame call;
+* open (rad): the flat human hand (S1) after a held fist, a held spread hand and a held
+  flat hand (0.5 s each, then 0.5 s flat): the largest ``|q - rest|`` of any joint at the end
+  of the flat holds (target <= 0.1);
+* fist (%): a held human fist (0.5 s): for the least flexed robot finger, its joints' travel
+  from ``rest`` as a share of their range in that direction (joints that move < 0.05 rad,
+  such as spreads, not counted; target >= 40).
 """
 
 import argparse
@@ -69,6 +75,55 @@ def _motions(cal):
                             for t in ('D2', 'D3')])
     return {'grasp': human_from_q(cal, grasp),
             'pinch': human_from_q(cal, synthetic_pinch(cal, rate=RATE))}
+
+
+#: Held human postures (rad, JOINTS names): a fist with the thumb across, fingers spread.
+FIST = {'thumb_cmc_abd': 0.6, 'thumb_cmc_flex': 0.6, 'thumb_mcp_flex': 0.6,
+        'thumb_ip_flex': 0.8}
+for _d in ('index', 'middle', 'ring', 'little'):
+    FIST.update({f'{_d}_mcp_flex': 1.3, f'{_d}_pip_flex': 1.5, f'{_d}_dip_flex': 1.0})
+SPREAD = {'index_mcp_abd': -0.3, 'middle_mcp_abd': 0.1, 'ring_mcp_abd': 0.2,
+          'little_mcp_abd': 0.35, 'thumb_cmc_abd': 0.8}
+HOLD = 0.5
+
+
+def _posture(**values):
+    from hand_kinematics.model.names import JOINTS
+    q = np.zeros(len(JOINTS))
+    for name, value in values.items():
+        q[JOINTS.index(name)] = value
+    return q
+
+
+def _holds(rt, cal):
+    """Return (open, fist): the flat-hand posture error after holds, the fist flexion."""
+    from hand_kinematics.retargeting.keypoints import human_from_q
+    rh = rt.robot
+    n = int(HOLD * RATE)
+    flat = human_from_q(cal, _posture())
+    rt.reset()
+    worst = 0.0
+    fist_q = None
+    for before in (_posture(**FIST), _posture(**SPREAD), _posture()):
+        held = human_from_q(cal, before)
+        for _ in range(n):
+            q = rt.retarget(held)
+        if fist_q is None:
+            fist_q = q.copy()
+        for _ in range(n):
+            q = rt.retarget(flat)
+        worst = max(worst, float(np.abs(q - rh.rest).max()))
+    m = rh.model
+    travel = fist_q - rh.rest
+    room = np.where(travel >= 0, m.upper - rh.rest, rh.rest - m.lower)
+    shares = []
+    for f in rh.fingers:
+        joints = rh.finger_joints[f.name] & (np.abs(travel) >= 0.05)
+        if joints.any():
+            shares.append(np.abs(travel[joints]).sum() / room[joints].sum())
+        else:
+            shares.append(0.0)
+    return worst, float(min(shares) * 100)
 
 
 def _run_ours(rt, human):
@@ -167,14 +222,15 @@ def peer_worker(inp, out):
 
 
 ROW = ('{robot:<14} {method:<24} {tip_mean:>8.1f} {tip_max:>8.1f} {pinch:>8.1f} {beyond:>7d} '
-       '{excess:>9.1e} {step:>7.3f} {ms_med:>8.3f} {ms_p99:>8.3f}')
+       '{excess:>9.1e} {step:>7.3f} {ms_med:>8.3f} {ms_p99:>8.3f} {open:>7} {fist:>6}')
 
 
 def main(argv=None):
     """Run the benchmark and print the table; return 0."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+',
-                        default=['allegro_right', 'leap_right', 'svh_right'])
+                        default=[f'{r}_{s}' for r in ('allegro', 'leap', 'svh')
+                                 for s in ('right', 'left')])
     parser.add_argument('--robot-dir', default=str(REPO / 'test' / 'data' / 'robot_hands'))
     parser.add_argument('--peer-python', default=None,
                         help='interpreter with dex-retargeting installed (else: not run)')
@@ -190,10 +246,13 @@ def main(argv=None):
     from hand_kinematics.tools import machine_description
     print(f'machine: {machine_description()}')
     header = (f'{"robot":<14} {"method":<24} {"tip mean":>8} {"tip max":>8} {"pinch %":>8} '
-              f'{"beyond":>7} {"excess":>9} {"step":>7} {"ms med":>8} {"ms p99":>8}')
+              f'{"beyond":>7} {"excess":>9} {"step":>7} {"ms med":>8} {"ms p99":>8} '
+              f'{"open":>7} {"fist %":>6}')
     print('tip error (mm) vs the scaled human tips; pinch: robot < 15 mm when human < 10 mm; '
           'beyond: joint values > 1e-6 rad outside the limits, excess: the largest (rad); '
-          'step: max joint change per frame (rad, 100 Hz)')
+          'step: max joint change per frame (rad, 100 Hz); open: flat hand after holds, '
+          'max |q - rest| (rad, target <= 0.1); fist: least flexed finger (% of range, '
+          'target >= 40)')
     print(header)
     print('-' * len(header))
     cals = {}
@@ -211,11 +270,14 @@ def main(argv=None):
             qg, tg = _run_ours(rt, human['grasp'])
             qp, tp = _run_ours(rt, human['pinch'])
             m = _metrics(rh, align, qg, qp, human, np.concatenate([tg, tp]))
-            print(ROW.format(robot=robot, method=f'ours {method}', **m))
+            worst, fist = _holds(rt, cal)
+            print(ROW.format(robot=robot, method=f'ours {method}', open=f'{worst:.3f}',
+                             fist=f'{fist:.0f}', **m))
         if args.peer_python:
             q, times = _run_peer(args.peer_python, rh, kind, side, urdf, align, human)
             m = _metrics(rh, align, q['grasp'], q['pinch'], human, times)
-            print(ROW.format(robot=robot, method='dex-retargeting DexPilot', **m))
+            print(ROW.format(robot=robot, method='dex-retargeting DexPilot', open='-',
+                             fist='-', **m))
         else:
             print(f'{robot:<14} {"dex-retargeting":<24} peer not run (give --peer-python)')
         sys.stdout.flush()

@@ -220,7 +220,7 @@ def test_task_space_on_simulated_grasps(robot, task, hands, motions, calibration
     assert np.isfinite(q).all()
     assert (q >= rh.model.lower - 1e-12).all() and (q <= rh.model.upper + 1e-12).all()
     idx = [DIGITS.index(f.human) for f in rh.fingers]
-    err = np.linalg.norm(np.array([rh.tips(x) for x in q]) - rt.targets(human.tips[:, idx]),
+    err = np.linalg.norm(np.array([rh.tips(x) for x in q]) - rt.tip_targets(human.tips[:, idx]),
                          axis=2)
     assert err.mean() < TIP_MEAN_TOL, f'mean tip error {err.mean() * 1e3:.1f} mm'
     assert err.max() < TIP_MAX_TOL, f'max tip error {err.max() * 1e3:.1f} mm'

@@ -48,7 +48,9 @@ TASK_SPACE_DEFAULTS = {
     'release_distance': 0.03,     # (m) ... no pinch weighting above
     'pinch_target': 0.003,        # (m) robot tip distance sought in a full pinch
     'smooth_weight': 3.0e-4,      # (m^2/rad^2) on (q - q_previous frame)
-    'rest_weight': 1.0e-6,        # (m^2/rad^2) on (q - rest): keeps the null space defined
+    'rest_weight': 1.0e-3,        # (m^2) on ((q - rest) / joint range)^2: the open posture
+    'open_distance': 0.06,        # (m) human tip travel from S1 over which the open-hand
+                                  # offsets fade out
     'max_iterations': 8,
     'tolerance': 1.0e-4,          # (rad) largest joint step that ends the iteration
 }

@@ -150,16 +150,50 @@ class TaskSpaceRetargeter(Retargeter):
         super().__init__(robot)
         self.scale, self.rotation, self.translation = align_hands(robot, reference)
         ts = robot.config.task_space
+        self._human_idx = np.array([DIGITS.index(f.human) for f in robot.fingers])
+        # Per-finger offsets that map the reference (S1, open) human hand exactly onto the
+        # robot's open posture: after the similarity the hands' tips differ by mm (fingers)
+        # to cm (the thumb, whose rest posture differs most), and chasing that difference
+        # bent the open robot hand. They fade out as a finger leaves the open hand.
+        rest_pos, _ = robot.points.evaluate(robot.rest)
+        nf = len(robot.fingers)
+        self.reference_tips = reference.tips[0, self._human_idx].copy()
+        self.tip_offsets = rest_pos[:nf] - self.targets(self.reference_tips)
+        # Posture term toward the open pose, each joint scaled by its range (a joint's cost
+        # is the same for the same fraction of its range).
+        span = robot.model.upper - robot.model.lower
+        span = np.where(np.isfinite(span) & (span > 1e-6), span, 2.0 * np.pi)
+        self.posture_scale = 1.0 / span ** 2
         self._w = ts
         names = [f.name for f in robot.fingers]
         self._thumb = names.index('thumb') if 'thumb' in names else None
-        self._human_idx = np.array([DIGITS.index(f.human) for f in robot.fingers])
         self._others = [i for i in range(len(names)) if i != self._thumb]
         self.iterations = 0
 
     def targets(self, tips):
         """Return robot-frame targets, shape (F, 3) (m), of human fingertips (F, 3) in {BH}."""
         return self.scale * tips @ self.rotation.T + self.translation
+
+    def open_blend(self, tips):
+        """
+        Return how open each finger is, shape (..., F), 1 at the reference (S1) hand, 0 away.
+
+        ``smoothstep(1 - ||h_f - h_f(S1)|| / open_distance)`` of the human tips ``tips``
+        (..., F, 3) in {BH}, robot finger order: the share of the finger's open-hand offset
+        (``tip_offsets``) in its target.
+        """
+        moved = np.linalg.norm(tips - self.reference_tips, axis=-1)
+        return smoothstep(1.0 - moved / self._w['open_distance'])
+
+    def tip_targets(self, tips):
+        """
+        Return the fingertip targets, shape (..., F, 3) (m, robot base), of human tips.
+
+        The similarity of :meth:`targets` plus each finger's open-hand offset, in the share
+        :meth:`open_blend`: the reference (flat, S1) human hand maps exactly onto the robot's
+        open posture, a finger away from it onto the scaled human tip.
+        """
+        return self.targets(tips) + self.open_blend(tips)[..., None] * self.tip_offsets
 
     def _step(self, frame):
         robot, w = self.robot, self._w
@@ -172,7 +206,10 @@ class TaskSpaceRetargeter(Retargeter):
         nf = len(robot.fingers)
         ok = np.array([valid_f[f.name] for f in robot.fingers])
         h = frame.tips[0, self._human_idx]                        # human tips (F, 3)
-        target = self.targets(np.nan_to_num(h))
+        h = np.nan_to_num(h)
+        blend = self.open_blend(h)
+        offsets = blend[:, None] * self.tip_offsets
+        target = self.targets(h) + offsets
         # Residual rows: tips of valid fingers; thumb -> finger vectors where both are valid.
         tip_rows = np.nonzero(ok)[0]
         w_tip = np.full(len(tip_rows), w['tip_weight'])
@@ -188,6 +225,7 @@ class TaskSpaceRetargeter(Retargeter):
                                      / (w['release_distance'] - w['pinch_distance'])))
                 v = self.scale * self.rotation @ hv
                 nv = np.linalg.norm(v)
+                v = v + offsets[i] - offsets[th]
                 unit = v / nv if nv > 1e-9 else np.zeros(3)
                 vec_rows.append(i)
                 vec_t.append((1.0 - b) * v + b * w['pinch_target'] * unit)
@@ -198,7 +236,8 @@ class TaskSpaceRetargeter(Retargeter):
         q_prev = self.q
         q = q_prev.copy()
         lam = 1e-6
-        ws, wr = w['smooth_weight'], w['rest_weight']
+        ws = w['smooth_weight']
+        wr = w['rest_weight'] * self.posture_scale
         rest = robot.rest
 
         def residual(qq):
@@ -214,7 +253,7 @@ class TaskSpaceRetargeter(Retargeter):
             return r.ravel(), Jr.reshape(-1, model.n)
 
         def cost(r, qq):
-            return float(r @ r + ws * np.sum((qq - q_prev) ** 2) + wr * np.sum((qq - rest) ** 2))
+            return float(r @ r + ws * np.sum((qq - q_prev) ** 2) + np.sum(wr * (qq - rest) ** 2))
 
         r, J = residual(q)
         c = cost(r, q)
@@ -229,7 +268,7 @@ class TaskSpaceRetargeter(Retargeter):
                 break
             Ja = J[:, act]
             H = Ja.T @ Ja
-            H[np.diag_indices_from(H)] += ws + wr + lam
+            H[np.diag_indices_from(H)] += ws + wr[act] + lam
             step = np.zeros(model.n)
             step[act] = -np.linalg.solve(H, g[act])
             biggest = np.abs(step).max()
