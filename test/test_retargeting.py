@@ -313,3 +313,21 @@ def test_joint_mapping_moves_every_mapped_joint(robot, hands):
              for name, m, lo, hi, mapped in zip(rt.joint_names, moved, lower, upper, rt.mapped)
              if mapped and m < MIN_MOVE]
     assert not stuck, f'{robot}: joints that fist and spread poses do not move: {stuck}'
+
+
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_flat_hand_gives_the_open_robot_hand_whatever_came_before(robot, hands, calibrations):
+    rh = hands[robot]
+    cal = calibrations[rh.config.side]
+    rt = make_retargeter(rh, 'task_space', cal)
+    flat = human_from_q(cal, np.zeros(len(JOINTS)))
+    for before in (FIST, SPREAD, FIST):
+        held = human_from_q(cal, human_q(**before))
+        for _ in range(25):
+            rt.retarget(held)
+        for _ in range(25):
+            q = rt.retarget(flat)
+        worst = np.abs(q - rh.rest)
+        assert worst.max() <= 0.1, (
+            f'{robot}: flat hand after {sorted(before)[:2]}...: '
+            f'{rh.joint_names[int(worst.argmax())]} {worst.max():.2f} rad from the open posture')
