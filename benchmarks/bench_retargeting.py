@@ -62,9 +62,11 @@ URDFS = {
     'allegro': 'allegro_hand/allegro_hand_{side}.urdf',
     'leap': 'leap_hand/leap_hand_{side}.urdf',
     'svh': 'schunk_svh_hand/schunk_svh_hand_{side}.urdf',
+    'shadow': 'shadow_hand/shadow_hand_{side}.urdf',
 }
 #: dex-retargeting DexPilot wrist links (from its shipped teleop configs).
-PEER_WRIST = {'allegro': 'wrist', 'leap': 'base', 'svh': '{side}_hand_base_link'}
+PEER_WRIST = {'allegro': 'wrist', 'leap': 'base', 'svh': '{side}_hand_base_link',
+              'shadow': 'palm'}
 RATE = 100.0
 
 
@@ -229,8 +231,7 @@ def main(argv=None):
     """Run the benchmark and print the table; return 0."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+',
-                        default=[f'{r}_{s}' for r in ('allegro', 'leap', 'svh')
-                                 for s in ('right', 'left')])
+                        default=[f'{r}_{s}' for r in URDFS for s in ('right', 'left')])
     parser.add_argument('--robot-dir', default=str(REPO / 'test' / 'data' / 'robot_hands'))
     parser.add_argument('--peer-python', default=None,
                         help='interpreter with dex-retargeting installed (else: not run)')

@@ -37,6 +37,7 @@ URDFS = {
     'allegro': 'allegro_hand/allegro_hand_{side}.urdf',
     'leap': 'leap_hand/leap_hand_{side}.urdf',
     'svh': 'schunk_svh_hand/schunk_svh_hand_{side}.urdf',
+    'shadow': 'shadow_hand/shadow_hand_{side}.urdf',
 }
 SIDES = ('right', 'left')
 ROBOTS = [f'{r}_{s}' for r in URDFS for s in SIDES]
@@ -180,8 +181,8 @@ def test_missing_links_and_joints_are_named():
 
 
 def test_unknown_robot_name_lists_the_shipped_ones():
-    with pytest.raises(ValueError, match=r"unknown robot 'shadow_right'.*allegro_right"):
-        load_config('shadow_right')
+    with pytest.raises(ValueError, match=r"unknown robot 'barrett_right'.*allegro_right"):
+        load_config('barrett_right')
 
 
 def test_wrong_urdf_for_config_names_what_is_missing():
@@ -293,7 +294,7 @@ def test_config_is_not_mutated_between_robots():
 FIST = {name: 1.2 for name in JOINTS if name.endswith('_flex')}
 FIST.update(thumb_cmc_abd=0.6)
 SPREAD = {'index_mcp_abd': -0.35, 'little_mcp_abd': 0.35, 'middle_mcp_abd': 0.15,
-          'ring_mcp_abd': 0.2, 'thumb_cmc_abd': 0.8}
+          'ring_mcp_abd': 0.2, 'thumb_cmc_abd': 0.8, 'thumb_mcp_abd': 0.3}
 MIN_MOVE = 0.1
 
 
@@ -331,3 +332,64 @@ def test_flat_hand_gives_the_open_robot_hand_whatever_came_before(robot, hands, 
         assert worst.max() <= 0.1, (
             f'{robot}: flat hand after {sorted(before)[:2]}...: '
             f'{rh.joint_names[int(worst.argmax())]} {worst.max():.2f} rad from the open posture')
+
+
+# ------------------------------------------------------- robots whose URDF is not shipped
+
+INSPIRE_NAMES = ROBOT_DIR / 'inspire_hand' / 'names.yaml'
+
+
+def inspire_stand_in(tmp_path):
+    """
+    Write a kinematic stand-in of the Inspire hand URDF from its recorded names; return it.
+
+    The tree, joint types, ranges and couplings are the real file's (names.yaml); the link
+    offsets (3 cm along x per link, fingers 2 cm apart) and axes (z) are made up, so only
+    what depends on names and structure can be checked with it.
+    """
+    import yaml
+    data = yaml.safe_load(INSPIRE_NAMES.read_text(encoding='utf-8'))
+    parts = ['<?xml version="1.0"?>', '<robot name="inspire_stand_in">']
+    parts += [f'  <link name="{name}"/>' for name in data['links']]
+    for k, (name, spec) in enumerate(data['joints'].items()):
+        kind, parent, child = spec[:3]
+        parts.append(f'  <joint name="{name}" type="{kind}">')
+        parts.append(f'    <parent link="{parent}"/><child link="{child}"/>')
+        offset = '0.03 0 0' if parent != 'hand_base_link' else f'0.03 {0.02 * (k % 5)} 0'
+        parts.append(f'    <origin xyz="{offset}" rpy="0 0 0"/>')
+        if kind == 'revolute':
+            parts.append('    <axis xyz="0 0 1"/>')
+            parts.append(f'    <limit lower="{spec[3]}" upper="{spec[4]}" effort="1" '
+                         'velocity="0.5"/>')
+            if len(spec) > 5:
+                parts.append(f'    <mimic joint="{spec[5]}" multiplier="{spec[6]}" '
+                             f'offset="{spec[7]}"/>')
+        parts.append('  </joint>')
+    parts.append('</robot>')
+    path = tmp_path / 'inspire_stand_in.urdf'
+    path.write_text('\n'.join(parts) + '\n', encoding='utf-8')
+    return path, data
+
+
+@pytest.mark.parametrize('side', SIDES)
+def test_inspire_config_fits_the_urdf_names(side, tmp_path, calibrations):
+    # Without the URDF (its licence grants none): every name the configuration uses exists,
+    # mimic joints are not commanded, the six actuated joints are, and fist and spread
+    # poses move every mapped joint.
+    from hand_kinematics.retargeting import JointMappingRetargeter
+    path, data = inspire_stand_in(tmp_path)
+    rh = load_robot_hand(f'inspire_{side}', path)
+    actuated = {n for n, s in data['joints'].items() if s[0] == 'revolute' and len(s) == 5}
+    assert set(rh.joint_names) == actuated
+    assert {f.tip_link for f in rh.fingers} <= set(data['links'])
+    rt = JointMappingRetargeter(rh)
+    rest = rh.model.clip(rt.offsets)
+    moved = np.zeros(len(rest))
+    for pose in (FIST, SPREAD):
+        moved = np.maximum(moved, np.abs(rh.model.clip(rt.apply(human_q(**pose))) - rest))
+    assert (moved[rt.mapped] >= MIN_MOVE).all(), dict(zip(rh.joint_names, moved))
+    # Both methods run on it (the stand-in's geometry is made up: no accuracy is judged).
+    for method in METHODS:
+        q = make_retargeter(rh, method, calibrations[side]).retarget(
+            human_from_q(calibrations[side], human_q(**FIST)))
+        assert np.isfinite(q).all()

@@ -448,8 +448,9 @@ class RobotModel:
         links : sequence of str
             Link names (ValueError naming the missing ones).
         base : str or None
-            Express positions in this link's frame, which must not move with any joint
-            (ValueError otherwise); None = the root frame.
+            Express positions in this link's frame; None = the root frame. Joints between
+            the root and the base (a wrist) do not change the results
+            (``PointSet.base_joints``).
 
         """
         return PointSet(self, links, base)
@@ -468,7 +469,8 @@ class PointSet:
     model : RobotModel
     links : sequence of str
     base : str or None
-        Frame of the results (a link fixed to the root), None = root.
+        Frame of the results, None = root. Joints above it (``base_joints``) move the base
+        and the links together and have zero Jacobian columns.
 
     """
 
@@ -478,18 +480,24 @@ class PointSet:
         self._idx = model.link_index(self.links)
         self._Rb = np.eye(3)
         self._pb = np.zeros(3)
+        self._base = None
+        above_base = np.zeros(len(model._movable), dtype=bool)
         if base is not None:
             b = model.link_index([base])[0]
-            moving = [model._joint_of_link[k] for k in np.nonzero(model._ancestor[b])[0]
-                      if model._movable[k]]
-            if moving:
-                raise ValueError(f'{model.source}: base link {base!r} moves with the joints '
-                                 f'{moving}; choose a link fixed to {model.root!r}')
+            above_base = model._ancestor[b] & model._movable
+            #: Joints between the root and the base link (a wrist): they move the base and
+            #: the links together, so the results do not depend on them.
+            self.base_joints = tuple(model._joint_of_link[k] for k in np.nonzero(above_base)[0])
+            if self.base_joints:
+                self._base = b
             R, p = model.forward(np.zeros(model.n))
-            self._Rb, self._pb = R[b], p[b]
-        # (target, joint link) pairs where the joint is movable and moves the target.
+            self._Rb, self._pb = R[b], p[b]      # the base at the zero pose
+        else:
+            self.base_joints = ()
+        # (target, joint link) pairs where the joint is movable, moves the target, and is not
+        # above the base.
         pairs = [(t, k) for t, i in enumerate(self._idx)
-                 for k in np.nonzero(model._ancestor[i] & model._movable)[0]]
+                 for k in np.nonzero(model._ancestor[i] & model._movable & ~above_base)[0]]
         self._pt = np.array([t for t, _ in pairs], dtype=np.int64)
         self._pj = np.array([k for _, k in pairs], dtype=np.int64)
         self._prism = model._prismatic[self._pj]
@@ -519,6 +527,7 @@ class PointSet:
         """
         R, p = self.model.forward(q)
         pts = p[self._idx]
+        Rb, pb = (self._Rb, self._pb) if self._base is None else (R[self._base], p[self._base])
         a = np.matmul(R[self._pj], self._axis[:, :, None])[:, :, 0]     # world joint axes
         lever = pts[self._pt] - p[self._pj]
         col = np.empty_like(a)
@@ -527,10 +536,10 @@ class PointSet:
         col[:, 2] = a[:, 0] * lever[:, 1] - a[:, 1] * lever[:, 0]
         if self._prism.any():
             col[self._prism] = a[self._prism]
-        col = col @ self._Rb                                     # into the base frame
+        col = col @ Rb                                           # into the base frame
         G = (col[:, :, None] * self._Bp[:, None, :]).reshape(len(col), -1)
         jac = (self._S @ G).reshape(len(pts), 3, -1)
-        return (pts - self._pb) @ self._Rb, jac
+        return (pts - pb) @ Rb, jac
 
 
 __all__ = ['parse_urdf', 'PointSet', 'RobotModel', 'rpy_matrix', 'UrdfJoint']
