@@ -32,8 +32,12 @@ Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
      timed;
    - ``HandPipeline(cal).process``, one call per frame and one batch call (with the numba
      kernel too where ``HandPipeline`` has a ``kernel`` option and the kernel loads).
+   The single-frame calls are interleaved with the OpenSim solves, frame by frame, so that
+   both see the same load of the shared machine; they are also timed back-to-back (warm
+   caches, as ``bench_core.py`` does).
 3. Side by side: ms per frame, frames/s, our speed over OpenSim's, joint-angle RMS against
-   the simulator's truth (by joint name) and marker RMS over the 20 model markers.
+   the simulator's truth (by joint name) and marker RMS over the 20 model markers, and the
+   issue's targets (single frame >= 50x, batch >= 1000x converged OpenSim).
 
 OpenSim minimises the marker error, so its marker RMS is the model's least-squares fit;
 ours is the paper's independent validation error ``||X - X-hat||`` (not fitted). The machine
@@ -105,9 +109,9 @@ def markers_table(times, markers, labels):
     return out
 
 
-def run_opensim(hand, times, markers, accuracy=ACCURACY):
+class OpenSimIK:
     """
-    Run OpenSim's IK frame by frame on ``markers`` (the model's markers, in its ground).
+    OpenSim's IK on one trial, one frame per ``step`` (the model's markers, in its ground).
 
     Parameters
     ----------
@@ -120,40 +124,52 @@ def run_opensim(hand, times, markers, accuracy=ACCURACY):
     accuracy : float
         The solver's accuracy (1e-8: converged).
 
-    Returns
-    -------
+    Attributes
+    ----------
     q : ndarray, shape (N, 26)
-        Joint angles (rad), ``JOINTS`` order.
+        Joint angles (rad), ``JOINTS`` order, of the frames stepped so far.
     errors : ndarray, shape (N, len(hand.markers))
         Distance (m) of each model marker from its measured marker after the solve.
     solve : ndarray, shape (N,)
-        Time (s) of each frame's solve (``track``; the first frame's ``assemble``).
+        Time (s) of each frame's solve: ``assemble`` for the first frame, then ``track``
+        (warm-started from the previous frame, as the IK tool runs).
 
     """
-    weights = osim.SetMarkerWeights()
-    for label in hand.markers:
-        weights.cloneAndAppend(osim.MarkerWeight(label, 1.0))
-    reference = osim.MarkersReference(markers_table(times, markers, hand.markers), weights)
-    solver = osim.InverseKinematicsSolver(hand.model, reference,
-                                          osim.SimTKArrayCoordinateReference(), float('inf'))
-    solver.setAccuracy(accuracy)
-    state = hand.model.initSystem()
-    n = len(times)
-    q = np.empty((n, len(JOINTS)))
-    errors = np.empty((n, len(hand.markers)))
-    solve = np.empty(n)
-    for i, t in enumerate(times):
-        state.setTime(float(t))
+
+    def __init__(self, hand, times, markers, accuracy=ACCURACY):
+        self.hand = hand
+        self.times = np.asarray(times, dtype=float)
+        self.markers = markers
+        weights = osim.SetMarkerWeights()
+        for label in hand.markers:
+            weights.cloneAndAppend(osim.MarkerWeight(label, 1.0))
+        self._reference = osim.MarkersReference(markers_table(times, markers, hand.markers),
+                                                weights)
+        self._solver = osim.InverseKinematicsSolver(
+            hand.model, self._reference, osim.SimTKArrayCoordinateReference(), float('inf'))
+        self._solver.setAccuracy(accuracy)
+        self._state = hand.model.initSystem()
+        n = len(times)
+        self.q = np.full((n, len(JOINTS)), np.nan)
+        self.errors = np.full((n, len(hand.markers)), np.nan)
+        self.solve = np.full(n, np.nan)
+
+    def step(self, i):
+        """Solve frame ``i`` (frames in order from 0); return the solve time (s)."""
+        state = self._state
+        state.setTime(float(self.times[i]))
         t0 = time.perf_counter()
         if i == 0:
-            solver.assemble(state)
+            self._solver.assemble(state)
         else:
-            solver.track(state)
-        solve[i] = time.perf_counter() - t0
-        hand.model.realizePosition(state)
-        q[i] = hand.get_q(state)
-        errors[i] = np.linalg.norm(hand.marker_positions(state) - markers[i], axis=-1)
-    return q, errors, solve
+            self._solver.track(state)
+        elapsed = time.perf_counter() - t0
+        self.solve[i] = elapsed
+        self.hand.model.realizePosition(state)
+        self.q[i] = self.hand.get_q(state)
+        self.errors[i] = np.linalg.norm(self.hand.marker_positions(state) - self.markers[i],
+                                        axis=-1)
+        return elapsed
 
 
 def time_calls(fn, n):
@@ -185,31 +201,22 @@ def pipelines(cal):
     return out, skipped
 
 
-def run_ours(pipe, markers, repeats):
-    """
-    Time and run ``pipe`` on ``markers`` (N, 25, 3): single frames and one batch.
-
-    Returns
-    -------
-    result : HandResult
-        The batch result.
-    single : ndarray, shape (N,)
-        Time (s) of each one-frame call.
-    batch : float
-        Best time (s) of ``repeats`` batch calls over all N frames.
-
-    """
-    pipe.process(markers[:10])              # warm-up (and a kernel's compilation)
+def warm_up(pipe, markers):
+    """Run ``pipe`` on a few frames, batch and single (a kernel compiles on first use)."""
+    pipe.process(markers[:10])
     for i in range(min(50, len(markers))):
         pipe.process(markers[i])
-    single = time_calls(lambda i: pipe.process(markers[i]), len(markers))
+
+
+def time_batch(pipe, markers, repeats):
+    """Return (result, best time (s)) of ``repeats`` batch calls of ``pipe`` on ``markers``."""
     best = np.inf
     result = None
     for _ in range(repeats):
         t0 = time.perf_counter()
         result = pipe.process(markers)
         best = min(best, time.perf_counter() - t0)
-    return result, single, best
+    return result, best
 
 
 def equivalence(cal, trial, n_random, seed):
@@ -279,10 +286,9 @@ def main(argv=None):
         HandModel(cal, 'free').model.printToXML(args.write_model)
         print(f'(free-base model written to {args.write_model})')
 
-    rows = []
-    speed = {}
     truth = {name: trial.q[:, k] for k, name in enumerate(JOINTS)}
     bases = ('free', 'fixed') if args.base == 'both' else (args.base,)
+    solvers = {}
     for base in bases:
         hand = HandModel(cal, base)
         idx = [landmark_index(m) for m in hand.markers]
@@ -292,37 +298,58 @@ def main(argv=None):
             bh2w, _ = bh_from_palm(trial.markers, cal.palm_template)
             R, t = bh2w[:, :3, :3], bh2w[:, :3, 3]
             markers = np.einsum('nji,nkj->nki', R, trial.markers[:, idx] - t[:, None])
-        q, errors, solve = run_opensim(hand, trial.time, markers, args.accuracy)
+        solvers[base] = OpenSimIK(hand, trial.time, markers, args.accuracy)
+    ours, skipped = pipelines(cal)
+    for _, pipe in ours:
+        warm_up(pipe, trial.markers)
+    # Single frames, interleaved: each frame goes through every OpenSim solver and every one
+    # of our pipelines in turn, so that all see the same load of the shared machine.
+    single = np.empty((len(ours), n))
+    for i in range(n):
+        for solver in solvers.values():
+            solver.step(i)
+        for k, (_, pipe) in enumerate(ours):
+            t0 = time.perf_counter()
+            pipe.process(trial.markers[i])
+            single[k, i] = time.perf_counter() - t0
+    rows = []
+    speed = {}
+    for base, solver in solvers.items():
+        hand = solver.hand
         recon = [k for k, m in enumerate(hand.markers) if m in RECONSTRUCTED]
-        dq = np.degrees(np.stack([q[:, JOINTS.index(j)] - truth[j] for j in JOINTS], axis=1))
-        ms = np.median(solve[1:]) * 1e3
-        fps = (n - 1) / solve[1:].sum()
+        dq = np.degrees(np.stack([solver.q[:, JOINTS.index(j)] - truth[j] for j in JOINTS],
+                                 axis=1))
+        solve = solver.solve[1:]
+        ms = np.median(solve) * 1e3
+        fps = len(solve) / solve.sum()
         speed[base] = (ms, fps)
         label = (f'OpenSim IK, free base ({len(hand.coordinates)} coords, '
                  f'{len(hand.markers)} markers)' if base == 'free' else
                  f'OpenSim IK, fixed base ({len(hand.coordinates)} coords, '
                  f'{len(hand.markers)} markers in {{BH}})')
-        rows.append([label, f'{ms:.3f}', f'{np.percentile(solve[1:], 99) * 1e3:.3f}',
+        rows.append([label, f'{ms:.3f}', f'{np.percentile(solve, 99) * 1e3:.3f}', '-',
                      f'{fps:,.0f}', '1x', '1x', *rms_max(dq),
-                     *(v * 1000.0 for v in rms_max(errors[:, recon]))])
-    ours, skipped = pipelines(cal)
+                     *(v * 1000.0 for v in rms_max(solver.errors[:, recon]))])
     repeats = 3 if args.quick else 5
-    for label, pipe in ours:
-        result, single, batch = run_ours(pipe, trial.markers, repeats)
+    for k, (label, pipe) in enumerate(ours):
+        back_to_back = time_calls(lambda i: pipe.process(trial.markers[i]), n)
+        result, batch = time_batch(pipe, trial.markers, repeats)
         dq = np.degrees(np.abs(result.q - trial.q))
-        ms = np.median(single) * 1e3
+        ms = np.median(single[k]) * 1e3
         fps = n / batch
         ratios = []
         for base in bases:
             o_ms, o_fps = speed[base]
-            ratios.append((o_ms / ms, fps / o_fps))
-        rows.append([label, f'{ms:.4f}', f'{np.percentile(single, 99) * 1e3:.4f}',
-                     f'{fps:,.0f}', ' / '.join(f'{r[0]:,.0f}x' for r in ratios),
+            ratios.append((o_ms / ms, fps / o_fps, o_ms / (np.median(back_to_back) * 1e3)))
+        rows.append([label, f'{ms:.4f}', f'{np.percentile(single[k], 99) * 1e3:.4f}',
+                     f'{np.median(back_to_back) * 1e3:.4f}', f'{fps:,.0f}',
+                     ' / '.join(f'{r[0]:,.0f}x' for r in ratios),
                      ' / '.join(f'{r[1]:,.0f}x' for r in ratios), *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(result.errors[:, RECON_IDX]))])
         speed[label] = ratios
     print('\nb. Speed and accuracy on the same frames')
-    print(table(['path', 'single ms/frame (median)', 'p99 ms', 'batch frames/s',
+    print(table(['path', 'single ms/frame (median)', 'p99 ms', 'back-to-back ms',
+                 'batch frames/s',
                  'single speed-up', 'batch speed-up', 'q RMS deg', 'q max deg',
                  'X RMS mm', 'X max mm'], rows))
     vs = ' / '.join(f'{b} base' for b in bases)
@@ -330,7 +357,9 @@ def main(argv=None):
           f'frame after the first (assemble), batch = frames per second of solve time, '
           f'frame by frame, accuracy {args.accuracy:g}; fixed base: the markers mapped '
           f'into {{BH}} by our palm fit beforehand, untimed; ours single = one process() '
-          f'call on one (25, 3) frame, batch = one call on all {n} frames, best of '
+          f'call on one (25, 3) frame, interleaved frame by frame with the OpenSim solves '
+          f'(same load; the speed-ups use these), back-to-back = {n} such calls in a row '
+          f'(warm caches, as bench_core.py); batch = one call on all {n} frames, best of '
           f'{repeats}; q against the simulator truth by '
           f'joint name, all 26 joints; X over the {len(RECONSTRUCTED)} model markers: '
           "OpenSim's fitted residual, our independent validation error)")
@@ -343,12 +372,17 @@ def main(argv=None):
           'this machine)')
     trows = []
     for label, _ in ours:
-        for base, (single_x, batch_x) in zip(bases, speed[label]):
+        for base, (single_x, batch_x, b2b_x) in zip(bases, speed[label]):
             trows.append([label, f'{base} base',
                           f'{single_x:,.0f}x ({met(single_x >= TARGET_SINGLE)})',
+                          f'{b2b_x:,.0f}x ({met(b2b_x >= TARGET_SINGLE)})',
                           f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})'])
-    print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x',
+    print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (interleaved)',
+                 f'single >= {TARGET_SINGLE:.0f}x (back-to-back)',
                  f'batch >= {TARGET_BATCH:.0f}x'], trows))
+    print('(single: OpenSim median solve over our median process() call, interleaved (the '
+          "same moments, but OpenSim's solve between two of our calls leaves the caches "
+          'cold) or back-to-back (warm caches); the OpenSim solves are the same in both)')
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
     return 0 if ok else 1
 
