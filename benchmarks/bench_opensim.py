@@ -59,8 +59,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), 'ope
 from hand_kinematics import compiled  # noqa: E402
 from hand_kinematics.identification import identify  # noqa: E402
 from hand_kinematics.kinematics.frames import bh_from_palm  # noqa: E402
-from hand_kinematics.model.names import JOINTS, landmark_index  # noqa: E402
-from hand_kinematics.pipeline import HandPipeline, RECONSTRUCTED  # noqa: E402
+from hand_kinematics.model.names import DIGITS, JOINTS, landmark_index  # noqa: E402
+from hand_kinematics.pipeline import HandPipeline, model_forward, RECONSTRUCTED  # noqa: E402
 from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, simulate  # noqa: E402
 from hand_kinematics.tools import machine_description, rms_max  # noqa: E402
 from hand_kinematics.tools import text_table as table  # noqa: E402
@@ -68,6 +68,7 @@ from hand_kinematics.urdf import joint_limits  # noqa: E402
 import numpy as np  # noqa: E402
 import opensim as osim  # noqa: E402
 from osim_model import check_equivalence, HandModel  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
 
 SEED = 7
 HL = DEFAULT_HAND_LENGTH
@@ -232,6 +233,56 @@ def equivalence(cal, trial, n_random, seed):
     return out
 
 
+def convergence(solver, frames):
+    """
+    Check that OpenSim's IK converged: polish its solutions with ``least_squares``.
+
+    The fixed-base objective is the sum of squared distances of the 20 model markers, all
+    weights 1, in {BH}: exactly ``model_forward(cal, q)`` against the mapped markers. Each
+    frame's OpenSim solution is polished with Levenberg-Marquardt at tight tolerances.
+
+    Parameters
+    ----------
+    solver : OpenSimIK
+        A fixed-base run, already stepped through ``frames``.
+    frames : sequence of int
+        The frames to check.
+
+    Returns
+    -------
+    cost : float
+        Largest relative decrease of the objective the polish found.
+    dq : float
+        Largest change of a joint angle (deg).
+
+    """
+    cal = solver.hand.cal
+    idx = [landmark_index(m) for m in solver.hand.markers]
+    cost, dq = 0.0, 0.0
+    for i in frames:
+        target = solver.markers[i]
+
+        def residual(q):
+            return (model_forward(cal, q)[3][0, idx] - target).ravel()
+
+        start = residual(solver.q[i])
+        sol = least_squares(residual, solver.q[i], method='lm', xtol=1e-15, ftol=1e-15,
+                            gtol=1e-15)
+        before, after = float(start @ start), float(sol.fun @ sol.fun)
+        cost = max(cost, (before - after) / before)
+        dq = max(dq, float(np.degrees(np.abs(sol.x - solver.q[i]).max())))
+    return cost, dq
+
+
+def digit_rms(q, truth):
+    """Return the joint-angle RMS (deg) per digit, ``DIGITS`` order."""
+    out = []
+    for digit in DIGITS:
+        cols = [k for k, name in enumerate(JOINTS) if name.startswith(digit + '_')]
+        out.append(rms_max(np.degrees(q[:, cols] - truth[:, cols]))[0])
+    return out
+
+
 def met(ok):
     """Return ``'met'`` or ``'NOT met'``."""
     return 'met' if ok else 'NOT met'
@@ -314,6 +365,7 @@ def main(argv=None):
             single[k, i] = time.perf_counter() - t0
     rows = []
     speed = {}
+    per_digit = []
     for base, solver in solvers.items():
         hand = solver.hand
         recon = [k for k, m in enumerate(hand.markers) if m in RECONSTRUCTED]
@@ -327,6 +379,7 @@ def main(argv=None):
                  f'{len(hand.markers)} markers)' if base == 'free' else
                  f'OpenSim IK, fixed base ({len(hand.coordinates)} coords, '
                  f'{len(hand.markers)} markers in {{BH}})')
+        per_digit.append([label] + digit_rms(solver.q, trial.q))
         rows.append([label, f'{ms:.3f}', f'{np.percentile(solve, 99) * 1e3:.3f}', '-',
                      f'{fps:,.0f}', '1x', '1x', *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(solver.errors[:, recon]))])
@@ -335,6 +388,7 @@ def main(argv=None):
         back_to_back = time_calls(lambda i: pipe.process(trial.markers[i]), n)
         result, batch = time_batch(pipe, trial.markers, repeats)
         dq = np.degrees(np.abs(result.q - trial.q))
+        per_digit.append([label] + digit_rms(result.q, trial.q))
         ms = np.median(single[k]) * 1e3
         fps = n / batch
         ratios = []
@@ -365,6 +419,15 @@ def main(argv=None):
           "OpenSim's fitted residual, our independent validation error)")
     for note in skipped:
         print(f'(not run: {note})')
+    print('\njoint-angle RMS (deg) per digit against the truth')
+    print(table(['path', *DIGITS], per_digit))
+    if 'fixed' in solvers:
+        frames = range(1, n, max(1, n // 20))
+        cost, dq = convergence(solvers['fixed'], frames)
+        print(f'OpenSim convergence (fixed base, {len(frames)} frames): polishing its '
+              f'solutions with least_squares (LM, tolerances 1e-15) on the same objective '
+              f'lowers the squared marker error by at most {cost:.1e} (relative) and moves '
+              f'a joint angle by at most {dq:.1e} deg')
     print(f'(issue 12 baseline: OpenSim 4.6 IK, 26 DoF, 25 markers, accuracy 1e-8: '
           f'{ISSUE_BASELINE_MS[0]}-{ISSUE_BASELINE_MS[1]} ms per frame on its machine)')
 
