@@ -67,6 +67,7 @@ def frame_ranges(mask: np.ndarray) -> Tuple[Tuple[int, int], ...]:
     Parameters
     ----------
     mask : ndarray of bool, shape (N,)
+        One flag per frame.
 
     Returns
     -------
@@ -344,6 +345,7 @@ def check_velocity(q: np.ndarray, time: np.ndarray, names: Sequence[str],
     time : ndarray, shape (N,)
         Frame times (s), strictly increasing.
     names : sequence of str, length n
+        Joint names.
     urdf_velocity : ndarray, shape (n,)
         The URDF's velocity limits (rad/s; inf for none).
     max_velocity : float
@@ -661,6 +663,7 @@ def format_report(report: SafetyReport) -> str:
     Parameters
     ----------
     report : SafetyReport
+        From :func:`check_trajectory`.
 
     Returns
     -------
