@@ -45,6 +45,11 @@ joint values:
 * fist (%): a held human fist (0.5 s): for the least flexed robot finger, its joints' travel
   from ``rest`` as a share of their range in that direction (joints that move < 0.05 rad,
   such as spreads, not counted; target >= 40).
+
+Then the lag of the input smoothing (``retargeting.smoothing``, the configurations' default
+One-Euro filter) at a 100 Hz input: on the D2 + D3 joint angles, the delay (ms) that best
+aligns the filtered angles with the raw ones (cross-correlation of the speeds, sub-sample by
+parabolic fit), and the residual jitter of a held hand with 0.5 deg of noise.
 """
 
 import argparse
@@ -126,6 +131,32 @@ def _holds(rt, cal):
         else:
             shares.append(0.0)
     return worst, float(min(shares) * 100)
+
+
+def smoothing_lag(cal):
+    """Print the default input filter's lag (ms, 100 Hz) and its noise reduction."""
+    from hand_kinematics.retargeting.smoothing import OneEuroFilter, SMOOTHING_DEFAULTS
+    from hand_kinematics.simulator import simulate
+    q = np.concatenate([simulate(t, side=cal.side, duration=6.0, rate=RATE, seed=1).q
+                        for t in ('D2', 'D3')])
+    f = OneEuroFilter(SMOOTHING_DEFAULTS, q.shape[1])
+    y = np.array([f(row, i / RATE) for i, row in enumerate(q)])
+    v, w = np.diff(q, axis=0), np.diff(y, axis=0)
+    lags = np.arange(0, 30)
+    score = np.array([np.sum(v[:len(v) - k] * w[k:]) for k in lags])
+    k = int(score.argmax())
+    if 0 < k < len(lags) - 1:    # parabolic refinement of the peak
+        a, b, c = score[k - 1:k + 2]
+        k = k + 0.5 * (a - c) / (a - 2 * b + c)
+    rng = np.random.default_rng(2)
+    held = 0.4 + rng.normal(scale=np.radians(0.5), size=(500, q.shape[1]))
+    f.reset()
+    yh = np.array([f(row, i / RATE) for i, row in enumerate(held)])
+    s = SMOOTHING_DEFAULTS
+    print(f'input smoothing (One-Euro min_cutoff {s.min_cutoff:g} Hz, beta {s.beta:g}, '
+          f'd_cutoff {s.d_cutoff:g} Hz) at {RATE:g} Hz: lag {k * 1e3 / RATE:.1f} ms on D2+D3; '
+          f'held-hand jitter {np.degrees(held[100:].std()):.2f} -> '
+          f'{np.degrees(yh[100:].std()):.2f} deg')
 
 
 def _run_ours(rt, human):
@@ -282,6 +313,7 @@ def main(argv=None):
         else:
             print(f'{robot:<14} {"dex-retargeting":<24} peer not run (give --peer-python)')
         sys.stdout.flush()
+    smoothing_lag(next(iter(cals.values())))
     return 0
 
 

@@ -140,6 +140,8 @@ class RetargetingConfig:
     task_space: dict = field(default_factory=dict)
     description: str = ''
     source: str = ''
+    #: One-Euro filter of the human input (None: off); see ``retargeting.smoothing``.
+    smoothing: object = None
 
     def finger(self, name):
         """Return the :class:`FingerConfig` of robot finger ``name``."""
@@ -178,7 +180,7 @@ def config_from_dict(data, source='configuration'):
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: expected a mapping, got {type(data).__name__}')
     known = {'name', 'description', 'side', 'base_link', 'fingers', 'joint_mapping', 'scale',
-             'rest', 'task_space'}
+             'rest', 'task_space', 'smoothing'}
     extra = sorted(set(data) - known)
     if extra:
         raise ConfigError(f'{source}: unknown keys {extra} (known: {sorted(known)})')
@@ -242,7 +244,29 @@ def config_from_dict(data, source='configuration'):
     if not ts['release_distance'] > ts['pinch_distance']:
         raise ConfigError(f'{source}: task_space.release_distance must exceed pinch_distance')
     return RetargetingConfig(name, side, base_link, fingers, maps, scale, rest, ts,
-                             str(data.get('description', '')), source)
+                             str(data.get('description', '')), source,
+                             _smoothing(data.get('smoothing', 'default'), source))
+
+
+def _smoothing(value, source):
+    """Return the OneEuroSettings of a ``smoothing`` entry (absent: the default; null: off)."""
+    from hand_kinematics.retargeting.smoothing import OneEuroSettings, SMOOTHING_DEFAULTS
+    if value == 'default':
+        return SMOOTHING_DEFAULTS
+    if value is None or value is False:
+        return None
+    if not isinstance(value, dict):
+        raise ConfigError(f'{source}: smoothing must be null or a mapping {{min_cutoff, beta, '
+                          f'd_cutoff}}, got {value!r}')
+    known = {'min_cutoff', 'beta', 'd_cutoff'}
+    extra = sorted(set(value) - known)
+    if extra:
+        raise ConfigError(f'{source}: smoothing: unknown keys {extra} (known: {sorted(known)})')
+    try:
+        return OneEuroSettings(**{k: _number(v, f'{source}: smoothing.{k}')
+                                  for k, v in value.items()})
+    except ValueError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
 
 
 def load_config(name_or_path):
