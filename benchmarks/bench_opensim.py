@@ -40,8 +40,10 @@ Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
    issue's targets (single frame >= 50x, batch >= 1000x converged OpenSim).
 
 OpenSim minimises the marker error, so its marker RMS is the model's least-squares fit;
-ours is the paper's independent validation error ``||X - X-hat||`` (not fitted). The machine
-is shared and timings are noisy; the benchmark never fails on a timing.
+ours is the paper's independent validation error ``||X - X-hat||`` (not fitted). Times are
+the thread's CPU time by default (``--clock cpu``; ``--clock wall`` for wall time), which the
+other processes of a shared machine disturb less; they are still noisy (caches, a shared
+core), and the benchmark never fails on a timing.
 """
 
 import argparse
@@ -80,8 +82,17 @@ RECON_IDX = [landmark_index(m) for m in RECONSTRUCTED]
 #: Targets of issue 12 against converged OpenSim IK.
 TARGET_SINGLE = 50.0
 TARGET_BATCH = 1000.0
+#: Timing clocks: the thread's CPU time (robust to other processes on a shared machine) or
+#: wall time; ``clock()`` reads the one in use (``--clock``).
+CLOCKS = {'cpu': time.thread_time, 'wall': time.perf_counter}
+_CLOCK = {'name': 'cpu'}
 #: The issue's baseline (OpenSim 4.6, 26 DoF, 25 markers, accuracy 1e-8), ms per frame.
 ISSUE_BASELINE_MS = (4.7, 5.6)
+
+
+def clock():
+    """Return the time (s) of the clock in use (``--clock``)."""
+    return CLOCKS[_CLOCK['name']]()
 
 
 def markers_table(times, markers, labels):
@@ -159,12 +170,12 @@ class OpenSimIK:
         """Solve frame ``i`` (frames in order from 0); return the solve time (s)."""
         state = self._state
         state.setTime(float(self.times[i]))
-        t0 = time.perf_counter()
+        t0 = clock()
         if i == 0:
             self._solver.assemble(state)
         else:
             self._solver.track(state)
-        elapsed = time.perf_counter() - t0
+        elapsed = clock() - t0
         self.solve[i] = elapsed
         self.hand.model.realizePosition(state)
         self.q[i] = self.hand.get_q(state)
@@ -177,9 +188,9 @@ def time_calls(fn, n):
     """Call ``fn(i)`` for i in range(n); return the per-call times (s)."""
     out = np.empty(n)
     for i in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn(i)
-        out[i] = time.perf_counter() - t0
+        out[i] = clock() - t0
     return out
 
 
@@ -214,9 +225,9 @@ def time_batch(pipe, markers, repeats):
     best = np.inf
     result = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         result = pipe.process(markers)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return result, best
 
 
@@ -297,15 +308,23 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=SEED, help=f'trial seed (default {SEED})')
     parser.add_argument('--base', choices=('free', 'fixed', 'both'), default='both',
                         help='OpenSim model(s) to run (default both)')
+    parser.add_argument('--clock', choices=tuple(CLOCKS), default='cpu',
+                        help="time by the thread's CPU time (default: robust to the other "
+                        'processes of a shared machine) or by wall time')
     parser.add_argument('--accuracy', type=float, default=ACCURACY,
                         help=f'OpenSim IK accuracy (default {ACCURACY:g}, converged)')
     parser.add_argument('--write-model', metavar='PATH',
                         help='also write the free-base OpenSim model (.osim) to PATH')
     args = parser.parse_args(argv)
+    _CLOCK['name'] = args.clock
     duration = args.duration or (2.0 if args.quick else 10.0)
     t_start = time.perf_counter()
     print('hand_kinematics vs OpenSim IK' + (' (quick)' if args.quick else ''))
     print('machine:', machine_description(), '(benchmark uses 1 thread)')
+    what = ('the thread CPU time, time.thread_time' if args.clock == 'cpu' else
+            'wall time, time.perf_counter')
+    print(f'clock: {args.clock} ({what}); load average '
+          + ', '.join(f'{v:.2f}' for v in os.getloadavg()))
     numba_version = 'not installed'
     try:
         import numba
@@ -360,9 +379,9 @@ def main(argv=None):
         for solver in solvers.values():
             solver.step(i)
         for k, (_, pipe) in enumerate(ours):
-            t0 = time.perf_counter()
+            t0 = clock()
             pipe.process(trial.markers[i])
-            single[k, i] = time.perf_counter() - t0
+            single[k, i] = clock() - t0
     rows = []
     speed = {}
     per_digit = []
