@@ -25,7 +25,7 @@ The tree, in the real hand base {BH} (metres, radians)::
                                 -- fixed --> {p}<digit>_tip
 
 One revolute joint per DoF, named ``{p}<JOINTS name>``, so the movable joints are exactly the
-JointState names. A two-DoF joint is two revolute joints with a massless intermediate link
+JointState names. A two-DoF joint is two revolute joints with a light (1 g) intermediate link
 ``{p}<digit>_<joint>_<first>_link``; the link after each joint's last rotation is the joint
 frame ``cor2bh`` of ``pipeline.model_forward`` (x along the distal bone, z the flexion axis),
 named after the bone it carries, ``{p}<digit>_<bone>`` (``rh_index_mp`` is the PIP joint
@@ -114,6 +114,11 @@ JOINT_SPHERE = 0.56
 PALM_THICKNESS = 0.15
 #: Density (kg/m^3) of every segment (soft tissue and bone together, ~1.1 g/cm^3).
 DENSITY = 1100.0
+#: Mass (kg) and radius of gyration (m) of the intermediate link of a 2-DoF joint (no bone
+#: of its own): small, but not zero, because simulators (MuJoCo, Gazebo, Isaac) refuse a
+#: moving body without mass and inertia. 1 g, 5 mm: under 1 % of the lightest phalanx.
+INTERMEDIATE_MASS = 0.001
+INTERMEDIATE_GYRATION = 0.005
 
 MATERIALS = {
     'hk_skin': (0.87, 0.70, 0.58, 1.0),
@@ -517,6 +522,9 @@ def _add_digit(b, cal, digit, g, limits, anthro):
                           f'{dev * 1000:.3f} mm')
             b.joint(name, 'revolute', parent, child, T, limits=(lo, hi), axis=axis)
             link = b.link(child)
+            if not last:
+                inertia = INTERMEDIATE_MASS * INTERMEDIATE_GYRATION ** 2
+                _inertial(link, np.eye(4), INTERMEDIATE_MASS, (inertia, inertia, inertia))
             if last:
                 end = after[:3, 3]
                 radius = radii[k]

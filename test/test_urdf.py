@@ -275,3 +275,20 @@ def test_tool_urdf(tmp_path, capsys):
     assert 'millimetres' in capsys.readouterr().err
     assert cli.main(['urdf', '--calibration', str(tmp_path / 'none.yaml'),
                      '-o', str(tmp_path / 'n.urdf')]) == 2
+
+
+@pytest.mark.parametrize('side', SIDES)
+def test_every_moving_link_has_mass_and_inertia(side, texts):
+    # Simulators (MuJoCo, Gazebo, Isaac) refuse a moving body without mass and inertia.
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(texts[side])
+    links = {link.get('name'): link for link in root.findall('link')}
+    moving = [j.find('child').get('link') for j in root.findall('joint')
+              if j.get('type') in ('revolute', 'prismatic', 'continuous')]
+    assert moving
+    for name in moving:
+        inertial = links[name].find('inertial')
+        assert inertial is not None, f'{name} has no <inertial>'
+        assert float(inertial.find('mass').get('value')) > 0.0, name
+        inertia = inertial.find('inertia')
+        assert min(float(inertia.get(k)) for k in ('ixx', 'iyy', 'izz')) > 0.0, name

@@ -58,16 +58,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </joint>
   <!-- lh_thumb_cmc_abd: limits [-45, 45] deg (thumb CMC (model D-H axis, not a clinical plane): scale of the AAOS CMC arcs (abduction 70, flexion 15, extension 20)) -->
   <joint name="lh_thumb_cmc_abd" type="revolute">
-    <origin xyz="0 0 0" rpy="0 0 2.14604709596e-17" />
+    <origin xyz="0 0 0" rpy="0 0 0" />
     <parent link="lh_thumb_base" />
     <child link="lh_thumb_cmc_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.785398163397" upper="0.785398163397" effort="5" velocity="10" />
   </joint>
-  <link name="lh_thumb_cmc_abd_link" />
+  <link name="lh_thumb_cmc_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_thumb_cmc_flex: limits [-30, 70] deg (thumb CMC toward the pad ~ palmar abduction: AAOS 70; extension 20 (+10 margin)) -->
   <joint name="lh_thumb_cmc_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 6.05140786393e-17 3.70541863545e-33" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -9.40050177948e-18 -5.75614720731e-34" />
     <parent link="lh_thumb_cmc_abd_link" />
     <child link="lh_thumb_mc" />
     <axis xyz="0 0 1" />
@@ -96,16 +102,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_thumb_mcp_abd: limits [-20, 20] deg (thumb MCP radial/ulnar deviation: no AAOS/Hume value; a small generous bound) -->
   <joint name="lh_thumb_mcp_abd" type="revolute">
-    <origin xyz="0.0461338 0 0" rpy="1.57079632679 1.93526492511e-16 -1.18500799802e-32" />
+    <origin xyz="0.0461338 0 0" rpy="1.57079632679 1.92614362992e-16 -1.17942281554e-32" />
     <parent link="lh_thumb_mc" />
     <child link="lh_thumb_mcp_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.349065850399" upper="0.349065850399" effort="5" velocity="10" />
   </joint>
-  <link name="lh_thumb_mcp_abd_link" />
+  <link name="lh_thumb_mcp_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_thumb_mcp_flex: limits [-10, 60] deg (thumb MCP: AAOS extension 0 (10 deg margin), flexion AAOS 50 / Hume active 56 (rounded up)) -->
   <joint name="lh_thumb_mcp_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 -1.34708914146e-16 -8.24854202625e-33" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -5.07914866555e-17 -3.11008157783e-33" />
     <parent link="lh_thumb_mcp_abd_link" />
     <child link="lh_thumb_pp" />
     <axis xyz="0 0 1" />
@@ -135,16 +147,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   <!-- PASSIVE joint lh_thumb_ip_pron: no muscle drives it (the thumb IP pronation of the 6-DoF thumb model); it follows the measured markers only. Zero = S1. -->
   <!-- lh_thumb_ip_pron: limits [-20, 20] deg (thumb IP pronation (passive, axial twist): no AAOS/Hume value; a small generous bound) -->
   <joint name="lh_thumb_ip_pron" type="revolute">
-    <origin xyz="0.0360248 0 0" rpy="1.57079632679 -6.37695300039e-16 3.90475754012e-32" />
+    <origin xyz="0.0360248 0 0" rpy="1.57079632679 -7.3144694807e-17 4.4788208185e-33" />
     <parent link="lh_thumb_pp" />
     <child link="lh_thumb_ip_pron_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.349065850399" upper="0.349065850399" effort="5" velocity="10" />
   </joint>
-  <link name="lh_thumb_ip_pron_link" />
+  <link name="lh_thumb_ip_pron_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_thumb_ip_flex: limits [-20, 80] deg (thumb IP: AAOS hyperextension 20, flexion AAOS 80 / Hume active 73) -->
   <joint name="lh_thumb_ip_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 1.06684014926e-15 6.53251186998e-32" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -2.94102627037e-17 -1.80085920411e-33" />
     <parent link="lh_thumb_ip_pron_link" />
     <child link="lh_thumb_dp" />
     <axis xyz="0 0 1" />
@@ -214,16 +232,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </joint>
   <!-- lh_index_mcp_abd: limits [-30, 30] deg (MCP ab/adduction: not tabulated by AAOS or Hume; a generous bound on the usual 20-30 deg each way) -->
   <joint name="lh_index_mcp_abd" type="revolute">
-    <origin xyz="0 0 0" rpy="0 0 -1.9077457135e-17" />
+    <origin xyz="0 0 0" rpy="0 0 1.02759720067e-16" />
     <parent link="lh_index_base" />
     <child link="lh_index_mcp_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.523598775598" upper="0.523598775598" effort="5" velocity="10" />
   </joint>
-  <link name="lh_index_mcp_abd_link" />
+  <link name="lh_index_mcp_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_index_mcp_flex: limits [-45, 100] deg (MCP: AAOS hyperextension 45, flexion AAOS 90 / Hume active 100) -->
   <joint name="lh_index_mcp_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 2.37127232422e-18 1.45198553088e-34" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 2.67116144904e-17 1.63561465928e-33" />
     <parent link="lh_index_mcp_abd_link" />
     <child link="lh_index_pp" />
     <axis xyz="0 0 1" />
@@ -252,7 +276,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_index_pip_flex: limits [-10, 105] deg (PIP: AAOS extension 0 (10 deg margin), flexion AAOS 100 / Hume active 105) -->
   <joint name="lh_index_pip_flex" type="revolute">
-    <origin xyz="0.048707 0 0" rpy="0 0 -2.28482397278e-16" />
+    <origin xyz="0.048707 0 0" rpy="0 0 -6.58995454225e-17" />
     <parent link="lh_index_pp" />
     <child link="lh_index_mp" />
     <axis xyz="0 0 1" />
@@ -267,21 +291,21 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0131417 0 1.34237706695e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0131417 0 6.57895068259e-19" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.00887754" length="0.0262834" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0131417 0 1.34237706695e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0131417 0 6.57895068259e-19" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.0103820255314" />
       <inertia ixx="8.02227128528e-07" ixy="0" ixz="0" iyy="8.02227128528e-07" iyz="0" izz="4.09107435175e-07" />
     </inertial>
   </link>
   <!-- lh_index_dip_flex: limits [-10, 90] deg (DIP: AAOS hyperextension 10, flexion AAOS 90 / Hume active 85) -->
   <joint name="lh_index_dip_flex" type="revolute">
-    <origin xyz="0.0262834 0 2.6847541339e-18" rpy="0 0 1.11373594334e-16" />
+    <origin xyz="0.0262834 0 1.31579013652e-18" rpy="0 0 -2.07102792881e-16" />
     <parent link="lh_index_mp" />
     <child link="lh_index_dp" />
     <axis xyz="0 0 1" />
@@ -296,14 +320,14 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0089143 0 1.56393780056e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0089143 0 4.87371539137e-19" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.008202075" length="0.0178286" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0089143 0 1.56393780056e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0089143 0 4.87371539137e-19" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.00668728571886" />
       <inertia ixx="2.89604655876e-07" ixy="0" ixz="0" iyy="2.89604655876e-07" iyz="0" izz="2.24940344431e-07" />
     </inertial>
@@ -318,7 +342,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
     </visual>
   </link>
   <joint name="lh_index_tip_joint" type="fixed">
-    <origin xyz="0.0178286 0 3.12787560111e-18" rpy="0 0 0" />
+    <origin xyz="0.0178286 0 9.74743078274e-19" rpy="0 0 0" />
     <parent link="lh_index_dp" />
     <child link="lh_index_tip" />
   </joint>
@@ -351,16 +375,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </joint>
   <!-- lh_middle_mcp_abd: limits [-30, 30] deg (MCP ab/adduction: not tabulated by AAOS or Hume; a generous bound on the usual 20-30 deg each way) -->
   <joint name="lh_middle_mcp_abd" type="revolute">
-    <origin xyz="0 0 0" rpy="0 0 -2.36425995774e-34" />
+    <origin xyz="0 0 0" rpy="0 0 4.79615509927e-17" />
     <parent link="lh_middle_base" />
     <child link="lh_middle_mcp_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.523598775598" upper="0.523598775598" effort="5" velocity="10" />
   </joint>
-  <link name="lh_middle_mcp_abd_link" />
+  <link name="lh_middle_mcp_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_middle_mcp_flex: limits [-45, 100] deg (MCP: AAOS hyperextension 45, flexion AAOS 90 / Hume active 100) -->
   <joint name="lh_middle_mcp_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 -6.14216809549e-18 -3.76099324899e-34" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -3.86311391306e-17 -2.36547504419e-33" />
     <parent link="lh_middle_mcp_abd_link" />
     <child link="lh_middle_pp" />
     <axis xyz="0 0 1" />
@@ -389,7 +419,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_middle_pip_flex: limits [-10, 105] deg (PIP: AAOS extension 0 (10 deg margin), flexion AAOS 100 / Hume active 105) -->
   <joint name="lh_middle_pip_flex" type="revolute">
-    <origin xyz="0.0509126 0 0" rpy="0 0 3.40891300824e-17" />
+    <origin xyz="0.0509126 0 0" rpy="0 0 1.09169907137e-17" />
     <parent link="lh_middle_pp" />
     <child link="lh_middle_mp" />
     <axis xyz="0 0 1" />
@@ -404,21 +434,21 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.015623 0 -1.15167732513e-21" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.015623 0 7.24879257579e-22" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.00887754" length="0.031246" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.015623 0 -1.15167732513e-21" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.015623 0 7.24879257579e-22" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.0117335910538" />
       <inertia ixx="1.18582082967e-06" ixy="0" ixz="0" iyy="1.18582082967e-06" iyz="0" izz="4.62366358751e-07" />
     </inertial>
   </link>
   <!-- lh_middle_dip_flex: limits [-10, 90] deg (DIP: AAOS hyperextension 10, flexion AAOS 90 / Hume active 85) -->
   <joint name="lh_middle_dip_flex" type="revolute">
-    <origin xyz="0.031246 0 -2.30335465025e-21" rpy="0 0 9.12024806788e-20" />
+    <origin xyz="0.031246 0 1.44975851516e-21" rpy="0 0 1.42911011302e-16" />
     <parent link="lh_middle_mp" />
     <child link="lh_middle_dp" />
     <axis xyz="0 0 1" />
@@ -433,14 +463,14 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0099252 0 2.63582811467e-20" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0099252 0 2.4481724564e-20" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.008202075" length="0.0198504" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0099252 0 2.63582811467e-20" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0099252 0 2.4481724564e-20" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.00715731858089" />
       <inertia ixx="3.55396942262e-07" ixy="0" ixz="0" iyy="3.55396942262e-07" iyz="0" izz="2.40750847874e-07" />
     </inertial>
@@ -455,7 +485,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
     </visual>
   </link>
   <joint name="lh_middle_tip_joint" type="fixed">
-    <origin xyz="0.0198504 0 5.27165622933e-20" rpy="0 0 0" />
+    <origin xyz="0.0198504 0 4.89634491279e-20" rpy="0 0 0" />
     <parent link="lh_middle_dp" />
     <child link="lh_middle_tip" />
   </joint>
@@ -468,16 +498,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </joint>
   <!-- lh_ring_cmc_abd: limits [-15, 15] deg (ring/little CMC (palm arc) ab/adduction: no AAOS/Hume value; a small generous bound) -->
   <joint name="lh_ring_cmc_abd" type="revolute">
-    <origin xyz="0 0 0" rpy="0 0 -4.86582663455e-18" />
+    <origin xyz="0 0 0" rpy="0 0 -8.77799831343e-18" />
     <parent link="lh_ring_base" />
     <child link="lh_ring_cmc_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.261799387799" upper="0.261799387799" effort="5" velocity="10" />
   </joint>
-  <link name="lh_ring_cmc_abd_link" />
+  <link name="lh_ring_cmc_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_ring_cmc_flex: limits [-10, 30] deg (ring/little CMC (palm arc) flexion: no AAOS/Hume value; a generous bound on the few-to-20 deg palm-arc flexion) -->
   <joint name="lh_ring_cmc_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 2.39933008761e-17 1.46916595595e-33" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 3.51119932537e-18 2.14998950749e-34" />
     <parent link="lh_ring_cmc_abd_link" />
     <child link="lh_ring_mc" />
     <axis xyz="0 0 1" />
@@ -506,16 +542,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_ring_mcp_abd: limits [-30, 30] deg (MCP ab/adduction: not tabulated by AAOS or Hume; a generous bound on the usual 20-30 deg each way) -->
   <joint name="lh_ring_mcp_abd" type="revolute">
-    <origin xyz="0.0617568 0 0" rpy="1.57079632679 2.80666307883e-17 -1.71858547789e-33" />
+    <origin xyz="0.0617568 0 0" rpy="1.57079632679 1.07945654935e-16 -6.60976503993e-33" />
     <parent link="lh_ring_mc" />
     <child link="lh_ring_mcp_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.523598775598" upper="0.523598775598" effort="5" velocity="10" />
   </joint>
-  <link name="lh_ring_mcp_abd_link" />
+  <link name="lh_ring_mcp_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_ring_mcp_flex: limits [-45, 100] deg (MCP: AAOS hyperextension 45, flexion AAOS 90 / Hume active 100) -->
   <joint name="lh_ring_mcp_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 1.36519846843e-17 8.3594296728e-34" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 6.48148416008e-17 3.96876441518e-33" />
     <parent link="lh_ring_mcp_abd_link" />
     <child link="lh_ring_pp" />
     <axis xyz="0 0 1" />
@@ -544,7 +586,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_ring_pip_flex: limits [-10, 105] deg (PIP: AAOS extension 0 (10 deg margin), flexion AAOS 100 / Hume active 105) -->
   <joint name="lh_ring_pip_flex" type="revolute">
-    <origin xyz="0.0476042 0 0" rpy="0 0 -1.61666042018e-16" />
+    <origin xyz="0.0476042 0 0" rpy="0 0 -3.97257264213e-17" />
     <parent link="lh_ring_pp" />
     <child link="lh_ring_mp" />
     <axis xyz="0 0 1" />
@@ -559,21 +601,21 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0151635 0 -5.13651681149e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0151635 0 -1.21662017276e-18" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.0084548" length="0.030327" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0151635 0 -5.13651681149e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0151635 0 -1.21662017276e-18" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.0102764535116" />
       <inertia ixx="9.71277169403e-07" ixy="0" ixz="0" iyy="9.71277169403e-07" iyz="0" izz="3.67299167269e-07" />
     </inertial>
   </link>
   <!-- lh_ring_dip_flex: limits [-10, 90] deg (DIP: AAOS hyperextension 10, flexion AAOS 90 / Hume active 85) -->
   <joint name="lh_ring_dip_flex" type="revolute">
-    <origin xyz="0.030327 0 -1.0273033623e-17" rpy="0 0 1.71658302667e-16" />
+    <origin xyz="0.030327 0 -2.43324034553e-18" rpy="0 0 -4.25529913007e-16" />
     <parent link="lh_ring_mp" />
     <child link="lh_ring_dp" />
     <axis xyz="0 0 1" />
@@ -588,14 +630,14 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0098333 0 3.21478423007e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0098333 0 -4.96886519639e-19" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.0078115" length="0.0196666" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0098333 0 3.21478423007e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0098333 0 -4.96886519639e-19" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.00634332811808" />
       <inertia ixx="3.01220205305e-07" ixy="0" ixz="0" iyy="3.01220205305e-07" iyz="0" izz="1.93533457337e-07" />
     </inertial>
@@ -610,7 +652,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
     </visual>
   </link>
   <joint name="lh_ring_tip_joint" type="fixed">
-    <origin xyz="0.0196666 0 6.42956846014e-18" rpy="0 0 0" />
+    <origin xyz="0.0196666 0 -9.93773039278e-19" rpy="0 0 0" />
     <parent link="lh_ring_dp" />
     <child link="lh_ring_tip" />
   </joint>
@@ -623,16 +665,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </joint>
   <!-- lh_little_cmc_abd: limits [-15, 15] deg (ring/little CMC (palm arc) ab/adduction: no AAOS/Hume value; a small generous bound) -->
   <joint name="lh_little_cmc_abd" type="revolute">
-    <origin xyz="0 0 0" rpy="0 0 -2.29421378001e-17" />
+    <origin xyz="0 0 0" rpy="0 0 1.99959825987e-17" />
     <parent link="lh_little_base" />
     <child link="lh_little_cmc_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.261799387799" upper="0.261799387799" effort="5" velocity="10" />
   </joint>
-  <link name="lh_little_cmc_abd_link" />
+  <link name="lh_little_cmc_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_little_cmc_flex: limits [-10, 30] deg (ring/little CMC (palm arc) flexion: no AAOS/Hume value; a generous bound on the few-to-20 deg palm-arc flexion) -->
   <joint name="lh_little_cmc_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 2.19947826073e-17 1.3467920059e-33" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -3.1993572158e-17 -1.95904128683e-33" />
     <parent link="lh_little_cmc_abd_link" />
     <child link="lh_little_mc" />
     <axis xyz="0 0 1" />
@@ -661,16 +709,22 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_little_mcp_abd: limits [-30, 30] deg (MCP ab/adduction: not tabulated by AAOS or Hume; a generous bound on the usual 20-30 deg each way) -->
   <joint name="lh_little_mcp_abd" type="revolute">
-    <origin xyz="0.054221 0 0" rpy="1.57079632679 -2.11565007603e-16 1.29546204686e-32" />
+    <origin xyz="0.054221 0 0" rpy="1.57079632679 2.50507922775e-16 -1.53391862894e-32" />
     <parent link="lh_little_mc" />
     <child link="lh_little_mcp_abd_link" />
     <axis xyz="0 0 1" />
     <limit lower="-0.523598775598" upper="0.523598775598" effort="5" velocity="10" />
   </joint>
-  <link name="lh_little_mcp_abd_link" />
+  <link name="lh_little_mcp_abd_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="2.5e-08" ixy="0" ixz="0" iyy="2.5e-08" iyz="0" izz="2.5e-08" />
+    </inertial>
+  </link>
   <!-- lh_little_mcp_flex: limits [-45, 100] deg (MCP: AAOS hyperextension 45, flexion AAOS 90 / Hume active 100) -->
   <joint name="lh_little_mcp_flex" type="revolute">
-    <origin xyz="0 0 0" rpy="-1.57079632679 -1.23443100029e-17 -7.55870986639e-34" />
+    <origin xyz="0 0 0" rpy="-1.57079632679 -1.05454541239e-16 -6.4572283192e-33" />
     <parent link="lh_little_mcp_abd_link" />
     <child link="lh_little_pp" />
     <axis xyz="0 0 1" />
@@ -699,7 +753,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
   </link>
   <!-- lh_little_pip_flex: limits [-10, 105] deg (PIP: AAOS extension 0 (10 deg margin), flexion AAOS 100 / Hume active 105) -->
   <joint name="lh_little_pip_flex" type="revolute">
-    <origin xyz="0.0378628 0 0" rpy="0 0 1.70190640826e-16" />
+    <origin xyz="0.0378628 0 0" rpy="0 0 1.37448113397e-16" />
     <parent link="lh_little_pp" />
     <child link="lh_little_mp" />
     <axis xyz="0 0 1" />
@@ -714,21 +768,21 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0107523 0 1.50624365727e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0107523 0 1.22998071325e-17" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.00760932" length="0.0215046" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0107523 0 1.50624365727e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0107523 0 1.22998071325e-17" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.00633304987645" />
       <inertia ixx="3.35732428758e-07" ixy="0" ixz="0" iyy="3.35732428758e-07" iyz="0" izz="1.83347338073e-07" />
     </inertial>
   </link>
   <!-- lh_little_dip_flex: limits [-10, 90] deg (DIP: AAOS hyperextension 10, flexion AAOS 90 / Hume active 85) -->
   <joint name="lh_little_dip_flex" type="revolute">
-    <origin xyz="0.0215046 0 3.01248731454e-18" rpy="0 0 2.68869535651e-16" />
+    <origin xyz="0.0215046 0 2.45996142651e-17" rpy="0 0 4.05939947811e-16" />
     <parent link="lh_little_mp" />
     <child link="lh_little_dp" />
     <axis xyz="0 0 1" />
@@ -743,14 +797,14 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
       <material name="hk_joint" />
     </visual>
     <visual>
-      <origin xyz="0.0085467 0 -2.41721433612e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0085467 0 6.10989011945e-19" rpy="1.57079632679 0 1.57079632679" />
       <geometry>
         <cylinder radius="0.00703035" length="0.0170934" />
       </geometry>
       <material name="hk_skin" />
     </visual>
     <inertial>
-      <origin xyz="0.0085467 0 -2.41721433612e-18" rpy="1.57079632679 0 1.57079632679" />
+      <origin xyz="0.0085467 0 6.10989011945e-19" rpy="1.57079632679 0 1.57079632679" />
       <mass value="0.00452068711829" />
       <inertia ixx="1.65932493855e-07" ixy="0" ixz="0" iyy="1.65932493855e-07" iyz="0" izz="1.1171933643e-07" />
     </inertial>
@@ -765,7 +819,7 @@ capsules, diameter proportional to hand length; inertia: density 1100 kg/m^3 x v
     </visual>
   </link>
   <joint name="lh_little_tip_joint" type="fixed">
-    <origin xyz="0.0170934 0 -4.83442867225e-18" rpy="0 0 0" />
+    <origin xyz="0.0170934 0 1.22197802389e-18" rpy="0 0 0" />
     <parent link="lh_little_dp" />
     <child link="lh_little_tip" />
   </joint>
