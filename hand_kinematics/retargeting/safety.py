@@ -533,6 +533,8 @@ class SafetyReport:
     limits : LimitCheck
     velocity : VelocityCheck
     tips : TipCheck
+    time : tuple of float
+        The frame times (s), for the report's "at frame" cells.
 
     """
 
@@ -543,6 +545,13 @@ class SafetyReport:
     limits: LimitCheck
     velocity: VelocityCheck
     tips: TipCheck
+    time: Tuple[float, ...] = ()
+
+    def at(self, frame: int) -> str:
+        """Return ``'37 (0.74 s)'``: a frame index and, when known, its time."""
+        if 0 <= frame < len(self.time):
+            return f'{frame} ({self.time[frame]:.2f} s)'
+        return str(frame)
 
     @property
     def passed(self) -> bool:
@@ -640,7 +649,7 @@ def check_trajectory(robot, time: np.ndarray, q: np.ndarray, margin: float = DEF
     tips = np.array([robot.tips(x) for x in q])
     contacts = check_tips(tips, [f.name for f in robot.fingers], tip_radius)
     return SafetyReport(robot.config.name, source, len(q), float(time[-1] - time[0]), limits,
-                        velocity, contacts)
+                        velocity, contacts, tuple(float(t) for t in time))
 
 
 def _table(header: List[str], rows: List[List[str]]) -> List[str]:
@@ -689,7 +698,7 @@ def format_report(report: SafetyReport) -> str:
     out += ['', f'joint velocity (rad/s; limit = min(max_velocity {vel.max_velocity:g}, URDF); '
             'frame i is the step from i-1)']
     rows = [[j.joint, _num(j.urdf_limit, '.3f'), _num(j.limit, '.3f'), f'{j.max_speed:.3f}',
-             str(j.frame_of_max),
+             report.at(j.frame_of_max),
              str(j.failed_count),
              'ok' if j.passed else f'FAIL frames {ranges_text(j.failed_frames)}']
             for j in vel.joints]
@@ -699,7 +708,7 @@ def format_report(report: SafetyReport) -> str:
             f'{2000 * tip.radius:g} mm between centres; thumb pairs are pinches: counted, '
             'never fail)']
     rows = [[p.name, 'pinch' if p.pinch else 'finger', f'{1000 * p.min_distance:.1f}',
-             str(p.frame_of_min), str(p.overlap_count),
+             report.at(p.frame_of_min), str(p.overlap_count),
              'ok' if not p.overlap_frames else
              (f'pinch frames {ranges_text(p.overlap_frames)}' if p.pinch else
               f'FAIL frames {ranges_text(p.overlap_frames)}')]
@@ -709,8 +718,8 @@ def format_report(report: SafetyReport) -> str:
     closest = tip.closest
     if closest is not None:
         out.append(f'closest pair: {closest.name} {1000 * closest.min_distance:.1f} mm at '
-                   f'frame {closest.frame_of_min}; frames with a finger-finger overlap: '
-                   f'{tip.finger_overlap_frames}, with a pinch: {tip.pinch_frames}')
+                   f'frame {report.at(closest.frame_of_min)}; frames with a finger-finger '
+                   f'overlap: {tip.finger_overlap_frames}, with a pinch: {tip.pinch_frames}')
     out += ['', report.verdict()]
     return '\n'.join(out) + '\n'
 
