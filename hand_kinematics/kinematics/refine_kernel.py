@@ -313,15 +313,14 @@ def _lu_solve(A, B, n, m):
 @jit
 def _evaluate(theta, d_off, n_groups, dofs, seg_group, joint_start, landmark, tilted, twist,
               base, lengths, h, tilt_zero, tilt_back, tilt_reference, cluster,
-              points, joint_R, axes, pivots, local):
+              points, joint_R, axes, pivots, local, R, tmp):
     """
     Evaluate every digit (``digit_model.digit_forward``) and the cluster template.
 
     Writes the chain points (5, 5, 3), joint frames (5, 4, 3, 3), row axes and pivots
     (5, 6, 3) and the local (before E) model markers (25, 3) of the modelled landmarks.
+    R and tmp (3, 3) are scratch.
     """
-    R = np.empty((3, 3))
-    tmp = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             local[i, j] = cluster[i, j]
@@ -396,57 +395,83 @@ def _cost(local, E_R, E_t, X, observed):
 
 
 @jit
-def _accumulate_E(v, r, A_EE, g_E, J):
-    """Add one marker's ``J_E^T J_E`` and ``J_E^T r``; J <- ``J_E = [-[v]x | I]``, v = E_R X."""
-    J[0, 0], J[0, 1], J[0, 2] = 0.0, v[2], -v[1]
-    J[1, 0], J[1, 1], J[1, 2] = -v[2], 0.0, v[0]
-    J[2, 0], J[2, 1], J[2, 2] = v[1], -v[0], 0.0
-    for i in range(3):
-        for j in range(3):
-            J[i, 3 + j] = 1.0 if i == j else 0.0
-    for a in range(6):
-        g_E[a] += J[0, a] * r[0] + J[1, a] * r[1] + J[2, a] * r[2]
-        for b in range(6):
-            A_EE[a, b] += J[0, a] * J[0, b] + J[1, a] * J[1, b] + J[2, a] * J[2, b]
+def _accumulate_E(v0, v1, v2, r0, r1, r2, A_EE, g_E):
+    """
+    Add one marker's ``J_E^T J_E`` and ``J_E^T r`` to the {BH} correction's block.
+
+    ``J_E = [-[v]x | I]`` (``hand_model.cross_columns``) with v = E_R X, so
+    ``J_E^T J_E = [[|v|^2 I - v v^T, [v]x], [-[v]x, I]]`` (symmetric) and
+    ``J_E^T r = [v x r, r]``.
+    """
+    vv = v0 * v0 + v1 * v1 + v2 * v2
+    A_EE[0, 0] += vv - v0 * v0
+    A_EE[1, 1] += vv - v1 * v1
+    A_EE[2, 2] += vv - v2 * v2
+    A_EE[0, 1] -= v0 * v1
+    A_EE[1, 0] -= v0 * v1
+    A_EE[0, 2] -= v0 * v2
+    A_EE[2, 0] -= v0 * v2
+    A_EE[1, 2] -= v1 * v2
+    A_EE[2, 1] -= v1 * v2
+    A_EE[0, 4] -= v2
+    A_EE[0, 5] += v1
+    A_EE[1, 3] += v2
+    A_EE[1, 5] -= v0
+    A_EE[2, 3] -= v1
+    A_EE[2, 4] += v0
+    A_EE[4, 0] -= v2
+    A_EE[5, 0] += v1
+    A_EE[3, 1] += v2
+    A_EE[5, 1] -= v0
+    A_EE[3, 2] -= v1
+    A_EE[4, 2] += v0
+    A_EE[3, 3] += 1.0
+    A_EE[4, 4] += 1.0
+    A_EE[5, 5] += 1.0
+    g_E[0] += v1 * r2 - v2 * r1
+    g_E[1] += v2 * r0 - v0 * r2
+    g_E[2] += v0 * r1 - v1 * r0
+    g_E[3] += r0
+    g_E[4] += r1
+    g_E[5] += r2
 
 
 @jit
 def _normal_equations(local, axes, pivots, E_R, E_t, X, observed, n_groups, row_group,
-                      seg_group, landmark, n_free, free_rows, A_EE, g_E, A_Eq, D, g_q):
+                      seg_group, landmark, n_free, free_rows, A_EE, g_E, A_Eq, D, g_q, Jq):
     """
     Build the undamped normal equations of one frame, by block (``hand_model.FrameNormal``).
 
     A_EE (6, 6) and g_E (6,) of the {BH} correction; per digit A_Eq (5, 6, 6), its angle
-    block D (5, 6, 6) and g_q (5, 6), over its free rows (first ``n_free``).
+    block D (5, 6, 6) and g_q (5, 6), over its free rows (first ``n_free``). Jq (3, 6) is
+    scratch.
     """
     A_EE[:, :] = 0.0
     g_E[:] = 0.0
     A_Eq[:, :, :] = 0.0
     D[:, :, :] = 0.0
     g_q[:, :] = 0.0
-    v = np.empty(3)
-    r = np.empty(3)
-    Jq = np.empty((3, 6))
-    J = np.empty((3, 6))
     for lm in range(3):                          # the cluster: E alone
         if not observed[lm]:
             continue
-        for i in range(3):
-            v[i] = E_R[i, 0] * local[lm, 0] + E_R[i, 1] * local[lm, 1] \
-                + E_R[i, 2] * local[lm, 2]
-            r[i] = (v[i] + E_t[i]) - X[lm, i]
-        _accumulate_E(v, r, A_EE, g_E, J)
+        v0 = E_R[0, 0] * local[lm, 0] + E_R[0, 1] * local[lm, 1] + E_R[0, 2] * local[lm, 2]
+        v1 = E_R[1, 0] * local[lm, 0] + E_R[1, 1] * local[lm, 1] + E_R[1, 2] * local[lm, 2]
+        v2 = E_R[2, 0] * local[lm, 0] + E_R[2, 1] * local[lm, 1] + E_R[2, 2] * local[lm, 2]
+        _accumulate_E(v0, v1, v2, (v0 + E_t[0]) - X[lm, 0], (v1 + E_t[1]) - X[lm, 1],
+                      (v2 + E_t[2]) - X[lm, 2], A_EE, g_E)
     for c in range(n_groups.shape[0]):
         m = n_free[c]
         for k in range(n_groups[c] + 1):
             lm = landmark[c, k]
             if lm < 0 or not observed[lm]:
                 continue
-            for i in range(3):
-                v[i] = E_R[i, 0] * local[lm, 0] + E_R[i, 1] * local[lm, 1] \
-                    + E_R[i, 2] * local[lm, 2]
-                r[i] = (v[i] + E_t[i]) - X[lm, i]
-            _accumulate_E(v, r, A_EE, g_E, J)
+            v0 = E_R[0, 0] * local[lm, 0] + E_R[0, 1] * local[lm, 1] + E_R[0, 2] * local[lm, 2]
+            v1 = E_R[1, 0] * local[lm, 0] + E_R[1, 1] * local[lm, 1] + E_R[1, 2] * local[lm, 2]
+            v2 = E_R[2, 0] * local[lm, 0] + E_R[2, 1] * local[lm, 1] + E_R[2, 2] * local[lm, 2]
+            r0 = (v0 + E_t[0]) - X[lm, 0]
+            r1 = (v1 + E_t[1]) - X[lm, 1]
+            r2 = (v2 + E_t[2]) - X[lm, 2]
+            _accumulate_E(v0, v1, v2, r0, r1, r2, A_EE, g_E)
             # d marker / d theta of each free row that moves it: E_R (axis x (X - pivot)).
             for a in range(m):
                 row = free_rows[c, a]
@@ -462,28 +487,30 @@ def _normal_equations(local, axes, pivots, E_R, E_t, X, observed, n_groups, row_
                 for i in range(3):
                     Jq[i, a] = E_R[i, 0] * x0 + E_R[i, 1] * x1 + E_R[i, 2] * x2
             for a in range(m):
-                g_q[c, a] += Jq[0, a] * r[0] + Jq[1, a] * r[1] + Jq[2, a] * r[2]
+                j0, j1, j2 = Jq[0, a], Jq[1, a], Jq[2, a]
+                g_q[c, a] += j0 * r0 + j1 * r1 + j2 * r2
                 for b in range(m):
-                    D[c, a, b] += Jq[0, a] * Jq[0, b] + Jq[1, a] * Jq[1, b] \
-                        + Jq[2, a] * Jq[2, b]
-                for e in range(6):
-                    A_Eq[c, e, a] += J[0, e] * Jq[0, a] + J[1, e] * Jq[1, a] \
-                        + J[2, e] * Jq[2, a]
+                    D[c, a, b] += j0 * Jq[0, b] + j1 * Jq[1, b] + j2 * Jq[2, b]
+                # J_E^T Jq: [v x Jq, Jq].
+                A_Eq[c, 0, a] += v1 * j2 - v2 * j1
+                A_Eq[c, 1, a] += v2 * j0 - v0 * j2
+                A_Eq[c, 2, a] += v0 * j1 - v1 * j0
+                A_Eq[c, 3, a] += j0
+                A_Eq[c, 4, a] += j1
+                A_Eq[c, 5, a] += j2
 
 
 @jit
-def _damped_step(A_EE, g_E, A_Eq, D, g_q, n_free, lam, du):
+def _damped_step(A_EE, g_E, A_Eq, D, g_q, n_free, lam, du, reduced, rhs, M, B):
     """
     Write the Marquardt-damped Gauss-Newton step du (6 + free rows) of one frame.
 
     Each block M gets ``lam * diag(M) + 1e-12`` on its diagonal; each digit's angles are
-    eliminated with its block, then the reduced 6 x 6 system of E is solved.
+    eliminated with its block, then the reduced 6 x 6 system of E is solved. Scratch:
+    reduced (6, 6), rhs (6, 1), M (6, 6), B (5, 6, 7) (per digit ``[W | Z] = D^-1 [A_qE |
+    -g_q]``).
     """
     n_digits = n_free.shape[0]
-    reduced = np.empty((6, 6))
-    rhs = np.empty((6, 1))
-    M = np.empty((6, 6))
-    B = np.empty((n_digits, 6, 7))              # per digit [W | Z] = D^-1 [A_qE | -g_q]
     for a in range(6):
         for b in range(6):
             reduced[a, b] = A_EE[a, b]
@@ -526,8 +553,12 @@ def _damped_step(A_EE, g_E, A_Eq, D, g_q, n_free, lam, du):
 
 @jit
 def _apply_step(du, theta, E_R, E_t, joint_start, n_free, free_rows, theta_new, E_R_new,
-                E_t_new):
-    """(theta, E_R, E_t) after ``du``: ``E_R <- exp([dw]x) E_R``, ``E_t += dt``, rows += dq."""
+                E_t_new, W):
+    """
+    Write (theta, E_R, E_t) after ``du``: ``exp([dw]x) E_R``, ``E_t + dt``, rows + dq.
+
+    ``exp`` by Rodrigues' formula as ``digit_model.rotation_from_vector``; W (3, 3) scratch.
+    """
     w0, w1, w2 = du[0], du[1], du[2]
     angle = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     if angle < 1e-6:
@@ -535,7 +566,6 @@ def _apply_step(du, theta, E_R, E_t, joint_start, n_free, free_rows, theta_new, 
     else:
         sa = np.sin(angle) / angle
         ca = (1.0 - np.cos(angle)) / (angle * angle)
-    W = np.empty((3, 3))
     W[0, 0] = 1.0 - ca * (w1 * w1 + w2 * w2)
     W[1, 1] = 1.0 - ca * (w0 * w0 + w2 * w2)
     W[2, 2] = 1.0 - ca * (w0 * w0 + w1 * w1)
@@ -615,10 +645,11 @@ def _refine_frame(t, X, q, valid, steps, damping, tolerance,
     axes = np.empty((2, n_digits, row_group.shape[1], 3))
     pivots = np.empty((2, n_digits, row_group.shape[1], 3))
     local = np.full((2, n_lm, 3), nan)
+    R3 = np.empty((2, 3, 3))                     # 3 x 3 scratch
     cur = 0
     _evaluate(theta[cur], d_off, n_groups, dofs, seg_group, joint_start, landmark, tilted,
               twist, base, lengths, h, tilt_zero, tilt_back, tilt_reference, cluster,
-              points[cur], joint_R[cur], axes[cur], pivots[cur], local[cur])
+              points[cur], joint_R[cur], axes[cur], pivots[cur], local[cur], R3[0], R3[1])
     cost = _cost(local[cur], E_R[cur], E_t[cur], Xt, observed)
     lam = damping
     size = 6
@@ -630,6 +661,11 @@ def _refine_frame(t, X, q, valid, steps, damping, tolerance,
     A_Eq = np.empty((n_digits, 6, row_group.shape[1]))
     D = np.empty((n_digits, row_group.shape[1], row_group.shape[1]))
     g_q = np.empty((n_digits, row_group.shape[1]))
+    Jq = np.empty((3, row_group.shape[1]))
+    reduced = np.empty((6, 6))
+    rhs = np.empty((6, 1))
+    M = np.empty((row_group.shape[1], row_group.shape[1]))
+    B = np.empty((n_digits, row_group.shape[1], 7))
     fresh = False                                 # the normal equations are at ``cur``
     taken = 0
     for _ in range(steps):
@@ -637,15 +673,16 @@ def _refine_frame(t, X, q, valid, steps, damping, tolerance,
         if not fresh:
             _normal_equations(local[cur], axes[cur], pivots[cur], E_R[cur], E_t[cur], Xt,
                               observed, n_groups, row_group, seg_group, landmark, n_free,
-                              free_rows, A_EE, g_E, A_Eq, D, g_q)
+                              free_rows, A_EE, g_E, A_Eq, D, g_q, Jq)
             fresh = True
-        _damped_step(A_EE, g_E, A_Eq, D, g_q, n_free, lam, du)
+        _damped_step(A_EE, g_E, A_Eq, D, g_q, n_free, lam, du, reduced, rhs, M, B)
         nxt = 1 - cur
         _apply_step(du, theta[cur], E_R[cur], E_t[cur], joint_start, n_free, free_rows,
-                    theta[nxt], E_R[nxt], E_t[nxt])
+                    theta[nxt], E_R[nxt], E_t[nxt], R3[0])
         _evaluate(theta[nxt], d_off, n_groups, dofs, seg_group, joint_start, landmark,
                   tilted, twist, base, lengths, h, tilt_zero, tilt_back, tilt_reference,
-                  cluster, points[nxt], joint_R[nxt], axes[nxt], pivots[nxt], local[nxt])
+                  cluster, points[nxt], joint_R[nxt], axes[nxt], pivots[nxt], local[nxt],
+                  R3[0], R3[1])
         new_cost = _cost(local[nxt], E_R[nxt], E_t[nxt], Xt, observed)
         # Converged when a step changes the cost by less than the tolerance either way.
         converged = abs(cost - new_cost) <= tolerance * cost + 1e-30
@@ -662,13 +699,14 @@ def _refine_frame(t, X, q, valid, steps, damping, tolerance,
     steps_out[t] = taken
     _outputs(t, X, valid, n_groups, dofs, joint_start, landmark, cor_slot, reflection,
              theta_offset, theta[cur], d_off, E_R[cur], E_t[cur], points[cur], joint_R[cur],
-             local[cur], bh2w, q_out, cors, cor_frames, hat, skel_d, bh2w_out, X_out)
+             local[cur], bh2w, q_out, cors, cor_frames, hat, skel_d, bh2w_out, X_out,
+             R3[0], R3[1])
 
 
 @jit
 def _outputs(t, X, valid, n_groups, dofs, joint_start, landmark, cor_slot, reflection,
              theta_offset, theta, d_off, E_R, E_t, points, joint_R, local, bh2w,
-             q_out, cors, cor_frames, hat, skel_d, bh2w_out, X_out):
+             q_out, cors, cor_frames, hat, skel_d, bh2w_out, X_out, RF, FRF):
     """Write frame t's results, as ``Refiner.refine`` returns them (corrected {BH})."""
     nan = np.nan
     F = reflection
@@ -678,8 +716,6 @@ def _outputs(t, X, valid, n_groups, dofs, joint_start, landmark, cor_slot, refle
     cors[t, :, :] = nan
     cor_frames[t, :, :, :] = nan
     hat[t, :, :] = nan
-    RF = np.empty((3, 3))
-    FRF = np.empty((3, 3))
     for c in range(n_groups.shape[0]):
         good = valid[t, c]
         start = joint_start[c]
@@ -713,19 +749,17 @@ def _outputs(t, X, valid, n_groups, dofs, joint_start, landmark, cor_slot, refle
                     + points[c, k, 1] * F[1, i] + points[c, k, 2] * F[2, i]
                 cor_frames[t, slot, 3, i] = 0.0
             cor_frames[t, slot, 3, 3] = 1.0
-    # The corrected {BH}: bh2w E, with E in real {BH} coordinates.
-    E = np.zeros((4, 4))
+    # The corrected {BH}: bh2w E, with E = [[F E_R F, F^T E_t], [0, 1]] in real {BH}.
     _matmul3(F, E_R, RF)
     _matmul3(RF, F, FRF)
-    for i in range(3):
-        for j in range(3):
-            E[i, j] = FRF[i, j]
-        E[i, 3] = E_t[0] * F[0, i] + E_t[1] * F[1, i] + E_t[2] * F[2, i]
-    E[3, 3] = 1.0
     for i in range(4):
-        for j in range(4):
-            bh2w_out[t, i, j] = bh2w[t, i, 0] * E[0, j] + bh2w[t, i, 1] * E[1, j] \
-                + bh2w[t, i, 2] * E[2, j] + bh2w[t, i, 3] * E[3, j]
+        b0, b1, b2, b3 = bh2w[t, i, 0], bh2w[t, i, 1], bh2w[t, i, 2], bh2w[t, i, 3]
+        for j in range(3):
+            bh2w_out[t, i, j] = b0 * FRF[0, j] + b1 * FRF[1, j] + b2 * FRF[2, j] + b3 * 0.0
+        e0 = E_t[0] * F[0, 0] + E_t[1] * F[1, 0] + E_t[2] * F[2, 0]
+        e1 = E_t[0] * F[0, 1] + E_t[1] * F[1, 1] + E_t[2] * F[2, 1]
+        e2 = E_t[0] * F[0, 2] + E_t[1] * F[1, 2] + E_t[2] * F[2, 2]
+        bh2w_out[t, i, 3] = b0 * e0 + b1 * e1 + b2 * e2 + b3 * 1.0
     # The measured markers in the corrected {BH}: E^-1 X = E_R^T (X - E_t).
     for lm in range(X.shape[1]):
         a0 = X[t, lm, 0] - E_t[0]
