@@ -259,13 +259,13 @@ def load_trial(args) -> Trial:
         calibration of the other side, or an unreadable file (naming it).
 
     """
+    from hand_kinematics.calibration import load_calibration
     from hand_kinematics.identification import identify
     from hand_kinematics.io.results_csv import read_result_csv
     from hand_kinematics.pipeline import HandPipeline
     from hand_kinematics.retargeting import load_robot_hand, make_retargeter
     from hand_kinematics.retargeting.keypoints import human_from_q
     from hand_kinematics.simulator import simulate, TASKS
-    from hand_kinematics.calibration import load_calibration
 
     rh = load_robot_hand(args.robot, args.robot_urdf)
     side = rh.config.side
@@ -277,8 +277,8 @@ def load_trial(args) -> Trial:
     if args.input:
         time, _, result = load_and_process(args.calibration, args.input, args.label_map,
                                            args.topic, label_prefix=args.label_prefix)
-        cal, q_human, source = load_calibration(args.calibration), result.q, \
-            Path(args.input).name
+        cal, q_human = load_calibration(args.calibration), result.q
+        source = Path(args.input).name
     elif args.result:
         table = read_result_csv(args.result)
         if not len(table['time']):
