@@ -29,6 +29,8 @@ import dataclasses
 from dataclasses import dataclass
 
 from hand_kinematics.calibration import COR_ORDERS
+from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.kinematics import kernel as _kernel
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
 from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
 from hand_kinematics.kinematics.frames import (
@@ -48,6 +50,9 @@ MAX_PLAUSIBLE_CLUSTER_EDGE = 0.5
 #: flexed finger under noise: up to about 45 mm, measured), far below markers of another
 #: body mapped onto hand labels (hundreds of mm, measured on vendor C3D files).
 PLAUSIBILITY_LIMIT = 0.05
+#: ``HandPipeline(kernel=...)``: ``'auto'`` (the compiled kernel where it can run), ``'numba'``
+#: (the kernel, or a ValueError) or ``'numpy'`` (the reference).
+KERNELS = ('auto', 'numba', 'numpy')
 _BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -644,6 +649,13 @@ class HandPipeline:
         largest circle gap) exceeds this (m) in a frame does not fit the hand there and is
         made invalid (``HandResult.implausible``): markers of another body, a wrong label
         map. Default ``PLAUSIBILITY_LIMIT``; None keeps every digit (no gate).
+    kernel : {'auto', 'numba', 'numpy'}
+        Which implementation runs the closed form (``refine_steps=0``): the compiled kernel
+        (``kinematics.kernel``, equal to the reference to 1e-9, much faster) or the numpy
+        reference. ``'auto'`` (default) takes the kernel when ``compiled.kernel_available()``
+        and ``refine_steps`` is 0; ``'numba'`` insists on it (ValueError where it cannot
+        run). The kernel is compiled, or loaded from numba's cache, here at construction
+        (``warm_up``), not on the first frame. The one that runs is ``self.kernel``.
 
     """
 
@@ -651,7 +663,9 @@ class HandPipeline:
     CHUNK = 1024
 
     def __init__(self, calibration, refinements=1, cor_order=None, refine_steps=0,
-                 plausibility_limit=PLAUSIBILITY_LIMIT):
+                 plausibility_limit=PLAUSIBILITY_LIMIT, kernel='auto'):
+        if not isinstance(kernel, str) or kernel not in KERNELS:
+            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
         cor_order = calibration.cor_order if cor_order is None else cor_order
         if plausibility_limit is not None:
             try:
@@ -678,6 +692,36 @@ class HandPipeline:
         self.cor_order = cor_order
         self._hand = _StackedHand(calibration)
         self._palm_template = np.asarray(calibration.palm_template, dtype=float)
+        self._constants = None
+        if kernel == 'numba':
+            if self.refine_steps:
+                raise ValueError("kernel='numba' runs the closed form only (refine_steps=0), "
+                                 f'got refine_steps={self.refine_steps}')
+            if not kernel_available():
+                raise ValueError("kernel='numba' but the compiled kernel is unavailable: "
+                                 f'{kernel_unavailable_reason()}')
+        use_kernel = kernel != 'numpy' and not self.refine_steps and kernel_available()
+        #: The implementation that runs: ``'numba'`` (the kernel) or ``'numpy'``.
+        self.kernel = 'numba' if use_kernel else 'numpy'
+        if use_kernel:
+            # Every per-calibration constant once, then compile or load the kernel now.
+            self._constants = _kernel.kernel_constants(
+                self._hand, calibration, self.refinements, self.cor_order,
+                self.plausibility_limit, MAX_PLAUSIBLE_CLUSTER_EDGE)
+            self.warm_up()
+
+    def warm_up(self):
+        """
+        Compile the kernel's entry points, or load them from numba's cache (no-op for numpy).
+
+        Construction calls it; a first frame then runs at full speed. Both the single-frame
+        (serial) and the batch (parallel) entry points are prepared.
+        """
+        if self._constants is None:
+            return
+        frame = np.full((len(LANDMARKS), 3), np.nan)
+        self.process(frame)
+        self.process(np.broadcast_to(frame, (_kernel.PARALLEL_FRAMES, len(LANDMARKS), 3)))
 
     def process(self, markers):
         """
@@ -705,6 +749,8 @@ class HandPipeline:
         if m.ndim != 3 or m.shape[1:] != (len(LANDMARKS), 3):
             raise ValueError(f'markers: expected shape (N, {len(LANDMARKS)}, 3), '
                              f'got {np.shape(markers)}')
+        if self._constants is not None:
+            return self._process_kernel(m)
         check_marker_units(m)
         if len(m) <= self.CHUNK:
             return self._process(m)
@@ -722,6 +768,26 @@ class HandPipeline:
             for name, array in out.items():
                 array[start:stop] = getattr(part, name)
         return HandResult(fitted=self._refiner is not None, **out)
+
+    def _process_kernel(self, m):
+        """Process marker frames (N, 25, 3) with the compiled kernel; see ``process``."""
+        m = np.ascontiguousarray(m)
+        k = self._constants
+        if self._tilted is None:
+            out = _kernel.solve(m, k)
+        else:
+            # Tilted joint axes: the kernel's closed form, the numpy model's markers, the
+            # kernel's validation and outputs.
+            state = _kernel.solve_closed_form(m, k)
+            n = len(m)
+            raw = np.concatenate((state.skel_a.reshape(n, -1), state.skel_b.reshape(n, -1)),
+                                 axis=1)[:, self._hand.joint_slot]
+            with np.errstate(invalid='ignore', divide='ignore'):
+                hats = self._tilted.model_markers(raw)
+            out = _kernel.finish(state, hats, k)
+        if out[-1].any():
+            check_marker_units(m)      # raises if the data look like millimetres
+        return HandResult(*out[:12], False, out[12])
 
     def _process(self, m):
         """Process validated marker frames (N, 25, 3); see ``process``."""

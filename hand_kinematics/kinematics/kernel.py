@@ -1,0 +1,973 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+The compiled per-frame kernel of the closed form: markers -> everything ``HandResult`` holds.
+
+This is the fast path of ``pipeline.HandPipeline`` (``refine_steps=0``), compiled by numba
+through ``hand_kinematics.compiled``. The numpy code (``pipeline._StackedHand``,
+``kinematics.stacked``, ``kinematics.frames``, ``kinematics.joint_centres``) stays the
+readable reference; this module is the same arithmetic written one frame and one chain at a
+time, on scalars, and a test holds the two equal to 1e-9 (``test/test_kernel.py``). Units:
+metres and radians.
+
+One frame runs, in the order of ``HandPipeline._process``:
+
+1. {BH}: the three-marker cluster frame, or the rigid palm fit (Horn's quaternion, the 4x4
+   symmetric eigenproblem solved by cyclic Jacobi rotations);
+2. the markers in the right-hand-normalised {BH};
+3. per digit, the surface D-H inverse and the CoRs by circle intersection (distal to
+   proximal, in the surface flexion planes);
+4. the skeletal inverse, and ``refinements`` CoR passes (``'proximal'`` or ``'distal'``),
+   each followed by the skeletal inverse;
+5. the validation path (q -> X-hat with the calibrated model only), the marker errors, the
+   circle gaps, the NaN masking of invalid digits and the plausibility gate;
+6. the CoRs and X-hat back in {W}.
+
+The chains are the padded layout of ``kinematics.stacked`` (C chains of G groups, identity
+pads in front), and every per-calibration number is precomputed once in a
+``KernelConstants`` (``kernel_constants``). Rotations are held as their three rows (columns =
+frame axes), and each elementary rotation turns a pair of coordinates of a stack of row
+vectors, as in ``StackedChains.inverse``.
+
+Calibrations with tilted joint axes give the kernel their model markers (``hats`` of
+``solve``), computed by the numpy model (``Refiner.model_markers``) between the kernel's two
+halves (``solve_closed_form`` and ``finish``).
+"""
+
+import math
+from typing import NamedTuple
+
+from hand_kinematics.compiled import jit, prange
+from hand_kinematics.kinematics.frames import (
+    _H2N, _QQ2T, MIN_CLUSTER_EDGE, MIN_CLUSTER_SINE, PALM_LANDMARKS)
+from hand_kinematics.model.names import landmark_index
+import numpy as np
+
+__all__ = ['KernelConstants', 'kernel_constants', 'solve', 'solve_closed_form', 'finish',
+           'ClosedForm', 'RESULT_NAMES']
+
+#: The kernel's outputs, in the order ``solve`` and ``finish`` return them (``HandResult``
+#: fields; ``fitted`` is always False here).
+RESULT_NAMES = ('q', 'Q', 'cors', 'cor2bh', 'markers_hat', 'errors', 'bh2w', 'bh_valid',
+                'digit_valid', 'gap', 'skeletal_d', 'cor_gap', 'implausible', 'edge_large')
+
+#: Jacobi sweeps at most (a 4x4 converges in about five); and the relative size of the
+#: off-diagonal part below which it has converged (squared).
+_JACOBI_SWEEPS = 30
+_JACOBI_TOL2 = 1e-32
+_BH0, _BHX, _BHY = (landmark_index(n) for n in ('BH0', 'BHx', 'BHy'))
+
+
+class KernelConstants(NamedTuple):
+    """
+    Every per-calibration constant of the kernel (from ``kernel_constants``).
+
+    C chains (digits) of G padded joint groups; K CoR-carrying groups. Angles in rad,
+    lengths in m. Rotations are (3, 3) with the frame axes as columns.
+    """
+
+    point_landmark: np.ndarray      # (C, G + 1) int: landmark of each padded surface point
+    marker_less: np.ndarray         # (C,) bool: the base point is the calibrated origin
+    surface_origin: np.ndarray      # (C, 3): that origin in {BH}
+    R_surface: np.ndarray           # (C, 3, 3) surface base rotations
+    R_skeletal: np.ndarray          # (C, 3, 3) skeletal base rotations
+    o_skeletal: np.ndarray          # (C, 3) skeletal base origins
+    found_first: np.ndarray         # (C,) bool: first CoR found (ring, little), not fixed
+    base_point: np.ndarray          # (C,) int: padded index of the chain's base point
+    twist_a: np.ndarray             # (C, G, 2): cos, -sin of each group's first twist
+    twist_b: np.ndarray             # (C, G, 2): cos, -sin of each group's closing twist
+    one: np.ndarray                 # (C, G): 1.0 for one-DoF groups
+    surface_rules: np.ndarray       # (4, C, G): free_a, fixed_a, free_b, fixed_b
+    surface_locked: np.ndarray      # (G,) bool
+    skeletal_rules: np.ndarray      # (4, C, G)
+    skeletal_locked: np.ndarray     # (G,) bool
+    cor_groups: np.ndarray          # (K,) int, distal to proximal
+    marker_sq: np.ndarray           # (C, G): ||h||^2 of each group's marker
+    difference: np.ndarray          # (C, G): ||h||^2 - l_g^2 (distal steps)
+    difference_up: np.ndarray       # (C, G): ||h||^2 - l_(g-1)^2 (proximal steps)
+    bones: np.ndarray               # (C, G)
+    d_poly: np.ndarray              # (degree, C, G), highest power first
+    skeletal_off_b: np.ndarray      # (C, G) flexion theta offsets (skeletal)
+    h_local: np.ndarray             # (C, G - 1, 3) marker offset vectors (NaN: none)
+    seg_group: np.ndarray           # (C, G - 1) int: the joint frame each marker rides
+    qQ_source: np.ndarray           # (52, 3) int: (a, b, Q_a or Q_b; chain; group) of q, Q
+    qQ_offset: np.ndarray           # (52,)
+    qQ_digit: np.ndarray            # (52,) int
+    joint_d_source: np.ndarray      # (26, 2) int: (chain, group) of each joint's d
+    joint_one_dof: np.ndarray       # (26,) bool
+    cor_source: np.ndarray          # (15, 3) int: (chain, point, group) of each CoR
+    cor_rotation: np.ndarray        # (15, 3, 3): refl . R_skeletal of the CoR's digit
+    lm_dst: np.ndarray              # (L,) int: reconstructed landmarks
+    lm_source: np.ndarray           # (L, 2) int: (chain, model marker) of each
+    gap_source: np.ndarray          # (15, 2) int: (pass step, chain) of each CoR's gap
+    needed: np.ndarray              # (C, M) int: landmarks each digit needs
+    palm_index: np.ndarray          # (5,) int: ``PALM_LANDMARKS``
+    palm_template: np.ndarray       # (5, 3) in {BH}
+    h2n: np.ndarray                 # (9, 16): H -> Horn's matrix
+    qq2t: np.ndarray                # (16, 16): q q^T -> rotation
+    options: np.ndarray             # (6,) int: reflected, palm, refinements, proximal,
+    #                                 gated, tilted
+    limits: np.ndarray              # (6,): plausibility limit, MIN_CLUSTER_EDGE^2,
+    #                                 1 - MIN_CLUSTER_SINE^2, MIN_CLUSTER_SINE,
+    #                                 MIN_CLUSTER_EDGE, (unit-check edge)^2
+
+
+def _ints(x):
+    return np.ascontiguousarray(x, dtype=np.int64)
+
+
+def _floats(x):
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _bools(x):
+    return np.ascontiguousarray(x, dtype=np.bool_)
+
+
+def _rules(rules):
+    return _floats(np.stack([rules.free_a, rules.fixed_a, rules.free_b, rules.fixed_b]))
+
+
+def _twist(turn):
+    """(G, C) complex turns exp(-i alpha) -> (C, G, 2) of their real and imaginary parts."""
+    turn = np.asarray(turn).T
+    return _floats(np.stack([turn.real, turn.imag], axis=-1))
+
+
+def kernel_constants(hand, calibration, refinements: int, cor_order: str,
+                     plausibility_limit, max_cluster_edge: float) -> KernelConstants:
+    """
+    Return the kernel's constants for one calibration and pipeline configuration.
+
+    Parameters
+    ----------
+    hand : pipeline._StackedHand
+        The numpy reference's constants of the same calibration (the kernel uses the same
+        padded layout and the same numbers).
+    calibration : Calibration
+        The identified model.
+    refinements : int
+        CoR passes after the surface pass.
+    cor_order : {'proximal', 'distal'}
+        Order of those passes.
+    plausibility_limit : float or None
+        The gate (m); None for none.
+    max_cluster_edge : float
+        A BH cluster edge (m) beyond which the caller checks the units
+        (``pipeline.check_marker_units``).
+
+    Returns
+    -------
+    KernelConstants
+
+    """
+    chains = hand.chains
+    n_c, n_g = chains.n_chains, chains.n_groups
+    n_k = len(hand.cor_groups)
+    marker_less = np.zeros(n_c, dtype=bool)
+    marker_less[hand.marker_less] = True
+    surface_origin = np.zeros((n_c, 3))
+    surface_origin[hand.marker_less] = hand.surface_origin
+    marker_sq = np.zeros((n_c, n_g))
+    difference = np.zeros((n_c, n_g))
+    difference_up = np.zeros((n_c, n_g))
+    for g, radii in hand.cor_steps:
+        marker_sq[:, g] = radii.marker_sq
+        difference[:, g] = radii.difference
+    for g, rows, radii in hand.proximal_steps:
+        difference_up[rows, g] = radii.difference
+    # The active pass's gap slots: the surface pass is distal to proximal.
+    order = cor_order if refinements else 'distal'
+    n_lm = len(hand.needed[0])
+    if any(len(x) != n_lm for x in hand.needed):
+        raise RuntimeError('every digit must need the same number of landmarks')
+    options = [calibration.side != 'right', calibration.bh_fit == 'palm', int(refinements),
+               cor_order == 'proximal', plausibility_limit is not None,
+               bool(calibration.tilted)]
+    limit = np.inf if plausibility_limit is None else float(plausibility_limit)
+    template = calibration.palm_template
+    template = np.zeros((5, 3)) if template is None else template
+    return KernelConstants(
+        point_landmark=_ints(hand.point_landmark), marker_less=_bools(marker_less),
+        surface_origin=_floats(surface_origin), R_surface=_floats(hand.R_surface),
+        R_skeletal=_floats(hand.R_skeletal), o_skeletal=_floats(hand.o_skeletal),
+        found_first=_bools(~hand.skeletal_from_cor), base_point=_ints(hand.base_point),
+        twist_a=_twist(chains._turn_a), twist_b=_twist(chains._turn_b),
+        one=_floats(chains._one), surface_rules=_rules(hand.surface_rules),
+        surface_locked=_bools(hand.surface_rules.locked),
+        skeletal_rules=_rules(hand.skeletal_rules),
+        skeletal_locked=_bools(hand.skeletal_rules.locked),
+        cor_groups=_ints(hand.cor_groups), marker_sq=_floats(marker_sq),
+        difference=_floats(difference), difference_up=_floats(difference_up),
+        bones=_floats(hand.bones), d_poly=_floats(hand.d_poly),
+        skeletal_off_b=_floats(hand.skeletal_off_b), h_local=_floats(hand.h_local),
+        seg_group=_ints(hand.seg_group),
+        qQ_source=_ints(np.stack(np.unravel_index(hand.qQ_slot, (4, n_c, n_g)), axis=1)),
+        qQ_offset=_floats(hand.qQ_offset), qQ_digit=_ints(hand.qQ_digit),
+        joint_d_source=_ints(np.stack(np.unravel_index(hand.joint_d_slot, (n_c, n_g)), 1)),
+        joint_one_dof=_bools(hand.joint_one_dof),
+        cor_source=_ints(np.stack(np.unravel_index(hand.cor_point, (n_c, n_g + 1))
+                                  + (np.unravel_index(hand.cor_group, (n_c, n_g))[1],), 1)),
+        cor_rotation=_floats(hand.cor_rotation), lm_dst=_ints(hand.lm_dst),
+        lm_source=_ints(np.stack(np.unravel_index(hand.lm_src, (n_c, n_g)), axis=1)),
+        gap_source=_ints(np.stack(np.unravel_index(hand.gap_slot[order], (n_k, n_c)), 1)),
+        needed=_ints(hand.needed),
+        palm_index=_ints([landmark_index(n) for n in PALM_LANDMARKS]),
+        palm_template=_floats(template), h2n=_floats(_H2N), qq2t=_floats(_QQ2T),
+        options=_ints(options),
+        limits=_floats([limit, MIN_CLUSTER_EDGE ** 2, 1.0 - MIN_CLUSTER_SINE ** 2,
+                        MIN_CLUSTER_SINE, MIN_CLUSTER_EDGE, max_cluster_edge ** 2]))
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+@jit
+def _turn_of(x, y, free, fixed):
+    """
+    Return ``cos t, sin t`` of the negated raw angle ``t = -(atan2(y, x) free + fixed)``.
+
+    ``free`` is 1 (a solved angle: the turn is ``(x, -y) / |(x, y)|``, no transcendental) or 0
+    (a locked angle or a pad: the constant turn by ``-fixed``).
+    """
+    if free != 0.0:
+        r = math.sqrt(x * x + y * y)
+        if r == 0.0:
+            return 1.0, 0.0                                 # atan2(0, 0) = 0
+        return x / r, -y / r
+    if fixed == 0.0:
+        return 1.0, 0.0
+    return math.cos(-fixed), math.sin(-fixed)
+
+
+@jit
+def _chain_inverse(local, twist_a, twist_b, rules, locked, one, c, angles, a_out, b_out,
+                   L_out, d_out, flex_out, joint_out, rows):
+    """
+    Closed-form inverse of chain ``c`` (``StackedChains.inverse``, one chain, one frame).
+
+    ``local`` (G + 1, 3): chain points in the chain's base frame, the base point at the
+    origin (point 0 is not read). Writes the raw angles a, b (G,) (only if ``angles``), L, d
+    (G,) and the flexion and joint frames' rows (G, 3, 3). ``rows`` (G + 3, 3) is scratch:
+    the next point, the bones and the rows of the current rotation, turned in place.
+    """
+    n_g = L_out.shape[0]
+    for r in range(n_g):
+        for j in range(3):
+            rows[r, j] = local[r + 1, j] - (local[r, j] if r > 0 else 0.0)
+    for i in range(3):
+        for j in range(3):
+            rows[n_g + i, j] = 1.0 if i == j else 0.0
+    n_rows = n_g + 3
+    for g in range(n_g):
+        x, y = rows[g, 0], rows[g, 1]
+        free, fixed = rules[0, c, g], rules[1, c, g]
+        if angles:
+            a_out[g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
+        ct, st = _turn_of(x, y, free, fixed)
+        wc, ws = twist_a[c, g, 0], twist_a[c, g, 1]
+        for r in range(g, n_rows):
+            u, v = rows[r, 0], rows[r, 1]                       # Rz(a)
+            rows[r, 0] = u * ct - v * st
+            rows[r, 1] = u * st + v * ct
+            u, v = rows[r, 1], rows[r, 2]                       # W: flexion frame
+            rows[r, 1] = u * wc - v * ws
+            rows[r, 2] = u * ws + v * wc
+        for i in range(3):
+            for j in range(3):
+                flex_out[g, i, j] = rows[n_g + i, j]
+        x, y = rows[g, 0], rows[g, 1]
+        free, fixed = rules[2, c, g], rules[3, c, g]
+        if angles:
+            b_out[g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
+        ct, st = _turn_of(x, y, free, fixed)
+        for r in range(g, n_rows):
+            u, v = rows[r, 0], rows[r, 1]                       # Rz(b): joint frame
+            rows[r, 0] = u * ct - v * st
+            rows[r, 1] = u * st + v * ct
+        for i in range(3):
+            for j in range(3):
+                joint_out[g, i, j] = rows[n_g + i, j]
+        if g + 1 < n_g:
+            if locked[g]:
+                # The part of the next point the bone does not reach starts the next bone.
+                rows[g + 1, 0] += rows[g, 0] - rows[g, 0]
+                rows[g + 1, 1] += rows[g, 1]
+                rows[g + 1, 2] += rows[g, 2] - rows[g, 2] * one[c, g]
+            wc, ws = twist_b[c, g, 0], twist_b[c, g, 1]
+            for r in range(g + 1, n_rows):
+                u, v = rows[r, 1], rows[r, 2]                   # closing twist
+                rows[r, 1] = u * wc - v * ws
+                rows[r, 2] = u * ws + v * wc
+    for g in range(n_g):
+        L_out[g] = rows[g, 0]
+        d_out[g] = rows[g, 2] * one[c, g]
+
+
+@jit
+def _cor_in_plane(nxt, px, py, origin, marker_sq, difference, cor):
+    """
+    Intersect the circles of ``joint_centres.cor_in_plane`` for one row (volar point).
+
+    Writes the CoR (3,) into ``cor`` and returns the gap (m): the point at ``sqrt(marker_sq)``
+    from ``origin`` and at the bone length from ``nxt``, in the plane through ``origin``
+    spanned by the unit rows ``px`` and ``py`` (+y volar).
+    """
+    d0, d1, d2 = nxt[0] - origin[0], nxt[1] - origin[1], nxt[2] - origin[2]
+    bx = px[0] * d0 + px[1] * d1 + px[2] * d2
+    by = py[0] * d0 + py[1] * d1 + py[2] * d2
+    dist = math.sqrt(bx * bx + by * by)
+    along = (difference / dist + dist) * 0.5
+    across2 = marker_sq - along * along
+    gap = math.sqrt(-across2) if -across2 > 0.0 else 0.0       # NaN -> 0, as fmax
+    across = math.sqrt(across2) if across2 > 0.0 else 0.0      # NaN -> 0, as fmax
+    across = math.copysign(across, bx)
+    along /= dist
+    across /= dist
+    wx = bx * along - by * across
+    wy = by * along + bx * across
+    for k in range(3):
+        cor[k] = wx * px[k] + wy * py[k] + origin[k]
+    return gap
+
+
+@jit
+def _jacobi_top(A, V):
+    """
+    Eigenvector (4,) of the largest eigenvalue of the symmetric 4x4 ``A`` (destroyed).
+
+    Cyclic Jacobi rotations; ``V`` (4, 4) is scratch (the eigenvectors as columns).
+    """
+    for i in range(4):
+        for j in range(4):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _ in range(_JACOBI_SWEEPS):
+        off = 0.0
+        total = 0.0
+        for i in range(4):
+            for j in range(4):
+                total += A[i, j] * A[i, j]
+                if i != j:
+                    off += A[i, j] * A[i, j]
+        if not off > _JACOBI_TOL2 * total:
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                apq = A[p, q]
+                if abs(apq) <= 1e-18 * (abs(A[p, p]) + abs(A[q, q])):
+                    A[p, q] = 0.0
+                    A[q, p] = 0.0
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                if abs(theta) > 1e150:
+                    t = 0.5 / theta
+                else:
+                    t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(4):
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(4):
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                for k in range(4):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+                A[p, q] = 0.0                                   # annihilated
+                A[q, p] = 0.0
+    best = 0
+    for i in range(1, 4):
+        if A[i, i] > A[best, best]:
+            best = i
+    return V[:, best].copy()
+
+
+@jit
+def _bh_palm(m, k, bh):
+    """Rigid palm fit of one frame (``frames.bh_from_palm``) into ``bh`` (4, 4); validity."""
+    idx = k.palm_index
+    o = m[idx[0]]
+    rel = np.empty((5, 3))
+    for r in range(5):
+        for j in range(3):
+            rel[r, j] = m[idx[r], j] - o[j]
+    nx2 = rel[1, 0] ** 2 + rel[1, 1] ** 2 + rel[1, 2] ** 2
+    ny2 = rel[2, 0] ** 2 + rel[2, 1] ** 2 + rel[2, 2] ** 2
+    dot = rel[1, 0] * rel[2, 0] + rel[1, 1] * rel[2, 1] + rel[1, 2] * rel[2, 2]
+    if not (min(nx2, ny2) > k.limits[1] and dot * dot < nx2 * ny2 * k.limits[2]):
+        bh[:, :] = np.nan
+        return False
+    t = k.palm_template
+    s_tp = np.zeros((3, 3))
+    t_sum = np.zeros(3)
+    p_sum = np.zeros(3)
+    count = 0.0
+    for r in range(5):
+        if r > 0 and not (math.isfinite(rel[r, 0]) and math.isfinite(rel[r, 1])
+                          and math.isfinite(rel[r, 2])):
+            continue
+        count += 1.0
+        for a in range(3):
+            t_sum[a] += t[r, a]
+            p_sum[a] += rel[r, a]
+            for b in range(3):
+                s_tp[a, b] += t[r, a] * rel[r, b]
+    N = np.zeros((4, 4))
+    for a in range(3):
+        for b in range(3):
+            h = s_tp[a, b] * count - t_sum[a] * p_sum[b]
+            for e in range(16):
+                N[e // 4, e % 4] += h * k.h2n[3 * a + b, e]
+    q = _jacobi_top(N, np.empty((4, 4)))
+    R = np.zeros((3, 3))
+    for a in range(4):
+        for b in range(4):
+            qq = q[a] * q[b]
+            for i in range(3):
+                for j in range(3):
+                    R[i, j] += qq * k.qq2t[4 * a + b, 4 * i + j]
+    for i in range(3):
+        for j in range(3):
+            bh[i, j] = R[i, j]
+        rt = R[i, 0] * t_sum[0] + R[i, 1] * t_sum[1] + R[i, 2] * t_sum[2]
+        bh[i, 3] = (p_sum[i] - rt) / count + o[i]
+        bh[3, i] = 0.0
+    bh[3, 3] = 1.0
+    return True
+
+
+@jit
+def _bh_cluster(m, k, bh):
+    """Build the BH cluster frame (``frames.frame_from_cluster``) into ``bh``; validity."""
+    o, px, py = m[_BH0], m[_BHX], m[_BHY]
+    ex = np.empty(3)
+    ey = np.empty(3)
+    for j in range(3):
+        ex[j] = px[j] - o[j]
+        ey[j] = py[j] - o[j]
+    nx = math.sqrt(ex[0] ** 2 + ex[1] ** 2 + ex[2] ** 2)
+    ny = math.sqrt(ey[0] ** 2 + ey[1] ** 2 + ey[2] ** 2)
+    x = ex / nx
+    z = np.empty(3)
+    z[0] = x[1] * ey[2] - x[2] * ey[1]
+    z[1] = x[2] * ey[0] - x[0] * ey[2]
+    z[2] = x[0] * ey[1] - x[1] * ey[0]
+    nz = math.sqrt(z[0] ** 2 + z[1] ** 2 + z[2] ** 2)
+    edge = k.limits[4]
+    if not (nx > edge and ny > edge and nz > k.limits[3] * ny):
+        bh[:, :] = np.nan
+        return False
+    z /= nz
+    for j in range(3):
+        bh[j, 0] = x[j]
+        bh[j, 2] = z[j]
+        bh[j, 3] = o[j]
+        bh[3, j] = 0.0
+    bh[0, 1] = z[1] * x[2] - z[2] * x[1]
+    bh[1, 1] = z[2] * x[0] - z[0] * x[2]
+    bh[2, 1] = z[0] * x[1] - z[1] * x[0]
+    bh[3, 3] = 1.0
+    return True
+
+
+@jit
+def _planes(R, frame, px, py):
+    """Rows x, y (3,) of a skeletal frame's columns 0, 1 in {BH}: ``R @ frame[:, i]``."""
+    for i in range(3):
+        px[i] = R[i, 0] * frame[0, 0] + R[i, 1] * frame[1, 0] + R[i, 2] * frame[2, 0]
+        py[i] = R[i, 0] * frame[0, 1] + R[i, 1] * frame[1, 1] + R[i, 2] * frame[2, 1]
+
+
+@jit
+def _skeletal(k, cors, c, angles, a, b, L, d, flex, joint, local, rows):
+    """Skeletal inverse of chain ``c`` from its CoR chain (G + 1, 3) in {BH}."""
+    n_p = cors.shape[0]
+    R = k.R_skeletal[c]
+    if k.found_first[c]:
+        o = k.o_skeletal[c]
+        o0, o1, o2 = o[0], o[1], o[2]
+    else:
+        bp = k.base_point[c]
+        o0, o1, o2 = cors[bp, 0], cors[bp, 1], cors[bp, 2]
+    for p in range(n_p):
+        v0, v1, v2 = cors[p, 0] - o0, cors[p, 1] - o1, cors[p, 2] - o2
+        for j in range(3):
+            local[p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
+    _chain_inverse(local, k.twist_a, k.twist_b, k.skeletal_rules, k.skeletal_locked, k.one,
+                   c, angles, a, b, L, d, flex, joint, rows)
+
+
+# ---------------------------------------------------------------------------- one frame
+
+
+@jit
+def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d, joint_R,
+                 cors, surf_a, surf_b, gaps, edge_large):
+    """
+    Run steps 1-4 on frame ``i``: {BH}, X, validity, surface pass, skeletal passes.
+
+    Writes ``bh2w[i]``, ``bh_valid[i]``, ``digit_valid[i]`` (before the gate), ``X[i]``
+    (markers in normalised {BH}), the final skeletal a, b, d (C, G), joint frames' rows
+    (C, G, 3, 3), CoR chains (C, G + 1, 3) in {BH}, surface a, b and the last pass's gaps
+    (K, C).
+    """
+    n_c, n_g = k.bones.shape
+    n_k = k.cor_groups.shape[0]
+    reflected, palm, refinements, proximal = (k.options[0], k.options[1], k.options[2],
+                                              k.options[3])
+    bh = bh2w[i]
+    ex0 = m[_BHX, 0] - m[_BH0, 0]
+    ex1 = m[_BHX, 1] - m[_BH0, 1]
+    ex2 = m[_BHX, 2] - m[_BH0, 2]
+    edge_large[i] = ex0 * ex0 + ex1 * ex1 + ex2 * ex2 > k.limits[5]
+    valid = _bh_palm(m, k, bh) if palm else _bh_cluster(m, k, bh)
+    bh_valid[i] = valid
+    # Markers in the normalised {BH}: (m - o) @ R, z flipped for a left hand.
+    Xi = X[i]
+    for p in range(m.shape[0]):
+        v0, v1, v2 = m[p, 0] - bh[0, 3], m[p, 1] - bh[1, 3], m[p, 2] - bh[2, 3]
+        for j in range(3):
+            Xi[p, j] = v0 * bh[0, j] + v1 * bh[1, j] + v2 * bh[2, j]
+        if reflected:
+            Xi[p, 2] = -Xi[p, 2]
+    for c in range(n_c):
+        ok = valid
+        for r in range(k.needed.shape[1]):
+            p = k.needed[c, r]
+            if not (math.isfinite(m[p, 0]) and math.isfinite(m[p, 1])
+                    and math.isfinite(m[p, 2])):
+                ok = False
+        digit_valid[i, c] = ok
+    # Surface pass.
+    pts = np.empty((n_c, n_g + 1, 3))
+    local = np.empty((n_g + 1, 3))
+    rows = np.empty((n_g + 3, 3))
+    L = np.empty(n_g)
+    flex = np.empty((n_c, n_g, 3, 3))
+    joint = np.empty((n_g, 3, 3))
+    cor_local = np.empty((n_g + 1, 3))
+    px = np.empty(3)
+    py = np.empty(3)
+    gap = gaps[i]
+    for c in range(n_c):
+        for p in range(n_g + 1):
+            if p == 0 and k.marker_less[c]:
+                for j in range(3):
+                    pts[c, p, j] = k.surface_origin[c, j]
+            else:
+                for j in range(3):
+                    pts[c, p, j] = Xi[k.point_landmark[c, p], j]
+        R = k.R_surface[c]
+        for p in range(n_g + 1):
+            v0, v1, v2 = pts[c, p, 0] - pts[c, 0, 0], pts[c, p, 1] - pts[c, 0, 1], \
+                pts[c, p, 2] - pts[c, 0, 2]
+            for j in range(3):
+                local[p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
+        _chain_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
+                       c, True, surf_a[i, c], surf_b[i, c], L, skel_d[i, c], flex[c], joint,
+                       rows)
+        cor_local[:, :] = local
+        for s in range(n_k):
+            g = k.cor_groups[s]
+            F = flex[c, g]
+            for j in range(3):
+                px[j] = F[j, 0]
+                py[j] = F[j, 1]
+            gap[s, c] = _cor_in_plane(cor_local[g + 1], px, py, local[g], k.marker_sq[c, g],
+                                      k.difference[c, g], cor_local[g])
+        for p in range(n_g + 1):
+            v0, v1, v2 = cor_local[p, 0], cor_local[p, 1], cor_local[p, 2]
+            for j in range(3):
+                cors[i, c, p, j] = (R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2
+                                    + pts[c, 0, j])
+    # Skeletal passes.
+    for c in range(n_c):
+        _skeletal(k, cors[i, c], c, refinements == 0, skel_a[i, c], skel_b[i, c], L,
+                  skel_d[i, c], flex[c], joint_R[i, c], local, rows)
+    for pass_ in range(refinements):
+        for c in range(n_c):
+            R = k.R_skeletal[c]
+            chain = cors[i, c]
+            if proximal:
+                for s in range(n_k):
+                    g = k.cor_groups[n_k - 1 - s]
+                    gap[s, c] = 0.0
+                    if s == 0:
+                        if not k.found_first[c]:
+                            for j in range(3):
+                                chain[g, j] = k.o_skeletal[c, j]
+                            continue
+                    _planes(R, joint_R[i, c, g - 1], px, py)
+                    gap[s, c] = _cor_in_plane(chain[g - 1], px, py, pts[c, g],
+                                              k.marker_sq[c, g], k.difference_up[c, g],
+                                              chain[g])
+            else:
+                chain[:, :] = pts[c]
+                for s in range(n_k):
+                    g = k.cor_groups[s]
+                    _planes(R, flex[c, g], px, py)
+                    gap[s, c] = _cor_in_plane(chain[g + 1], px, py, pts[c, g],
+                                              k.marker_sq[c, g], k.difference[c, g],
+                                              chain[g])
+            _skeletal(k, chain, c, pass_ + 1 == refinements, skel_a[i, c], skel_b[i, c], L,
+                      skel_d[i, c], flex[c], joint_R[i, c], local, rows)
+
+
+@jit
+def _trig(t):
+    """Return ``cos t, sin t`` (exactly 1, 0 at 0: no call for the fixed angles)."""
+    if t == 0.0:
+        return 1.0, 0.0
+    return math.cos(t), math.sin(t)
+
+
+@jit
+def _forward(k, a, b, c, hats, rows, frames, local):
+    """
+    Run the validation path of chain ``c``: raw skeletal angles a, b (G,) -> X-hat.
+
+    Writes ``hats`` (G, 3): points 1 ... G in {BH}, each chain point plus its h vector (NaN
+    where none), the tip itself. ``rows`` (3, 3), ``frames`` (G, 3, 3) and ``local`` (G, 3)
+    are scratch.
+    """
+    n_g = a.shape[0]
+    R = k.R_skeletal[c]
+    o = k.o_skeletal[c]
+    p0 = p1 = p2 = 0.0
+    for i in range(3):
+        for j in range(3):
+            rows[i, j] = 1.0 if i == j else 0.0
+    for g in range(n_g):
+        x = b[g] - k.skeletal_off_b[c, g]
+        d = 0.0
+        for e in range(k.d_poly.shape[0]):
+            d = d * x + k.d_poly[e, c, g]
+        d *= k.one[c, g]
+        ta = -a[g] + b[g] * 0.0                 # a NaN b voids the whole frame
+        ca, sa = _trig(ta)
+        cb, sb = _trig(-b[g])
+        wc, ws = k.twist_a[c, g, 0], k.twist_a[c, g, 1]
+        for r in range(3):
+            u, v = rows[r, 0], rows[r, 1]                       # Rz(a)
+            rows[r, 0] = u * ca - v * sa
+            rows[r, 1] = u * sa + v * ca
+            u, v = rows[r, 1], rows[r, 2]                       # W
+            rows[r, 1] = u * wc - v * ws
+            rows[r, 2] = u * ws + v * wc
+            u, v = rows[r, 0], rows[r, 1]                       # Rz(b)
+            rows[r, 0] = u * cb - v * sb
+            rows[r, 1] = u * sb + v * cb
+        for r in range(3):
+            for j in range(3):
+                frames[g, r, j] = rows[r, j]
+        L = k.bones[c, g]
+        p0 += rows[0, 0] * L + rows[0, 2] * d
+        p1 += rows[1, 0] * L + rows[1, 2] * d
+        p2 += rows[2, 0] * L + rows[2, 2] * d
+        local[g, 0], local[g, 1], local[g, 2] = p0, p1, p2
+        if g + 1 < n_g:
+            wc, ws = k.twist_b[c, g, 0], k.twist_b[c, g, 1]
+            for r in range(3):
+                u, v = rows[r, 1], rows[r, 2]                   # closing twist
+                rows[r, 1] = u * wc - v * ws
+                rows[r, 2] = u * ws + v * wc
+    for p in range(n_g - 1):
+        F = frames[k.seg_group[c, p]]
+        h = k.h_local[c, p]
+        for r in range(3):
+            local[p, r] += F[r, 0] * h[0] + F[r, 1] * h[1] + F[r, 2] * h[2]
+    for p in range(n_g):
+        v0, v1, v2 = local[p, 0], local[p, 1], local[p, 2]
+        for j in range(3):
+            hats[p, j] = R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2 + o[j]
+
+
+@jit
+def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, skel_b,
+                  skel_d, joint_R, cors, surf_a, surf_b, gaps, q, Q, cors_w, cor2bh,
+                  markers_hat, errors, gap_out, skeletal_d, cor_gap, implausible):
+    """Run steps 5-6 on frame ``i``: validation, outputs, masking, gate, back to {W}."""
+    n_c, n_g = k.bones.shape
+    n_k = k.cor_groups.shape[0]
+    reflected = k.options[0]
+    n_joints = k.joint_d_source.shape[0]
+    valid = digit_valid[i]
+    # Joint-space outputs.
+    for j in range(k.qQ_source.shape[0]):
+        part, c, g = k.qQ_source[j, 0], k.qQ_source[j, 1], k.qQ_source[j, 2]
+        if part == 0:
+            v = skel_a[i, c, g]
+        elif part == 1:
+            v = skel_b[i, c, g]
+        elif part == 2:
+            v = surf_a[i, c, g]
+        else:
+            v = surf_b[i, c, g]
+        v -= k.qQ_offset[j]
+        if not valid[k.qQ_digit[j]]:
+            v = np.nan
+        if j < n_joints:
+            q[i, j] = v
+        else:
+            Q[i, j - n_joints] = v
+    for j in range(n_joints):
+        c, g = k.joint_d_source[j, 0], k.joint_d_source[j, 1]
+        v = skel_d[i, c, g] if k.joint_one_dof[j] else 0.0
+        skeletal_d[i, j] = v if valid[k.qQ_digit[j]] else 0.0
+    # CoRs and their joint frames in the real {BH}.
+    n_cor = k.cor_source.shape[0]
+    cors_bh = np.empty((n_cor, 3))
+    for s in range(n_cor):
+        c, p, g = k.cor_source[s, 0], k.cor_source[s, 1], k.cor_source[s, 2]
+        F = joint_R[i, c, g]
+        Rc = k.cor_rotation[s]
+        out = cor2bh[i, s]
+        if not valid[c]:
+            out[:, :] = np.nan
+            cors_bh[s, :] = np.nan
+            continue
+        for r in range(3):
+            for j in range(3):
+                out[r, j] = Rc[r, 0] * F[0, j] + Rc[r, 1] * F[1, j] + Rc[r, 2] * F[2, j]
+            out[r, 3] = cors[i, c, p, r]
+            cors_bh[s, r] = cors[i, c, p, r]
+            out[3, r] = 0.0
+        out[3, 3] = 1.0
+        if reflected:
+            for r in range(3):
+                out[r, 2] = -out[r, 2]
+            out[2, 3] = -out[2, 3]
+    # Model markers in {BH}.
+    hat = np.full((X.shape[1], 3), np.nan)
+    if hats_given:
+        for s in range(k.lm_dst.shape[0]):
+            p = k.lm_dst[s]
+            for j in range(3):
+                hat[p, j] = tilted_hat[i, p, j]
+    else:
+        rows = np.empty((3, 3))
+        model = np.empty((n_c, n_g, 3))
+        frames = np.empty((n_g, 3, 3))
+        local = np.empty((n_g, 3))
+        for c in range(n_c):
+            _forward(k, skel_a[i, c], skel_b[i, c], c, model[c], rows, frames, local)
+        for s in range(k.lm_dst.shape[0]):
+            c, g = k.lm_source[s, 0], k.lm_source[s, 1]
+            for j in range(3):
+                hat[k.lm_dst[s], j] = model[c, g, j]
+    for s in range(k.lm_dst.shape[0]):
+        if not valid[k.lm_source[s, 0]]:
+            hat[k.lm_dst[s], :] = np.nan
+    # Gaps: the largest per digit and each CoR's.
+    gap = gaps[i]
+    for c in range(n_c):
+        worst = gap[0, c]
+        for s in range(1, n_k):
+            if gap[s, c] > worst or math.isnan(gap[s, c]):
+                worst = gap[s, c]
+        gap_out[i, c] = worst if valid[c] else np.nan
+    for s in range(n_cor):
+        step, c = k.gap_source[s, 0], k.gap_source[s, 1]
+        cor_gap[i, s] = gap[step, c] if valid[c] else np.nan
+    # Errors, and the gate.
+    Xi = X[i]
+    for p in range(X.shape[1]):
+        e0, e1, e2 = hat[p, 0] - Xi[p, 0], hat[p, 1] - Xi[p, 1], hat[p, 2] - Xi[p, 2]
+        errors[i, p] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    gated = k.options[4]
+    for c in range(n_c):
+        bad = False
+        if gated and valid[c]:
+            worst = 0.0
+            for r in range(k.needed.shape[1]):
+                e = errors[i, k.needed[c, r]]
+                if e > worst:
+                    worst = e
+            g = gap_out[i, c]
+            if g > worst:
+                worst = g
+            bad = worst > k.limits[0]
+        implausible[i, c] = bad
+    for c in range(n_c):
+        if implausible[i, c]:
+            valid[c] = False
+            for j in range(n_joints):
+                if k.qQ_digit[j] == c:
+                    q[i, j] = np.nan
+                    skeletal_d[i, j] = 0.0
+            for s in range(n_cor):
+                if k.cor_source[s, 0] == c:
+                    cors_bh[s, :] = np.nan
+                    cor2bh[i, s, :, :] = np.nan
+            for r in range(k.needed.shape[1]):
+                hat[k.needed[c, r], :] = np.nan
+    # Back to {W}: (p @ refl) @ R^T + t.
+    bh = bh2w[i]
+    for s in range(cors_bh.shape[0]):
+        _to_world(cors_bh[s], bh, reflected, cors_w[i, s])
+    for p in range(hat.shape[0]):
+        _to_world(hat[p], bh, reflected, markers_hat[i, p])
+
+
+@jit
+def _to_world(v, bh, reflected, out):
+    """``from_bh`` of one point (3,) of the normalised {BH}."""
+    v2 = -v[2] if reflected else v[2]
+    for j in range(3):
+        out[j] = bh[j, 0] * v[0] + bh[j, 1] * v[1] + bh[j, 2] * v2 + bh[j, 3]
+
+
+# ---------------------------------------------------------------------------- batches
+
+
+class ClosedForm(NamedTuple):
+    """The closed form's per-frame state between the kernel's two halves (N frames)."""
+
+    bh2w: np.ndarray            # (N, 4, 4)
+    bh_valid: np.ndarray        # (N,) bool
+    digit_valid: np.ndarray     # (N, C) bool, before the gate
+    X: np.ndarray               # (N, 25, 3) markers in normalised {BH}
+    skel_a: np.ndarray          # (N, C, G) raw skeletal angles
+    skel_b: np.ndarray
+    skel_d: np.ndarray          # (N, C, G) measured skeletal offsets
+    joint_R: np.ndarray         # (N, C, G, 3, 3) joint frames' rows, skeletal base frame
+    cors: np.ndarray            # (N, C, G + 1, 3) CoR chains in {BH}
+    surf_a: np.ndarray          # (N, C, G) raw surface angles
+    surf_b: np.ndarray
+    gaps: np.ndarray            # (N, K, C) the last pass's gaps
+    edge_large: np.ndarray      # (N,) bool: a BH edge over 0.5 m (the unit check)
+
+
+@jit
+def _closed_form_arrays(n, n_m, k):
+    n_c, n_g = k.bones.shape
+    n_k = k.cor_groups.shape[0]
+    return (np.empty((n, 4, 4)), np.empty(n, dtype=np.bool_),
+            np.empty((n, n_c), dtype=np.bool_), np.empty((n, n_m, 3)),
+            np.empty((n, n_c, n_g)), np.empty((n, n_c, n_g)), np.empty((n, n_c, n_g)),
+            np.empty((n, n_c, n_g, 3, 3)), np.empty((n, n_c, n_g + 1, 3)),
+            np.empty((n, n_c, n_g)), np.empty((n, n_c, n_g)), np.empty((n, n_k, n_c)),
+            np.empty(n, dtype=np.bool_))
+
+
+@jit
+def _result_arrays(n, n_m, k):
+    n_c = k.bones.shape[0]
+    n_j = k.joint_d_source.shape[0]
+    n_cor = k.cor_source.shape[0]
+    # q, Q, cors, cor2bh, markers_hat, errors, gap, skeletal_d, cor_gap, implausible.
+    return (np.empty((n, n_j)), np.empty((n, n_j)), np.empty((n, n_cor, 3)),
+            np.empty((n, n_cor, 4, 4)), np.empty((n, n_m, 3)), np.empty((n, n_m)),
+            np.empty((n, n_c)), np.empty((n, n_j)), np.empty((n, n_cor)),
+            np.empty((n, n_c), dtype=np.bool_))
+
+
+@jit
+def _solve_serial(markers, k):
+    n = markers.shape[0]
+    s = _closed_form_arrays(n, markers.shape[1], k)
+    r = _result_arrays(n, markers.shape[1], k)
+    for i in range(n):
+        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                     s[9], s[10], s[11], s[12])
+        _finish_frame(k, i, False, markers, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
+                      r[8], r[9])
+    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
+            s[12])
+
+
+@jit(parallel=True)
+def _solve_parallel(markers, k):
+    n = markers.shape[0]
+    s = _closed_form_arrays(n, markers.shape[1], k)
+    r = _result_arrays(n, markers.shape[1], k)
+    for i in prange(n):
+        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                     s[9], s[10], s[11], s[12])
+        _finish_frame(k, i, False, markers, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
+                      r[8], r[9])
+    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
+            s[12])
+
+
+@jit(parallel=True)
+def _closed_form_parallel(markers, k):
+    n = markers.shape[0]
+    s = _closed_form_arrays(n, markers.shape[1], k)
+    for i in prange(n):
+        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                     s[9], s[10], s[11], s[12])
+    return s
+
+
+@jit(parallel=True)
+def _finish_parallel(s, hats, k):
+    n = s[0].shape[0]
+    r = _result_arrays(n, hats.shape[1], k)
+    for i in prange(n):
+        _finish_frame(k, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
+                      r[8], r[9])
+    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
+            s[12])
+
+
+#: Below this many frames a batch runs on one thread (the thread pool's start costs more).
+PARALLEL_FRAMES = 16
+
+
+def solve(markers: np.ndarray, constants: KernelConstants) -> tuple:
+    """
+    Run the whole closed form on marker frames (calibrations without tilted axes).
+
+    Parameters
+    ----------
+    markers : ndarray of float64, shape (N, 25, 3), C-contiguous
+        Markers (m) in {W}, ``LANDMARKS`` order; NaN marks a missing marker.
+    constants : KernelConstants
+        From ``kernel_constants``.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``RESULT_NAMES``: the ``HandResult`` fields (N frames) and ``edge_large`` (N,) of
+        bool, True where a BH cluster edge exceeds 0.5 m (the caller's unit check).
+
+    """
+    if len(markers) < PARALLEL_FRAMES:
+        return _solve_serial(markers, constants)
+    return _solve_parallel(markers, constants)
+
+
+def solve_closed_form(markers: np.ndarray, constants: KernelConstants) -> ClosedForm:
+    """Run steps 1-4 (to the final skeletal angles) on (N, 25, 3) markers."""
+    return ClosedForm(*_closed_form_parallel(markers, constants))
+
+
+def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> tuple:
+    """
+    Run steps 5-6 with given model markers ``hats`` (N, 25, 3) in normalised {BH}.
+
+    The validation path of tilted axes (``Refiner.model_markers``); returns as ``solve``.
+    """
+    return _finish_parallel(tuple(state), np.ascontiguousarray(hats, dtype=np.float64),
+                            constants)

@@ -1,0 +1,304 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+The compiled kernel (``kinematics.kernel``) equals the numpy reference to 1e-9.
+
+Every ``HandResult`` field is compared (NaN at the same places, booleans equal) on seeded
+simulator trials of both sides with noise, frames with missing markers, invalid digits,
+degenerate BH clusters and implausible digits, for every model variant: thumb DoF, palm arc,
+{BH} fit, CoR order, 0-3 refinements, the plausibility gate, calibrations from
+``identify_reference`` (with and without a dynamic ``d(q)`` fit) and from
+``subject.identify_subject`` (with its tilted joint axes, whose model markers the numpy
+model supplies between the kernel's two halves, and with the tilts removed). Single frames
+(the serial entry point), short and long batches (the parallel one) are all checked.
+Timings are never asserted (``benchmarks/bench_kernel.py`` measures them).
+"""
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from hand_kinematics.compiled import kernel_available
+from hand_kinematics.identification import identify
+from hand_kinematics.kinematics import kernel as kernel_module
+from hand_kinematics.model.names import landmark_index
+from hand_kinematics.pipeline import HandPipeline, HandResult
+from hand_kinematics.simulator import PROTOCOL_TASKS, random_subject, simulate
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.skipif(not kernel_available(), reason='numba kernel unavailable')
+
+TOL = 1e-9
+FIELDS = [f.name for f in dataclasses.fields(HandResult)]
+SEED = 1200
+
+
+def assert_same(actual, expected, what=''):
+    """Assert two HandResults are equal to ``TOL`` with NaN at the same places."""
+    for name in FIELDS:
+        a, e = getattr(actual, name), getattr(expected, name)
+        if name == 'fitted':
+            assert a == e, f'{what} fitted'
+            continue
+        a, e = np.asarray(a), np.asarray(e)
+        assert a.shape == e.shape and a.dtype == e.dtype, (
+            f'{what} {name}: {a.shape} {a.dtype} != {e.shape} {e.dtype}')
+        if e.dtype == bool:
+            assert (a == e).all(), f'{what} {name}: booleans differ'
+            continue
+        nan = np.isnan(e)
+        assert (np.isnan(a) == nan).all(), f'{what} {name}: NaN positions differ'
+        if (~nan).any():
+            worst = np.abs(a[~nan] - e[~nan]).max()
+            assert worst <= TOL, f'{what} {name}: differs by {worst:.3e}'
+
+
+def damaged(markers, rng):
+    """Return a copy of ``markers`` (N >= 12) with every kind of bad frame in it."""
+    m = markers.copy()
+    m[1:4, landmark_index('PIP3')] = np.nan            # middle invalid
+    m[2, landmark_index('Tip1')] = np.nan              # and the thumb
+    m[3, landmark_index('MCP2')] = np.nan              # the palm fit drops MCP2
+    m[4, landmark_index('MCP3')] = np.nan
+    m[5, [landmark_index(n) for n in ('MCP4', 'PIP4', 'DIP4', 'Tip4')]] = np.nan
+    m[6, landmark_index('BH0')] = np.nan               # no {BH}
+    bh0, bhx, bhy = (landmark_index(n) for n in ('BH0', 'BHx', 'BHy'))
+    m[7, bhy] = 0.5 * (m[7, bh0] + m[7, bhx])          # collinear BH cluster
+    m[8, bhx] = m[8, bh0] + 1e-4                       # BH edge too short
+    m[9, landmark_index('DIP5')] += 0.08               # implausible little finger
+    m[10, landmark_index('Tip2')] += rng.normal(0.0, 0.01, 3)
+    m[11, landmark_index('BTx')] = np.nan              # not needed by any digit
+    m[-1] = np.nan                                     # nothing at all
+    return m
+
+
+def trial_markers(side, seed, task='D2', frames=40, noise=0.0005):
+    """Seeded simulator frames of ``task``, damaged."""
+    trial = simulate(task, side=side, duration=2.0, rate=frames / 2.0, noise=noise, seed=seed)
+    return damaged(trial.markers, np.random.default_rng(seed))
+
+
+def calibrate(side, seed, **kw):
+    """Return a calibration from a seeded noise-free S1 (``identify``)."""
+    s1 = simulate('S1', side=side, duration=0.5, rate=20.0, seed=seed)
+    dynamic = kw.pop('dynamic', None)
+    if dynamic:
+        kw['dynamic'] = [simulate(dynamic, side=side, duration=2.0, rate=30.0,
+                                  seed=seed + 1).markers]
+    return identify(s1.markers, s1.hand_length, side=side, offsets=s1.offsets, **kw)
+
+
+def compare(cal, markers, what, single=4, **kw):
+    """Kernel vs reference on ``markers``: the batch and its first ``single`` frames."""
+    fast = HandPipeline(cal, kernel='numba', **kw)
+    slow = HandPipeline(cal, kernel='numpy', **kw)
+    assert fast.kernel == 'numba' and slow.kernel == 'numpy'
+    assert_same(fast.process(markers), slow.process(markers), f'{what} batch')
+    for i in range(single):
+        assert_same(fast.process(markers[i]), slow.process(markers[i]), f'{what} frame {i}')
+    short = markers[:3]                                 # below the parallel threshold
+    assert_same(fast.process(short), slow.process(short), f'{what} short batch')
+
+
+VARIANTS = [
+    ('right', {}),
+    ('left', {}),
+    ('right', {'thumb_dof': 4, 'palm_arc': 'static'}),
+    ('left', {'thumb_dof': 5}),
+    ('left', {'thumb_dof': 4, 'palm_arc': 'static', 'bh_fit': 'cluster'}),
+    ('right', {'bh_fit': 'cluster', 'cor_order': 'distal'}),
+    ('right', {'dynamic': 'D1', 'degree': 2}),
+    ('left', {'dynamic': 'D3', 'degree': 3, 'palm_arc': 'static'}),
+]
+
+
+@pytest.mark.parametrize('index', range(len(VARIANTS)))
+def test_model_variants(index):
+    side, kw = VARIANTS[index]
+    cal = calibrate(side, SEED + 10 * index, **dict(kw))
+    markers = trial_markers(side, SEED + 10 * index + 5)
+    compare(cal, markers, f'{side} {kw}')
+
+
+@pytest.mark.parametrize('side', ['right', 'left'])
+def test_refinements_orders_and_gate(side):
+    cal = calibrate(side, SEED + 100)
+    markers = trial_markers(side, SEED + 101, task='D3', frames=24)
+    for cor_order in ('proximal', 'distal'):
+        for refinements in range(4):
+            for limit in (None, 0.05, 0.004):
+                compare(cal, markers, f'{side} {cor_order} {refinements} {limit}', single=2,
+                        refinements=refinements, cor_order=cor_order,
+                        plausibility_limit=limit)
+
+
+def test_random_poses_many_seeds():
+    """Random poses (ROM, protocol tasks) of several seeds, in one long parallel batch."""
+    cal = calibrate('right', SEED + 200)
+    parts = [simulate(task, duration=1.0, rate=30.0, noise=0.0008, seed=SEED + 201 + i).markers
+             for i, task in enumerate(('ROM', 'CURL', 'SPREAD', 'THUMB', 'D1', 'S2'))]
+    markers = np.concatenate(parts)
+    compare(cal, markers, 'random poses', single=0)
+    # Non-contiguous input (every other frame) runs the same.
+    compare(cal, markers[::2], 'strided', single=0)
+
+
+#: A calibration from ``subject.identify_subject`` (made by running this module as a script,
+#: ``python3 test/test_kernel.py``: the bundle adjustment takes minutes, too long for a test).
+MOTION_CALIBRATION = Path(__file__).resolve().parent / 'data' / 'kernel_motion_calibration.yaml'
+MOTION_SEED = 1500
+
+
+def motion_subject():
+    """Return the simulated subject of ``MOTION_CALIBRATION``."""
+    return random_subject(MOTION_SEED, bone_sd=0.05, oblique=True)
+
+
+def make_motion_calibration(path=MOTION_CALIBRATION):
+    """Identify ``motion_subject`` from seeded protocol trials and save the calibration."""
+    from hand_kinematics.calibration import save_calibration
+    from hand_kinematics.subject import identify_subject
+    subject = motion_subject()
+    kw = {'subject': subject, 'rate': 25.0, 'noise': 0.0002}
+    s1 = simulate('S1', duration=1.0, seed=MOTION_SEED + 1, **kw)
+    durations = {'MCP': 6.0, 'CURL': 6.0, 'SPREAD': 4.0, 'THUMB': 5.0}
+    trials = [simulate(task, duration=durations[task], seed=MOTION_SEED + 2 + i, **kw).markers
+              for i, task in enumerate(PROTOCOL_TASKS)]
+    cal = identify_subject(s1.markers, trials, subject.hand_length,
+                           max_dynamic_frames=300).calibration
+    save_calibration(cal, path)
+
+
+@pytest.fixture(scope='module')
+def motion_calibration():
+    """Return the calibration identified from motion (tilted axes, fitted d(q)), subject."""
+    from hand_kinematics.calibration import load_calibration
+    return load_calibration(MOTION_CALIBRATION), motion_subject()
+
+
+def test_tilted_axes_synthetic():
+    """Tilted axes on a table calibration (every digit, both sides), the hybrid path."""
+    rng = np.random.default_rng(SEED + 330)
+    for side in ('right', 'left'):
+        cal = calibrate(side, SEED + 331)
+        for dc in cal.digits.values():
+            dc.axis_tilts = rng.normal(0.0, 0.03, (len(dc.skeletal_theta_offset), 2))
+        assert cal.tilted
+        compare(cal, trial_markers(side, SEED + 332, frames=24), f'{side} tilted',
+                refinements=2)
+
+
+def test_motion_calibration_tilted(motion_calibration):
+    """Tilted axes: kernel closed form + numpy model markers + kernel outputs == reference."""
+    cal, subject = motion_calibration
+    assert cal.tilted
+    assert cal.method == 'motion'
+    trial = simulate('D2', duration=2.0, rate=20.0, noise=0.0004, seed=SEED + 310,
+                     subject=subject)
+    compare(cal, damaged(trial.markers, np.random.default_rng(0)), 'tilted')
+
+
+def test_motion_calibration_without_tilts(motion_calibration):
+    cal, subject = motion_calibration
+    flat = dataclasses.replace(cal, digits={
+        d: dataclasses.replace(dc, axis_tilts=None) for d, dc in cal.digits.items()})
+    assert not flat.tilted
+    trial = simulate('D1', duration=2.0, rate=20.0, noise=0.0004, seed=SEED + 320,
+                     subject=subject)
+    compare(flat, damaged(trial.markers, np.random.default_rng(1)), 'motion, no tilts',
+            refinements=2, cor_order='distal')
+
+
+def test_millimetres_raise_in_both():
+    cal = calibrate('right', SEED + 400)
+    markers = simulate('D1', duration=0.5, rate=40.0, seed=SEED + 401).markers * 1000.0
+    for kernel in ('numba', 'numpy'):
+        pipe = HandPipeline(cal, kernel=kernel)
+        with pytest.raises(ValueError, match='millimetres'):
+            pipe.process(markers)
+        with pytest.raises(ValueError, match='millimetres'):
+            pipe.process(markers[0])
+
+
+def test_kernel_option():
+    cal = calibrate('right', SEED + 500)
+    for bad in ('fast', 'NUMBA', None, 1):
+        with pytest.raises(ValueError, match='kernel'):
+            HandPipeline(cal, kernel=bad)
+    with pytest.raises(ValueError, match='refine_steps'):
+        HandPipeline(cal, kernel='numba', refine_steps=2)
+    # The refinement is not in the kernel: 'auto' runs the reference then.
+    assert HandPipeline(cal, refine_steps=1).kernel == 'numpy'
+    assert HandPipeline(cal).kernel == 'numba'
+    HandPipeline(cal, kernel='numpy').warm_up()          # a no-op
+
+
+def test_constants_are_fixed_types():
+    """Every calibration gives constants of the same numba types: one compilation."""
+    a = HandPipeline(calibrate('right', SEED + 600))._constants
+    b = HandPipeline(calibrate('left', SEED + 601, thumb_dof=4, palm_arc='static',
+                               dynamic='D1', degree=3), plausibility_limit=None)._constants
+    assert isinstance(a, kernel_module.KernelConstants)
+    for x, y in zip(a, b):
+        assert x.dtype == y.dtype and x.ndim == y.ndim and x.flags.c_contiguous
+        assert y.flags.c_contiguous
+
+
+_CHILD = """
+import json, logging, sys
+import numpy as np
+logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
+from hand_kinematics.calibration import calibration_from_dict
+from hand_kinematics.pipeline import HandPipeline
+cal = calibration_from_dict(json.loads(sys.argv[1]))
+markers = np.load(sys.argv[2])
+pipes = [HandPipeline(cal), HandPipeline(cal, refinements=2)]
+assert all(p.kernel == 'numpy' for p in pipes), [p.kernel for p in pipes]
+r = pipes[0].process(markers)
+np.savez(sys.argv[3], **{k: v for k, v in vars(r).items() if k != 'fitted'})
+"""
+
+
+def test_environment_forces_numpy(tmp_path):
+    """``HAND_KINEMATICS_KERNEL=numpy``: the reference runs, said once in the log."""
+    from hand_kinematics.calibration import calibration_to_dict
+    cal = calibrate('left', SEED + 700)
+    markers = trial_markers('left', SEED + 701, frames=20)
+    np.save(tmp_path / 'm.npy', markers)
+    env = dict(os.environ, HAND_KINEMATICS_KERNEL='numpy')
+    root = Path(__file__).resolve().parents[1]
+    env['PYTHONPATH'] = os.pathsep.join([str(root), env.get('PYTHONPATH', '')])
+    done = subprocess.run(
+        [sys.executable, '-c', _CHILD, json.dumps(calibration_to_dict(cal)),
+         str(tmp_path / 'm.npy'), str(tmp_path / 'r.npz')],
+        env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    warnings = [line for line in done.stderr.splitlines()
+                if 'compiled kernel unavailable' in line]
+    assert len(warnings) == 1, done.stderr
+    assert 'HAND_KINEMATICS_KERNEL=numpy' in warnings[0]
+    with np.load(tmp_path / 'r.npz') as data:
+        child = HandResult(fitted=False, **{k: data[k] for k in data.files})
+    assert_same(child, HandPipeline(cal, kernel='numpy').process(markers), 'environment')
+    assert_same(child, HandPipeline(cal, kernel='numba').process(markers), 'kernel')
+
+
+if __name__ == '__main__':
+    make_motion_calibration()
