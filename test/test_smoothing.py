@@ -107,10 +107,11 @@ def test_human_smoother_rebuilds_keypoints_from_filtered_angles():
         scale=0.01, size=(50, len(JOINTS)))
     q[20:25, JOINTS.index('index_pip_flex')] = np.nan
     smoother = HumanSmoother(cal, SMOOTHING_DEFAULTS)
-    hand = smoother.smooth(q, RATE)
+    times = np.arange(len(q)) / RATE
+    hand = smoother.smooth(q, times)
     direct = human_from_q(cal, hand.q)
     np.testing.assert_allclose(hand.tips, direct.tips, equal_nan=True)
     assert not hand.valid[22, 1] and hand.valid[30, 1]
     assert np.nanstd(np.diff(hand.q[30:], axis=0)) < np.nanstd(np.diff(q[30:], axis=0))
-    off = HumanSmoother(cal, None).smooth(q, RATE)
+    off = HumanSmoother(cal, None).smooth(q, times)
     np.testing.assert_array_equal(off.q, q)

@@ -279,3 +279,20 @@ def test_default_max_velocity_is_the_nodes():
     text = (ROOT / 'docs/retargeting.md').read_text(encoding='utf-8')
     cell = re.search(r'^\| `max_velocity` \| ([0-9.]+) rad/s \|', text, re.M).group(1)
     assert float(cell) == safety.DEFAULT_MAX_VELOCITY
+
+
+def test_smoothing_of_the_configuration_is_applied_unless_turned_off(work):
+    # The configuration's One-Euro filter (retargeting.smoothing; its effect is tested in
+    # test_smoothing.py) is applied to the human input unless --no-smoothing: the commands
+    # differ, by no more than the filter's lag allows.
+    commands = {}
+    for flag in ([], ['--no-smoothing']):
+        out = work / f'smooth{len(flag)}'
+        main(['retarget', *map(str, ROBOT), '--task', 'D2', '--duration', '2', '--seed', '2',
+              '--check', '--output', str(out), *flag])
+        commands[bool(flag)] = np.loadtxt(out / 'joints.csv', delimiter=',', skiprows=1)
+    smoothed, raw = commands[False], commands[True]
+    np.testing.assert_array_equal(smoothed[:, 0], raw[:, 0])
+    difference = np.abs(smoothed[:, 1:] - raw[:, 1:])
+    assert difference.max() > 1e-3
+    assert np.median(difference) < 0.05

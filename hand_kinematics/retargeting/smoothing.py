@@ -193,10 +193,23 @@ class HumanSmoother:
             q = self._filter(q, float(t))
         return human_from_q(self.calibration, q)
 
-    def smooth(self, q: np.ndarray, rate: float) -> HumanHand:
-        """Return the HumanHand of N frames ``q`` (N, 26) sampled at ``rate`` (Hz), in turn."""
+    def smooth(self, q: np.ndarray, times: np.ndarray) -> HumanHand:
+        """
+        Return the HumanHand of N frames, filtered in turn.
+
+        Parameters
+        ----------
+        q : ndarray, shape (N, 26)
+            Joint angles (rad).
+        times : ndarray, shape (N,)
+            Their times (s), increasing.
+
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        times = np.asarray(times, dtype=float).reshape(-1)
+        if len(times) != len(q):
+            raise ValueError(f'times: {len(times)} values for {len(q)} frames of q')
         if self._filter is None:
             return human_from_q(self.calibration, q)
-        out = np.array([self._filter(row, i / rate) for i, row in enumerate(q)])
+        out = np.array([self._filter(row, t) for row, t in zip(q, times)])
         return human_from_q(self.calibration, out)

@@ -98,6 +98,9 @@ def add_arguments(parser):
                         choices=('task_space', 'joint_mapping'))
     parser.add_argument('--duration', type=float, default=None, help='task duration (s)')
     parser.add_argument('--rate', type=float, default=50.0, help='sample rate (Hz)')
+    parser.add_argument('--no-smoothing', action='store_true',
+                        help="retarget the raw human angles (default: the configuration's "
+                             'smoothing, a One-Euro filter, as teleoperation does)')
     parser.add_argument('--frames', type=int, default=40,
                         help='pictures to draw (evenly spaced over the trial)')
     parser.add_argument('--png', action='store_true', help='write PNG files, not a GIF')
@@ -264,7 +267,7 @@ def load_trial(args) -> Trial:
     from hand_kinematics.io.results_csv import read_result_csv
     from hand_kinematics.pipeline import HandPipeline
     from hand_kinematics.retargeting import load_robot_hand, make_retargeter
-    from hand_kinematics.retargeting.keypoints import human_from_q
+    from hand_kinematics.retargeting.smoothing import HumanSmoother
     from hand_kinematics.simulator import simulate, TASKS
 
     rh = load_robot_hand(args.robot, args.robot_urdf)
@@ -295,7 +298,9 @@ def load_trial(args) -> Trial:
         time = trial.time
         q_human = HandPipeline(cal).process(trial.markers).q
         source = f'simulated {args.task} (seed {args.seed + 1})'
-    human = human_from_q(cal, q_human)
+    # The human input as teleoperation sees it: smoothed as the configuration says.
+    settings = None if getattr(args, 'no_smoothing', False) else rh.config.smoothing
+    human = HumanSmoother(cal, settings).smooth(q_human, time)
     rt = make_retargeter(rh, args.method, cal)
     q_robot = np.atleast_2d(rt.retarget(human))
     return Trial(np.asarray(time, dtype=float), q_robot, rh, f'{source}, {args.method}', cal,
