@@ -298,7 +298,10 @@ class Refiner:
         Return the model markers X-hat (N, 25, 3) in normalised {BH} of raw angles theta.
 
         The validation path of a calibration with tilted joint axes. NaN angles give NaN.
+        By the compiled kernel when this refiner uses it (same values to 1e-12).
         """
+        if self._constants is not None:
+            return refine_kernel.model_markers(self._constants, theta)
         n = len(theta)
         eye = np.broadcast_to(np.eye(3), (n, 3, 3))
         return self.model.evaluate(theta, eye, np.zeros((n, 3))).local

@@ -171,3 +171,17 @@ def test_kernel_option():
     for bad in ('cuda', 'Numba', '', None, 1):
         with pytest.raises(ValueError, match='kernel'):
             Refiner(cal, kernel=bad)
+
+
+def test_model_markers_equal_the_reference(oblique):
+    """The tilted validation path (``Refiner.model_markers``): NaN angles give NaN alike."""
+    cal, _ = oblique
+    rng = np.random.default_rng(5)
+    fast, slow = Refiner(cal, kernel='numba'), Refiner(cal, kernel='numpy')
+    theta = fast.theta_offset + rng.normal(0.0, 0.3, (30, len(fast.theta_offset)))
+    theta[rng.random(theta.shape) < 0.03] = np.nan
+    wide = np.concatenate([theta, theta], axis=1)        # a strided view, as the pipeline's
+    a, b = fast.model_markers(wide[:, :theta.shape[1]]), slow.model_markers(theta)
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_allclose(a, b, atol=1e-12, rtol=0.0)
+    assert np.isnan(a).any() and np.isfinite(a).any()

@@ -44,7 +44,8 @@ from hand_kinematics.kinematics.digit_model import tilt_matrices
 from hand_kinematics.model.names import DIGITS, JOINTS, LANDMARKS
 import numpy as np
 
-__all__ = ['KernelConstants', 'kernel_constants', 'PARALLEL_MIN_FRAMES', 'refine_frames']
+__all__ = ['KernelConstants', 'kernel_constants', 'KernelResult', 'model_markers',
+           'PARALLEL_MIN_FRAMES', 'refine_frames', 'warm_up']
 
 #: Largest sizes over the digits: joint groups, D-H rows and chain points.
 MAX_GROUPS = 4
@@ -473,11 +474,10 @@ def _normal_equations(local, axes, pivots, E_R, E_t, X, observed, n_groups, row_
             r2 = (v2 + E_t[2]) - X[lm, 2]
             _accumulate_E(v0, v1, v2, r0, r1, r2, A_EE, g_E)
             # d marker / d theta of each free row that moves it: E_R (axis x (X - pivot)).
-            for a in range(m):
-                row = free_rows[c, a]
-                if row_group[c, row] > seg_group[c, k]:
-                    Jq[0, a] = Jq[1, a] = Jq[2, a] = 0.0
-                    continue
+            # Those rows are the first mk free rows (rows of the groups up to the marker's).
+            mk = 0
+            while mk < m and row_group[c, free_rows[c, mk]] <= seg_group[c, k]:
+                row = free_rows[c, mk]
                 l0 = local[lm, 0] - pivots[c, row, 0]
                 l1 = local[lm, 1] - pivots[c, row, 1]
                 l2 = local[lm, 2] - pivots[c, row, 2]
@@ -485,11 +485,12 @@ def _normal_equations(local, axes, pivots, E_R, E_t, X, observed, n_groups, row_
                 x1 = axes[c, row, 2] * l0 - axes[c, row, 0] * l2
                 x2 = axes[c, row, 0] * l1 - axes[c, row, 1] * l0
                 for i in range(3):
-                    Jq[i, a] = E_R[i, 0] * x0 + E_R[i, 1] * x1 + E_R[i, 2] * x2
-            for a in range(m):
+                    Jq[i, mk] = E_R[i, 0] * x0 + E_R[i, 1] * x1 + E_R[i, 2] * x2
+                mk += 1
+            for a in range(mk):
                 j0, j1, j2 = Jq[0, a], Jq[1, a], Jq[2, a]
                 g_q[c, a] += j0 * r0 + j1 * r1 + j2 * r2
-                for b in range(m):
+                for b in range(a + 1):
                     D[c, a, b] += j0 * Jq[0, b] + j1 * Jq[1, b] + j2 * Jq[2, b]
                 # J_E^T Jq: [v x Jq, Jq].
                 A_Eq[c, 0, a] += v1 * j2 - v2 * j1
@@ -498,6 +499,9 @@ def _normal_equations(local, axes, pivots, E_R, E_t, X, observed, n_groups, row_
                 A_Eq[c, 3, a] += j0
                 A_Eq[c, 4, a] += j1
                 A_Eq[c, 5, a] += j2
+        for a in range(m):                       # D is symmetric: its upper triangle
+            for b in range(a + 1, m):
+                D[c, a, b] = D[c, b, a]
 
 
 @jit
@@ -802,6 +806,60 @@ def _refine_parallel(X, q, valid, steps, damping, tolerance, n_groups, dofs, row
                       steps_out)
 
 
+@jit
+def _model_markers(theta, n_groups, dofs, seg_group, joint_start, landmark, tilted, twist,
+                   base, lengths, h, tilt_zero, tilt_back, tilt_reference, d_poly, d_column,
+                   cluster, out):
+    """Write the local model markers (N, 25, 3) of raw angles theta (N, 26); d at q = 0."""
+    n_digits = n_groups.shape[0]
+    d_off = np.zeros((n_digits, dofs.shape[1]))
+    for c in range(n_digits):
+        for g in range(n_groups[c]):
+            if d_column[c, g] >= 0:
+                d_off[c, g] = d_poly[c, g, d_poly.shape[2] - 1]
+    points = np.empty((n_digits, dofs.shape[1] + 1, 3))
+    joint_R = np.empty((n_digits, dofs.shape[1], 3, 3))
+    axes = np.empty((n_digits, twist.shape[1], 3))
+    pivots = np.empty((n_digits, twist.shape[1], 3))
+    R = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    out[:, :, :] = np.nan
+    for t in range(theta.shape[0]):
+        _evaluate(theta[t], d_off, n_groups, dofs, seg_group, joint_start, landmark, tilted,
+                  twist, base, lengths, h, tilt_zero, tilt_back, tilt_reference, cluster,
+                  points, joint_R, axes, pivots, out[t], R, tmp)
+
+
+def model_markers(constants: KernelConstants, theta: np.ndarray) -> np.ndarray:
+    """
+    Return the model markers X-hat of raw angles (``Refiner.model_markers``) by the kernel.
+
+    Parameters
+    ----------
+    constants : KernelConstants
+        The calibration's packed model; a polynomial ``d_k(q_k)`` is taken at q = 0 (its
+        constant term), as ``refinement.geometries_from_calibration`` without q does.
+    theta : ndarray, shape (N, 26)
+        Raw D-H angles (rad); a NaN angle makes its digit's distal markers NaN.
+
+    Returns
+    -------
+    ndarray, shape (N, 25, 3)
+        In normalised {BH} (m): the cluster template and every digit's model markers; NaN
+        where a landmark is not modelled (BTx, BTy).
+
+    """
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    if theta.ndim != 2 or theta.shape[1] != len(JOINTS):
+        raise ValueError(f'model_markers: theta must be (N, {len(JOINTS)}), got {theta.shape}')
+    k = constants
+    out = np.empty((len(theta), len(LANDMARKS), 3))
+    _model_markers(theta, k.n_groups, k.dofs, k.seg_group, k.joint_start, k.landmark,
+                   k.tilted, k.twist, k.base, k.lengths, k.h, k.tilt_zero, k.tilt_back,
+                   k.tilt_reference, k.d_poly, k.d_column, k.cluster, out)
+    return out
+
+
 class KernelResult(NamedTuple):
     """
     Refined frames from the kernel (N frames), as ``Refiner.refine`` returns them.
@@ -896,7 +954,7 @@ def refine_frames(constants: KernelConstants, X: np.ndarray, q: np.ndarray,
 
 def warm_up(constants: KernelConstants) -> Tuple[float, ...]:
     """
-    Compile (or load from numba's cache) both batch kernels with one dummy frame each.
+    Compile (or load from numba's cache) every entry point with one dummy frame each.
 
     Returns
     -------
@@ -908,5 +966,6 @@ def warm_up(constants: KernelConstants) -> Tuple[float, ...]:
     q = np.zeros((1, len(JOINTS)))
     valid = np.ones((1, len(DIGITS)), dtype=np.bool_)
     bh2w = np.eye(4)[None]
+    model_markers(constants, q)
     return tuple(float(refine_frames(constants, X, q, valid, bh2w, 1, parallel=p).cost[0])
                  for p in (False, True))
