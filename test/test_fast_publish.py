@@ -224,3 +224,35 @@ def test_node_fast_publish_equals_message_path(ros_context, tmp_path, prefix):
         assert partial > 0  # some frames had invalid digits
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('side', ['right', 'left'])
+def test_tf_cor_frames_equal_model_forward(ros_context, tmp_path, side):
+    """The publisher's TF CoR frames (the URDF's joint tree) equal model_forward's, d(0)."""
+    from hand_kinematics.pipeline import model_forward
+    from hand_kinematics.ros.node import HandKinematicsNode
+    from hand_kinematics.urdf import joint_limits
+    s1 = simulate('S1', duration=0.5, seed=12, side=side)
+    cal = identify_reference(s1.markers, s1.hand_length, side)
+    path = tmp_path / 'calibration.yaml'
+    save_calibration(cal, str(path))
+    node = HandKinematicsNode(context=ros_context, parameter_overrides=[
+        Parameter('calibration_file', value=str(path)), Parameter('side', value=side),
+        Parameter('publish_markers_estimated', value=False)])
+    try:
+        publisher = node._publisher
+        assert publisher._fk is not None
+        limits = joint_limits()
+        lo = np.array([limits[j][0] for j in JOINTS])
+        hi = np.array([limits[j][1] for j in JOINTS])
+
+        class _Result:
+            pass
+
+        for q in np.random.default_rng(3).uniform(lo, hi, (20, len(JOINTS))):
+            result = _Result()
+            result.q = q[None]
+            expected = model_forward(publisher._cal, q[None], constant_offsets=True)[2]
+            np.testing.assert_allclose(publisher.model_frames(result), expected, atol=1e-9)
+    finally:
+        node.destroy_node()

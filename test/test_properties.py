@@ -512,6 +512,25 @@ def test_markers_from_parsed_follows_the_documented_rules(case):
         report.unknown or report.duplicates or report.nonfinite or report.other_frame)
 
 
+@settings(BASE, max_examples=80)
+@given(labelled_frames(), labelled_frames())
+def test_label_plan_cache_gives_the_uncached_result(case, other):
+    """With the node's LabelPlanCache, every frame converts as without it (layout changes)."""
+    cache = cv.LabelPlanCache()
+    resolvers = {}
+    for parsed, source, mapping, prefix, scale in (case, other, case, case, other):
+        key = (tuple(mapping.items()) if isinstance(mapping, dict) else tuple(mapping),
+               prefix)
+        resolver = resolvers.setdefault(key, cv.LabelResolver(mapping, prefix))
+        with np.errstate(over='ignore', invalid='ignore'):
+            expected, expected_report = cv.markers_from_parsed(
+                parsed, source, resolver=resolver, unit_scale=scale)
+            markers, report = cv.markers_from_parsed(
+                parsed, source, resolver=resolver, unit_scale=scale, cache=cache)
+        assert np.array_equal(_bits(markers), _bits(expected))
+        assert report == expected_report
+
+
 @settings(BASE, max_examples=60)
 @given(labelled_frames(coords=st.floats(-1e3, 1e3)), st.floats(1e-6, 1.0))
 def test_unit_scale_scales_every_published_marker(case, scale):

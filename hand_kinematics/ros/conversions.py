@@ -189,10 +189,98 @@ def live_markers(parsed: ParsedMarkers) -> Tuple[Optional[List[int]], List[int],
     return live, sorted(deleted), bad
 
 
+class _LabelPlan:
+    """What a MarkerArray's labels, frames and actions decide, whatever its positions."""
+
+    __slots__ = ('first', 'frame_id', 'live', 'deleted', 'bad_action', 'other_frame',
+                 'unknown', 'duplicates', 'rows', 'targets', 'all_targets')
+
+    def __init__(self, parsed: ParsedMarkers, labels: Sequence[str],
+                 resolver: LabelResolver) -> None:
+        frame_ids = getattr(parsed, 'frame_ids', None)
+        live, deleted, bad = live_markers(parsed)
+        self.deleted: List[str] = []
+        self.bad_action: List[str] = []
+        if live is None:
+            order = range(len(labels))
+            first = 0
+        else:
+            order = live
+            first = live[0] if live else None
+            self.deleted = [labels[k] for k in deleted]
+            self.bad_action = [labels[k] for k in bad]
+        self.first = first
+        self.live = len(order)
+        if first is None:
+            frame_id = ''
+        elif frame_ids is not None and first < len(frame_ids):
+            frame_id = frame_ids[first]
+        else:
+            frame_id = parsed.frame_id
+        self.frame_id = frame_id
+        self.other_frame: List[str] = []
+        self.unknown: List[str] = []
+        seen = {}
+        rows = []
+        targets = []
+        for k in order:
+            label = labels[k]
+            if frame_ids is not None and frame_ids[k] != frame_id:
+                self.other_frame.append(label)
+                continue
+            if len(label) > MAX_LABEL_LENGTH:
+                self.unknown.append(label)
+                continue
+            index = resolver(label)
+            if index < 0:
+                self.unknown.append(label)
+                continue
+            if index in seen:
+                seen[index] += 1
+                continue
+            seen[index] = 1
+            rows.append(k)
+            targets.append(index)
+        unique = [i for i, (k, t) in enumerate(zip(rows, targets)) if seen[t] == 1]
+        self.rows = np.array([rows[i] for i in unique], dtype=np.intp)
+        self.targets = np.array([targets[i] for i in unique], dtype=np.intp)
+        self.duplicates = [LANDMARKS[i] for i, n in seen.items() if n > 1]
+
+
+class LabelPlanCache:
+    """
+    The label plan of the last MarkerArray layout (:func:`markers_from_parsed`'s ``cache``).
+
+    A mocap stream sends the same labels, frames, ids and actions every frame; with a cache,
+    :func:`markers_from_parsed` resolves them once and then only copies the positions. The
+    key holds every input of the plan (labels, frame ids, ids, actions, the label source and
+    the resolver object), so a changed message or resolver is planned again.
+    """
+
+    def __init__(self) -> None:
+        self._key: Optional[tuple] = None
+        self._plan: Optional[_LabelPlan] = None
+
+    def plan(self, parsed: ParsedMarkers, label_source: str, labels: Sequence[str],
+             resolver: LabelResolver) -> _LabelPlan:
+        """Return the plan of ``parsed`` (the cached one if its layout is the last one)."""
+        frame_ids = getattr(parsed, 'frame_ids', None)
+        key = (label_source, id(resolver), tuple(labels),
+               None if frame_ids is None else tuple(frame_ids),
+               tuple(getattr(parsed, 'actions', ())), tuple(getattr(parsed, 'ids', ())))
+        if key != self._key or self._plan is None:
+            self._plan = _LabelPlan(parsed, labels, resolver)
+            self._key = key
+            self._resolver = resolver  # keeps id(resolver) unique while it is cached
+        return self._plan
+
+
 def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_map=(),
                         label_prefix: str = '', unit_scale: float = 1.0,
                         resolver: Optional[LabelResolver] = None,
-                        out: Optional[np.ndarray] = None) -> Tuple[np.ndarray, MarkerReport]:
+                        out: Optional[np.ndarray] = None,
+                        cache: Optional[LabelPlanCache] = None
+                        ) -> Tuple[np.ndarray, MarkerReport]:
     """
     Convert one parsed MarkerArray into the canonical (25, 3) marker array.
 
@@ -216,6 +304,9 @@ def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_m
         A prepared resolver (the node keeps one; faster than re-parsing ``label_map``).
     out : ndarray, shape (25, 3), optional
         Array to fill (e.g. a ring-buffer slot); a new one is allocated if omitted.
+    cache : LabelPlanCache, optional
+        Keeps the label plan of the last layout (the node keeps one): the same result,
+        without resolving the labels again while they repeat.
 
     Returns
     -------
@@ -229,69 +320,34 @@ def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_m
     if resolver is None:
         resolver = LabelResolver(label_map, label_prefix)
     labels = parsed.ns if label_source == 'ns' else parsed.text
+    positions = np.asarray(parsed.positions, dtype=float).reshape(-1, 3)
+    plan = (_LabelPlan(parsed, labels, resolver) if cache is None
+            else cache.plan(parsed, label_source, labels, resolver))
     markers = np.full((len(LANDMARKS), 3), np.nan) if out is None else out
     markers.fill(np.nan)
-    report = MarkerReport()
-    positions = np.asarray(parsed.positions, dtype=float).reshape(-1, 3)
-    frame_ids = getattr(parsed, 'frame_ids', None)
-    live, deleted, bad = live_markers(parsed)
-    if live is None:
-        order = range(len(labels))
-        first = 0
-    else:
-        order = live
-        first = live[0] if live else None
-        report.deleted = [labels[k] for k in deleted]
-        report.bad_action = [labels[k] for k in bad]
-    report.live = len(order)
-    if first is None:
-        frame_id = ''
-    elif frame_ids is not None and first < len(frame_ids):
-        frame_id = frame_ids[first]
-    else:
-        frame_id = parsed.frame_id
+    first = plan.first
     stamps = getattr(parsed, 'stamps', None)
     if first is None:
-        report.stamp = (0, 0)
+        stamp = (0, 0)
     elif stamps is not None and first < len(stamps):
-        report.stamp = (int(stamps[first][0]), int(stamps[first][1]))
+        stamp = (int(stamps[first][0]), int(stamps[first][1]))
     else:
-        report.stamp = (int(parsed.stamp_sec), int(parsed.stamp_nanosec))
-    report.frame_id = frame_id
-    seen = {}
-    rows = []
-    targets = []
-    for k in order:
-        label = labels[k]
-        if frame_ids is not None and frame_ids[k] != frame_id:
-            report.other_frame.append(label)
-            continue
-        if len(label) > MAX_LABEL_LENGTH:
-            report.unknown.append(label)
-            continue
-        index = resolver(label)
-        if index < 0:
-            report.unknown.append(label)
-            continue
-        if index in seen:
-            seen[index] += 1
-            continue
-        seen[index] = 1
-        rows.append(k)
-        targets.append(index)
-    if rows:
-        values = positions[rows] * unit_scale
+        stamp = (int(parsed.stamp_sec), int(parsed.stamp_nanosec))
+    report = MarkerReport(unknown=list(plan.unknown), duplicates=list(plan.duplicates),
+                          other_frame=list(plan.other_frame), deleted=list(plan.deleted),
+                          bad_action=list(plan.bad_action), live=plan.live,
+                          frame_id=plan.frame_id, stamp=stamp)
+    if len(plan.rows):
+        values = positions[plan.rows] * unit_scale
         finite = np.isfinite(values).all(axis=1)
-        for index, value, ok in zip(targets, values, finite):
-            if seen[index] > 1:
-                continue
-            if ok:
-                markers[index] = value
-            else:
-                report.nonfinite.append(LANDMARKS[index])
-    report.duplicates = [LANDMARKS[i] for i, n in seen.items() if n > 1]
+        if finite.all():
+            markers[plan.targets] = values
+        else:
+            markers[plan.targets[finite]] = values[finite]
+            report.nonfinite = [LANDMARKS[i] for i in plan.targets[~finite]]
     present = np.isfinite(markers).all(axis=1)
-    report.missing = [LANDMARKS[i] for i in np.flatnonzero(~present)]
+    if not present.all():
+        report.missing = [LANDMARKS[i] for i in np.flatnonzero(~present)]
     return markers, report
 
 
@@ -313,29 +369,38 @@ def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
 
     """
     R = np.asarray(R, dtype=float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    # Shepperd: the four candidate squares, take the largest per matrix (numerically safe).
-    t = np.stack([1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
-                  1.0 - m00 - m11 + m22, 1.0 + m00 + m11 + m22], axis=-1)
-    k = np.argmax(t, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))
-    s = 0.5 / np.sqrt(np.maximum(np.take_along_axis(t, k[..., None], -1)[..., 0], 1e-300))
-    r10, r01 = R[..., 1, 0], R[..., 0, 1]
-    r20, r02 = R[..., 2, 0], R[..., 0, 2]
-    r21, r12 = R[..., 2, 1], R[..., 1, 2]
-    cand = [
-        np.stack([t[..., 0], r01 + r10, r02 + r20, r21 - r12], -1),
-        np.stack([r01 + r10, t[..., 1], r12 + r21, r02 - r20], -1),
-        np.stack([r02 + r20, r12 + r21, t[..., 2], r10 - r01], -1),
-        np.stack([r21 - r12, r02 - r20, r10 - r01, t[..., 3]], -1),
-    ]
-    for i in range(4):
-        sel = k == i
-        q[sel] = cand[i][sel]
-    q *= s[..., None]
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    q[q[..., 3] < 0] *= -1.0
-    return q
+    shape = R.shape[:-2]
+    # Shepperd: the symmetric 4x4 matrix whose rows are the four candidate (scaled)
+    # quaternions, its diagonal the four candidate squares; per matrix, the row of the
+    # largest square is used (numerically safe). Its entries are linear in R: one product.
+    K = (R.reshape(-1, 9) @ _SHEPPERD_W + _SHEPPERD_C).reshape(-1, 4, 4)
+    n = np.arange(len(K))
+    k = np.argmax(K[:, _DIAG, _DIAG], axis=-1)
+    q = K[n, k]
+    q /= np.sqrt(np.einsum('ij,ij->i', q, q))[:, None]
+    q[q[:, 3] < 0] *= -1.0
+    return q.reshape(shape + (4,))
+
+
+def _shepperd_matrices():
+    """Return (W (9, 16), c (16,)): K.ravel() = R.ravel() @ W + c (quaternions_from_matrices)."""
+    # Entries of K as (constant, {flat index of R: sign}); x, y, z, w order.
+    d = {(0, 0): (1, {0: 1, 4: -1, 8: -1}), (1, 1): (1, {0: -1, 4: 1, 8: -1}),
+         (2, 2): (1, {0: -1, 4: -1, 8: 1}), (3, 3): (1, {0: 1, 4: 1, 8: 1}),
+         (0, 1): (0, {1: 1, 3: 1}), (0, 2): (0, {2: 1, 6: 1}), (0, 3): (0, {7: 1, 5: -1}),
+         (1, 2): (0, {5: 1, 7: 1}), (1, 3): (0, {2: 1, 6: -1}), (2, 3): (0, {3: 1, 1: -1})}
+    W = np.zeros((9, 16))
+    c = np.zeros(16)
+    for (i, j), (const, terms) in d.items():
+        for a, b in ((i, j), (j, i)):
+            c[4 * a + b] = const
+            for r, sign in terms.items():
+                W[r, 4 * a + b] = sign
+    return W, c
+
+
+_SHEPPERD_W, _SHEPPERD_C = _shepperd_matrices()
+_DIAG = np.arange(4)
 
 
 def quaternion_from_matrix(R: np.ndarray) -> Tuple[float, float, float, float]:
@@ -639,7 +704,7 @@ __all__ = [
     'ADD', 'COLOURS', 'DELETE', 'DELETEALL', 'DIGIT_COR_INDICES', 'DIGIT_JOINT_SLICES',
     'LabelResolver', 'live_markers', 'MAX_LABEL_LENGTH', 'MarkerReport', 'bh_transform',
     'joint_state_from_result', 'marker_array_from_positions',
-    'marker_array_from_result', 'markers_from_parsed', 'parse_label_map',
+    'LabelPlanCache', 'marker_array_from_result', 'markers_from_parsed', 'parse_label_map',
     'quaternion_from_matrix', 'quaternions_from_matrices', 'to_time', 'transform_from_matrix',
     'transform_poses_from_result', 'transforms_from_result', 'valid_joint_mask',
 ]

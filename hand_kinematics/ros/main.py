@@ -47,7 +47,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['FATAL_ERRORS', 'STOP_POLL', 'StopRequest', 'run_node']
+__all__ = ['events_executor', 'FATAL_ERRORS', 'STOP_POLL', 'StopRequest', 'run_node']
 
 #: Longest wait of one spin step (s): the most a stop request waits for the loop to see it.
 STOP_POLL = 0.1
@@ -90,6 +90,24 @@ class StopRequest:
         """Ignore the stop signals from now on (the node is stopped)."""
         for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
+
+
+def events_executor() -> Executor:
+    """
+    Return rclpy's EventsExecutor, or a SingleThreadedExecutor where rclpy has none.
+
+    The ``hand_kinematics_node``'s executor (docs/node.md, "Rates and latency"): at 1 kHz of
+    MarkerArrays it costs a fraction of the SingleThreadedExecutor's time per message (the
+    wait set is not rebuilt in Python for every callback). It is
+    ``rclpy.experimental.EventsExecutor`` in rclpy 9 (Kilted); it does not take guard
+    conditions, so the node uses none (``worker.BackgroundWorker`` wakes the executor with a
+    Future's done callback instead).
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # an rclpy without it (before Kilted)
+        return SingleThreadedExecutor()
+    return EventsExecutor()
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None,

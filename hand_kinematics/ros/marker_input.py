@@ -97,6 +97,7 @@ class MarkerInput:
         self._fast = bool(cfg['fast_reader'])
         self._reader = MarkerArrayReader(max_cached_bytes=MAX_MESSAGE_BYTES)
         self._resolver = self.make_resolver()
+        self._plans = conversions.LabelPlanCache()
         self._frame_id = None
         self._empty_frame_warned = False
         reliability = (ReliabilityPolicy.RELIABLE if cfg['qos_reliability'] == 'reliable'
@@ -162,7 +163,7 @@ class MarkerInput:
         try:
             markers, report = conversions.markers_from_parsed(
                 parsed, self._cfg['label_source'], resolver=self._resolver,
-                unit_scale=self._cfg['unit_scale'], out=buffer.next_slot())
+                unit_scale=self._cfg['unit_scale'], out=buffer.next_slot(), cache=self._plans)
         except ValueError as exc:
             diagnostics.reject('bad positions', f'dropped a MarkerArray: {exc}')
             return

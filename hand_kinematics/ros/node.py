@@ -36,8 +36,10 @@ The node wires small parts together, each taking the node the way tf2_ros's
   robot_description;
 * :class:`~hand_kinematics.ros.diagnostics.HandDiagnostics`: ``/diagnostics``.
 
-Threads: every callback runs in the executor's one thread; identifications run in a worker
-thread awaited by the service coroutines (``calibration_services``).
+Executor: ``rclpy.experimental.EventsExecutor`` (``main.events_executor``; measured against
+the others in docs/node.md). Threads: every callback runs in the executor's one thread;
+identifications run in a worker thread awaited by the service coroutines
+(``calibration_services``).
 """
 
 from typing import Any, List, Optional, Tuple
@@ -50,7 +52,7 @@ from hand_kinematics.ros.calibration_store import CalibrationStore
 from hand_kinematics.ros.diagnostics import HandDiagnostics, NodeState
 from hand_kinematics.ros.frame_buffer import FrameBuffer
 from hand_kinematics.ros.hand_model import active_prefix, HandModel, PipelineSettings
-from hand_kinematics.ros.main import run_node
+from hand_kinematics.ros.main import events_executor, run_node
 from hand_kinematics.ros.marker_input import MarkerInput
 from hand_kinematics.ros.node_parameters import (  # noqa: F401 - PARAMETERS is re-exported
     default_calibration_path, PARAMETERS, validate_parameter)
@@ -192,7 +194,7 @@ class HandKinematicsNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the node until Ctrl-C or SIGTERM (console script ``hand_kinematics_node``)."""
-    return run_node(HandKinematicsNode, args)
+    return run_node(HandKinematicsNode, args, make_executor=events_executor)
 
 
 if __name__ == '__main__':

@@ -26,8 +26,11 @@ For one frame, all stamped with the incoming marker stamp:
   the calibrated model's forward kinematics at the published joint angles, with the skeletal
   offsets d at their q = 0 values (``pipeline.model_forward(cal, q,
   constant_offsets=True)``): exactly the generated URDF's forward kinematics, so rviz's hand
-  model (robot_state_publisher) and the TF frames agree. The measured (closed-form) CoRs
-  are on ``~/markers_estimated``;
+  model (robot_state_publisher) and the TF frames agree. They are evaluated on the URDF's
+  own joint tree (:class:`~hand_kinematics.ros.urdf_fk.UrdfForwardKinematics`, ~0.05 ms
+  instead of ~0.6 ms for ``model_forward``; the same frames to 1e-10), read from
+  ``urdf.urdf_from_calibration`` when the model is set (``model_forward`` if that fails).
+  The measured (closed-form) CoRs are on ``~/markers_estimated``;
 * ``~/markers_estimated`` (throttled): the measured markers, X-hat and the measured CoRs.
 
 ``/tf_static`` holds ``{prefix}bh -> {prefix}bt`` (:class:`~hand_kinematics.ros.tf.
@@ -46,6 +49,8 @@ from hand_kinematics.ros import conversions
 from hand_kinematics.ros.templates import JointStateTemplate, TemplateCache, TFMessageTemplate
 from hand_kinematics.ros.tf import (
     serialized_sender, StaticTransformPublisher, TransformBroadcaster)
+from hand_kinematics.ros.urdf_fk import UrdfForwardKinematics
+from hand_kinematics.urdf import bone_link_name, urdf_from_calibration
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -77,6 +82,7 @@ class ResultPublisher:
             self._tf)
         self._tf_static = StaticTransformPublisher(node)
         self._cal: Optional[Calibration] = None
+        self._fk: Optional[UrdfForwardKinematics] = None
         self._last_estimated = -np.inf
         self.set_prefix(prefix)
 
@@ -97,7 +103,15 @@ class ResultPublisher:
         """Publish with ``cal`` (None: before identification) and send the static bh -> bt."""
         self._cal = cal
         self.set_prefix(prefix)
+        self._fk = None
         if cal is not None:
+            try:
+                self._fk = UrdfForwardKinematics(
+                    urdf_from_calibration(cal, prefix), self._joint_names,
+                    [bone_link_name(c, prefix) for c in CORS])
+            except (ValueError, TypeError, KeyError, IndexError) as exc:
+                self._node.get_logger().warning(
+                    f'TF CoR frames from model_forward (the URDF could not be read: {exc})')
             stamp = self._node.get_clock().now().to_msg()
             self._tf_static.sendTransform([conversions.transform_from_matrix(
                 cal.bt2bh, stamp, prefix + 'bh', prefix + 'bt')])
@@ -120,6 +134,8 @@ class ResultPublisher:
 
     def model_frames(self, result: HandResult) -> np.ndarray:
         """Return the (1, 15, 4, 4) CoR frames TF publishes: the URDF's FK at ``result.q``."""
+        if self._fk is not None:
+            return self._fk(result.q[0])[None]
         return model_forward(self._cal, result.q[:1], constant_offsets=True)[2]
 
     def publish(self, result: HandResult, markers: np.ndarray, stamp: Tuple[int, int],

@@ -19,10 +19,13 @@ One job at a time off the executor thread, awaited by a coroutine service callba
 A service callback that must do seconds of work (an identification, fsync'd saves) starts it
 with :meth:`BackgroundWorker.start` and ``await``s the returned ``rclpy.task.Future``. The
 function runs in a daemon thread on copies of the data; when it ends, the thread sets the
-Future and triggers a guard condition, which wakes the executor so that the awaiting
-callback resumes at once, in the executor thread, where it installs the result. Meanwhile
-the executor keeps running every other callback (marker frames, other service calls, which
-see :attr:`BackgroundWorker.busy` and answer "busy").
+Future. The Future belongs to the node's executor and has a done callback, so setting it
+hands that callback to the executor (``Executor.create_task``, which wakes the executor's
+wait): the awaiting callback resumes at once, in the executor thread, where it installs the
+result. This works with every rclpy executor, also ``rclpy.experimental.EventsExecutor``,
+which the node uses and which refuses guard conditions (a guard condition was the wake-up
+before). Meanwhile the executor keeps running every other callback (marker frames, other
+service calls, which see :attr:`BackgroundWorker.busy` and answer "busy").
 """
 
 import threading
@@ -30,6 +33,7 @@ import time
 from typing import Any, Callable, Optional
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -44,13 +48,15 @@ class Job:
     ----------
     what : str
         What it does, for "busy" answers and the diagnostics.
+    executor : rclpy.executors.Executor, optional
+        The executor that runs the Future's done callbacks (the node's).
 
     """
 
-    def __init__(self, what: str) -> None:
+    def __init__(self, what: str, executor: Optional[Executor] = None) -> None:
         self.what = what
         self.started = time.monotonic()
-        self.future: Future = Future()
+        self.future: Future = Future(executor=executor)
 
     def describe(self) -> str:
         """Return what the job does and how long it has run."""
@@ -64,18 +70,15 @@ class BackgroundWorker:
     Parameters
     ----------
     node : rclpy.node.Node
-        The node (its guard condition wakes the executor).
-    callback_group : rclpy.callback_groups.CallbackGroup
-        Group of the guard condition (the services' reentrant group).
+        The node (its executor is woken when a job ends).
+    callback_group : rclpy.callback_groups.CallbackGroup, optional
+        Kept for the callers' sake (the services' reentrant group); nothing is created in it.
 
     """
 
-    def __init__(self, node: Node, callback_group: CallbackGroup) -> None:
+    def __init__(self, node: Node, callback_group: Optional[CallbackGroup] = None) -> None:
+        self._node = node
         self._job: Optional[Job] = None
-        # Triggered by the worker thread when a job ends: wakes the executor so that the
-        # awaiting service callback resumes at once.
-        self._wake = node.create_guard_condition(self.on_job_done,
-                                                 callback_group=callback_group)
 
     @property
     def job(self) -> Optional[Job]:
@@ -106,18 +109,16 @@ class BackgroundWorker:
         """
         if self._job is not None:
             raise RuntimeError(self.busy)
-        job = Job(what)
-        wake = self._wake
+        job = Job(what, self._node.executor)
+        # Setting the Future from the worker thread hands this callback to the executor
+        # (create_task), which wakes it: the awaiting service callback resumes at once.
+        job.future.add_done_callback(self.on_job_done)
 
         def work():
             try:
                 job.future.set_result(function(*args, **kwargs))
             except BaseException as exc:  # noqa: B902 - handed to the awaiting callback
                 job.future.set_exception(exc)
-            try:
-                wake.trigger()
-            except Exception:  # noqa: BLE001 - the node was destroyed meanwhile
-                pass
 
         self._job = job
         threading.Thread(target=work, name=f'hand_kinematics: {what}', daemon=True).start()
@@ -128,5 +129,5 @@ class BackgroundWorker:
         if self._job is job:
             self._job = None
 
-    def on_job_done(self) -> None:
-        """Wake-up from the worker thread: the awaiting service callback resumes."""
+    def on_job_done(self, future: Future) -> None:
+        """Run by the executor when a job's Future is set: the awaiting callback resumes."""
