@@ -31,7 +31,13 @@ code stays the readable reference; a test holds the two equal to 1e-9.
 
 Each frame is independent: one function (``_refine_frame``) does one frame, and the serial
 and the parallel (``prange``) batch run it unchanged, so results do not depend on which ran.
-The model's constants are packed once per calibration (:func:`kernel_constants`).
+The model's constants are packed once per calibration (:func:`kernel_constants`). The same
+model evaluation also serves the tilted validation path (:func:`model_markers`,
+``Refiner.model_markers``).
+
+Timing (``benchmarks/bench_refine_kernel.py``): a refined frame in tens of microseconds
+(numpy: about 5-9 ms); the first compile takes tens of seconds, after which numba's cache
+(``cache=True``) loads in milliseconds.
 
 Callers check ``compiled.kernel_available()`` first: without numba the functions here are
 plain Python (correct, but far slower than the numpy reference).
@@ -924,7 +930,8 @@ def refine_frames(constants: KernelConstants, X: np.ndarray, q: np.ndarray,
     tolerance : float
         Relative cost change below which a frame has converged.
     parallel : bool, optional
-        Run the frames on every core; default for batches of ``PARALLEL_MIN_FRAMES`` or more.
+        Run the frames on every core; default for batches of ``PARALLEL_MIN_FRAMES`` or more
+        where numba's threading layer is thread-safe (TBB or OpenMP; after ``warm_up``).
 
     Returns
     -------
@@ -946,10 +953,25 @@ def refine_frames(constants: KernelConstants, X: np.ndarray, q: np.ndarray,
         np.empty((n, len(LANDMARKS), 3)), np.empty((n, len(JOINTS))), np.empty((n, 4, 4)),
         np.empty((n, len(LANDMARKS), 3)), np.empty(n), np.empty(n, dtype=np.int64))
     if parallel is None:
-        parallel = n >= PARALLEL_MIN_FRAMES
+        parallel = n >= PARALLEL_MIN_FRAMES and _threads_safe()
     run = _refine_parallel if parallel else _refine_serial
     run(X, q, valid, int(steps), float(damping), float(tolerance), *constants, bh2w, *out)
     return out
+
+
+def _threads_safe() -> bool:
+    """
+    Return True if numba's threading layer may be launched from several threads at once.
+
+    The ``workqueue`` layer (used where neither TBB nor OpenMP is available) is not: the
+    pipeline may be called from several threads (the ROS node), so batches then run serially
+    unless ``parallel=True`` is asked for. Unknown before the first parallel launch (False).
+    """
+    try:
+        import numba
+        return numba.threading_layer() != 'workqueue'
+    except Exception:  # noqa: BLE001 - no parallel launch yet, or numba missing
+        return False
 
 
 def warm_up(constants: KernelConstants) -> Tuple[float, ...]:
