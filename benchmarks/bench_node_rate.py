@@ -247,6 +247,9 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
         line = pub.stdout.readline().split()
         t1, c1, rss1 = time.monotonic(), live_node.cpu_seconds(node.pid), \
             live_node.rss_kib(node.pid)
+        others = sorted({n for n, _ in receiver.node.get_node_names_and_namespaces()}
+                        - {'hand_kinematics_node', 'hk_bench_rate_publisher',
+                           'hk_bench_rate_receiver'})
         time.sleep(0.5)  # the last JointStates
         pub.wait(5.0)
         sent = int(line[1]) if line and line[0] == 'sent' else 0
@@ -258,6 +261,12 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
         node_log.close()
     lat = receiver.latencies()
     recv = len(lat)
+    if others:
+        print(f'  warning: other ROS nodes on this domain during the case: {others} (set '
+              'another ROS_DOMAIN_ID for clean numbers)', flush=True)
+    if not recv:
+        print(f'  no JointState received: see the node log (--logs DIR), and whether DDS '
+              f'discovery worked (node_{tag}.log)', flush=True)
     if receiver.foreign:
         print(f'  ({receiver.foreign} JointStates with a stamp outside the case ignored)')
     pct = (lambda p: float(np.percentile(lat, p)) if recv else float('nan'))
@@ -299,9 +308,10 @@ def main(argv=None):
     import inspect
 
     print(live_node.describe_machine())
+    options = list(inspect.signature(HandPipeline).parameters)[1:]
     print(f'numba kernel available: {compiled.kernel_available()}; HandPipeline options: '
-          f'{", ".join(list(inspect.signature(HandPipeline).parameters)[1:])}; '
-          f'pipeline {"STUBBED (benchmark only)" if args.stub_pipeline else "real"}')
+          f'{", ".join(options)}; pipeline '
+          f'{"STUBBED (benchmark only)" if args.stub_pipeline else "real"}')
     print(f'targets (issue 12): dropped <= {TARGET_DROPPED:g} %, p99 <= {TARGET_P99:g} ms '
           '(marker stamp to JointState receipt)', flush=True)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -324,6 +334,9 @@ def main(argv=None):
         out_dir.mkdir(parents=True, exist_ok=True)
         calibration = out_dir / 'calibration.yaml'
         _make_calibration(calibration, args.seed)
+        from hand_kinematics.calibration import load_calibration
+        kernel = getattr(HandPipeline(load_calibration(calibration)), 'kernel', 'n/a')
+        print(f"the node's HandPipeline runs: kernel={kernel!r} (the default options)")
         print(header, flush=True)
         try:
             for executor in args.executor:

@@ -121,12 +121,14 @@ class UrdfForwardKinematics:
         self._moving = np.flatnonzero(columns >= 0)
         self._columns = columns[self._moving]
         axes = np.array(axes).reshape(-1, 3)[self._moving]
-        # Rodrigues: R = I + sin(q) K + (1 - cos(q)) K^2, K the cross-product matrix of axis.
+        # Rodrigues: R = I + sin(q) K + (1 - cos(q)) K^2, K the cross-product matrix of
+        # the axis; so origin @ R = O + sin(q) O K + (1 - cos(q)) O K^2, three constants.
         K = np.zeros((len(axes), 3, 3))
         K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
         K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
-        self._K = K
-        self._K2 = K @ K
+        rot = self._origins[self._moving, :3, :3]
+        self._terms = np.stack([rot, rot @ K, rot @ K @ K], axis=1)  # (moving, 3, 3, 3)
+        self._weights = np.ones((len(axes), 3))
         parents = np.array(parents, dtype=int)
         depths = np.array(depths, dtype=int)
         # One batched product per tree depth: frames[child] = frames[parent] @ local[joint].
@@ -150,13 +152,12 @@ class UrdfForwardKinematics:
 
         """
         angles = np.asarray(q, dtype=float)[self._columns]
+        weights = self._weights
+        np.sin(angles, out=weights[:, 1])
+        np.cos(angles, out=weights[:, 2])
+        np.subtract(1.0, weights[:, 2], out=weights[:, 2])
         local = self._origins.copy()
-        R = self._K * np.sin(angles)[:, None, None] + self._K2 * (1.0 - np.cos(angles))[
-            :, None, None]
-        R[:, 0, 0] += 1.0
-        R[:, 1, 1] += 1.0
-        R[:, 2, 2] += 1.0
-        local[self._moving, :3, :3] = local[self._moving, :3, :3] @ R
+        local[self._moving, :3, :3] = np.einsum('jk,jkab->jab', weights, self._terms)
         frames = np.empty((self._n + 1, 4, 4))
         frames[0] = np.eye(4)
         for joints, parents in self._levels:
