@@ -254,67 +254,79 @@ def _turn_of(x, y, free, fixed):
 
 
 @jit
-def _chain_inverse(local, twist_a, twist_b, rules, locked, one, c, angles, a_out, b_out,
-                   L_out, d_out, flex_out, joint_out, rows):
+def _chains_inverse(local, twist_a, twist_b, rules, locked, one, angles, a_out, b_out, L_out,
+                    d_out, flex_out, joint_out, rows):
     """
-    Closed-form inverse of chain ``c`` (``StackedChains.inverse``, one chain, one frame).
+    Closed-form inverse of all chains (``StackedChains.inverse``, one frame).
 
-    ``local`` (G + 1, 3): chain points in the chain's base frame, the base point at the
-    origin (point 0 is not read). Writes the raw angles a, b (G,) (only if ``angles``), L, d
-    (G,) and the flexion and joint frames' rows (G, 3, 3). ``rows`` (G + 3, 3) is scratch:
-    the next point, the bones and the rows of the current rotation, turned in place.
+    ``local`` (C, G + 1, 3): each chain's points in its base frame, the base point at the
+    origin (point 0 is not read). Writes the raw angles a, b (C, G) (only if ``angles``), L,
+    d (C, G) and the flexion and joint frames' rows (C, G, 3, 3). ``rows`` (C, G + 3, 3) is
+    scratch: the next point, the bones and the rows of the current rotation, turned in
+    place. The chains are independent: each group step runs over all of them, so that their
+    (latency-bound) steps overlap.
     """
-    n_g = L_out.shape[0]
-    for r in range(n_g):
-        for j in range(3):
-            rows[r, j] = local[r + 1, j] - (local[r, j] if r > 0 else 0.0)
-    for i in range(3):
-        for j in range(3):
-            rows[n_g + i, j] = 1.0 if i == j else 0.0
+    n_c, n_g = L_out.shape
     n_rows = n_g + 3
-    for g in range(n_g):
-        x, y = rows[g, 0], rows[g, 1]
-        free, fixed = rules[0, c, g], rules[1, c, g]
-        if angles:
-            a_out[g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
-        ct, st = _turn_of(x, y, free, fixed)
-        wc, ws = twist_a[c, g, 0], twist_a[c, g, 1]
-        for r in range(g, n_rows):
-            u, v = rows[r, 0], rows[r, 1]                       # Rz(a)
-            rows[r, 0] = u * ct - v * st
-            rows[r, 1] = u * st + v * ct
-            u, v = rows[r, 1], rows[r, 2]                       # W: flexion frame
-            rows[r, 1] = u * wc - v * ws
-            rows[r, 2] = u * ws + v * wc
+    for c in range(n_c):
+        for r in range(n_g):
+            for j in range(3):
+                rows[c, r, j] = local[c, r + 1, j] - (local[c, r, j] if r > 0 else 0.0)
         for i in range(3):
             for j in range(3):
-                flex_out[g, i, j] = rows[n_g + i, j]
-        x, y = rows[g, 0], rows[g, 1]
-        free, fixed = rules[2, c, g], rules[3, c, g]
-        if angles:
-            b_out[g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
-        ct, st = _turn_of(x, y, free, fixed)
-        for r in range(g, n_rows):
-            u, v = rows[r, 0], rows[r, 1]                       # Rz(b): joint frame
-            rows[r, 0] = u * ct - v * st
-            rows[r, 1] = u * st + v * ct
-        for i in range(3):
-            for j in range(3):
-                joint_out[g, i, j] = rows[n_g + i, j]
-        if g + 1 < n_g:
-            if locked[g]:
-                # The part of the next point the bone does not reach starts the next bone.
-                rows[g + 1, 0] += rows[g, 0] - rows[g, 0]
-                rows[g + 1, 1] += rows[g, 1]
-                rows[g + 1, 2] += rows[g, 2] - rows[g, 2] * one[c, g]
-            wc, ws = twist_b[c, g, 0], twist_b[c, g, 1]
-            for r in range(g + 1, n_rows):
-                u, v = rows[r, 1], rows[r, 2]                   # closing twist
-                rows[r, 1] = u * wc - v * ws
-                rows[r, 2] = u * ws + v * wc
+                rows[c, n_g + i, j] = 1.0 if i == j else 0.0
     for g in range(n_g):
-        L_out[g] = rows[g, 0]
-        d_out[g] = rows[g, 2] * one[c, g]
+        for c in range(n_c):
+            x, y = rows[c, g, 0], rows[c, g, 1]
+            free, fixed = rules[0, c, g], rules[1, c, g]
+            if angles:
+                a_out[c, g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
+            ct, st = _turn_of(x, y, free, fixed)
+            # Identity turns (one-DoF groups' a and W, pads) are skipped: exact for finite
+            # rows.
+            if ct != 1.0 or st != 0.0:
+                for r in range(g, n_rows):
+                    u, v = rows[c, r, 0], rows[c, r, 1]             # Rz(a)
+                    rows[c, r, 0] = u * ct - v * st
+                    rows[c, r, 1] = u * st + v * ct
+            wc, ws = twist_a[c, g, 0], twist_a[c, g, 1]
+            if wc != 1.0 or ws != 0.0:
+                for r in range(g, n_rows):
+                    u, v = rows[c, r, 1], rows[c, r, 2]             # W: flexion frame
+                    rows[c, r, 1] = u * wc - v * ws
+                    rows[c, r, 2] = u * ws + v * wc
+            for i in range(3):
+                for j in range(3):
+                    flex_out[c, g, i, j] = rows[c, n_g + i, j]
+            x, y = rows[c, g, 0], rows[c, g, 1]
+            free, fixed = rules[2, c, g], rules[3, c, g]
+            if angles:
+                b_out[c, g] = math.atan2(y, x) * free + fixed if free != 0.0 else fixed
+            ct, st = _turn_of(x, y, free, fixed)
+            if ct != 1.0 or st != 0.0:
+                for r in range(g, n_rows):
+                    u, v = rows[c, r, 0], rows[c, r, 1]             # Rz(b): joint frame
+                    rows[c, r, 0] = u * ct - v * st
+                    rows[c, r, 1] = u * st + v * ct
+            for i in range(3):
+                for j in range(3):
+                    joint_out[c, g, i, j] = rows[c, n_g + i, j]
+            if g + 1 < n_g:
+                if locked[g]:
+                    # The part of the next point the bone does not reach starts the next bone.
+                    rows[c, g + 1, 0] += rows[c, g, 0] - rows[c, g, 0]
+                    rows[c, g + 1, 1] += rows[c, g, 1]
+                    rows[c, g + 1, 2] += rows[c, g, 2] - rows[c, g, 2] * one[c, g]
+                wc, ws = twist_b[c, g, 0], twist_b[c, g, 1]
+                if wc != 1.0 or ws != 0.0:
+                    for r in range(g + 1, n_rows):
+                        u, v = rows[c, r, 1], rows[c, r, 2]         # closing twist
+                        rows[c, r, 1] = u * wc - v * ws
+                        rows[c, r, 2] = u * ws + v * wc
+    for c in range(n_c):
+        for g in range(n_g):
+            L_out[c, g] = rows[c, g, 0]
+            d_out[c, g] = rows[c, g, 2] * one[c, g]
 
 
 @jit
@@ -496,22 +508,22 @@ def _planes(R, frame, px, py):
 
 
 @jit
-def _skeletal(k, cors, c, angles, a, b, L, d, flex, joint, local, rows):
-    """Skeletal inverse of chain ``c`` from its CoR chain (G + 1, 3) in {BH}."""
-    n_p = cors.shape[0]
-    R = k.R_skeletal[c]
-    if k.found_first[c]:
-        o = k.o_skeletal[c]
-        o0, o1, o2 = o[0], o[1], o[2]
-    else:
-        bp = k.base_point[c]
-        o0, o1, o2 = cors[bp, 0], cors[bp, 1], cors[bp, 2]
-    for p in range(n_p):
-        v0, v1, v2 = cors[p, 0] - o0, cors[p, 1] - o1, cors[p, 2] - o2
-        for j in range(3):
-            local[p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
-    _chain_inverse(local, k.twist_a, k.twist_b, k.skeletal_rules, k.skeletal_locked, k.one,
-                   c, angles, a, b, L, d, flex, joint, rows)
+def _skeletal(k, cors, angles, a, b, L, d, flex, joint, local, rows):
+    """Skeletal inverse of all chains from their CoR chains (C, G + 1, 3) in {BH}."""
+    n_c, n_p = cors.shape[0], cors.shape[1]
+    for c in range(n_c):
+        R = k.R_skeletal[c]
+        if k.found_first[c]:
+            o0, o1, o2 = k.o_skeletal[c, 0], k.o_skeletal[c, 1], k.o_skeletal[c, 2]
+        else:
+            bp = k.base_point[c]
+            o0, o1, o2 = cors[c, bp, 0], cors[c, bp, 1], cors[c, bp, 2]
+        for p in range(n_p):
+            v0, v1, v2 = cors[c, p, 0] - o0, cors[c, p, 1] - o1, cors[c, p, 2] - o2
+            for j in range(3):
+                local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
+    _chains_inverse(local, k.twist_a, k.twist_b, k.skeletal_rules, k.skeletal_locked, k.one,
+                    angles, a, b, L, d, flex, joint, rows)
 
 
 # ---------------------------------------------------------------------------- one frame
@@ -557,15 +569,15 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
         digit_valid[i, c] = ok
     # Surface pass.
     pts = np.empty((n_c, n_g + 1, 3))
-    local = np.empty((n_g + 1, 3))
-    rows = np.empty((n_g + 3, 3))
-    L = np.empty(n_g)
+    local = np.empty((n_c, n_g + 1, 3))
+    rows = np.empty((n_c, n_g + 3, 3))
+    L = np.empty((n_c, n_g))
     flex = np.empty((n_c, n_g, 3, 3))
-    joint = np.empty((n_g, 3, 3))
-    cor_local = np.empty((n_g + 1, 3))
+    joint = joint_R[i]
     px = np.empty(3)
     py = np.empty(3)
     gap = gaps[i]
+    chains = cors[i]
     for c in range(n_c):
         for p in range(n_g + 1):
             if p == 0 and k.marker_less[c]:
@@ -579,32 +591,33 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
             v0, v1, v2 = pts[c, p, 0] - pts[c, 0, 0], pts[c, p, 1] - pts[c, 0, 1], \
                 pts[c, p, 2] - pts[c, 0, 2]
             for j in range(3):
-                local[p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
-        _chain_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
-                       c, True, surf_a[i, c], surf_b[i, c], L, skel_d[i, c], flex[c], joint,
-                       rows)
-        cor_local[:, :] = local
+                local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
+    _chains_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
+                    True, surf_a[i], surf_b[i], L, skel_d[i], flex, joint, rows)
+    for c in range(n_c):
+        cor_local = chains[c]
+        cor_local[:, :] = local[c]
         for s in range(n_k):
             g = k.cor_groups[s]
-            F = flex[c, g]
             for j in range(3):
-                px[j] = F[j, 0]
-                py[j] = F[j, 1]
-            gap[s, c] = _cor_in_plane(cor_local[g + 1], px, py, local[g], k.marker_sq[c, g],
-                                      k.difference[c, g], cor_local[g])
+                px[j] = flex[c, g, j, 0]
+                py[j] = flex[c, g, j, 1]
+            gap[s, c] = _cor_in_plane(cor_local[g + 1], px, py, local[c, g],
+                                      k.marker_sq[c, g], k.difference[c, g], cor_local[g])
+        # Back to {BH}: R v + the base point (in place: each point is read before written).
+        R = k.R_surface[c]
         for p in range(n_g + 1):
             v0, v1, v2 = cor_local[p, 0], cor_local[p, 1], cor_local[p, 2]
             for j in range(3):
-                cors[i, c, p, j] = (R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2
-                                    + pts[c, 0, j])
+                cor_local[p, j] = (R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2
+                                   + pts[c, 0, j])
     # Skeletal passes.
-    for c in range(n_c):
-        _skeletal(k, cors[i, c], c, refinements == 0, skel_a[i, c], skel_b[i, c], L,
-                  skel_d[i, c], flex[c], joint_R[i, c], local, rows)
+    _skeletal(k, chains, refinements == 0, skel_a[i], skel_b[i], L, skel_d[i], flex, joint,
+              local, rows)
     for pass_ in range(refinements):
         for c in range(n_c):
             R = k.R_skeletal[c]
-            chain = cors[i, c]
+            chain = chains[c]
             if proximal:
                 for s in range(n_k):
                     g = k.cor_groups[n_k - 1 - s]
@@ -614,7 +627,7 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
                             for j in range(3):
                                 chain[g, j] = k.o_skeletal[c, j]
                             continue
-                    _planes(R, joint_R[i, c, g - 1], px, py)
+                    _planes(R, joint[c, g - 1], px, py)
                     gap[s, c] = _cor_in_plane(chain[g - 1], px, py, pts[c, g],
                                               k.marker_sq[c, g], k.difference_up[c, g],
                                               chain[g])
@@ -626,8 +639,8 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
                     gap[s, c] = _cor_in_plane(chain[g + 1], px, py, pts[c, g],
                                               k.marker_sq[c, g], k.difference[c, g],
                                               chain[g])
-            _skeletal(k, chain, c, pass_ + 1 == refinements, skel_a[i, c], skel_b[i, c], L,
-                      skel_d[i, c], flex[c], joint_R[i, c], local, rows)
+        _skeletal(k, chains, pass_ + 1 == refinements, skel_a[i], skel_b[i], L, skel_d[i],
+                  flex, joint, local, rows)
 
 
 @jit
@@ -665,15 +678,18 @@ def _forward(k, a, b, c, hats, rows, frames, local):
         cb, sb = _trig(-b[g])
         wc, ws = k.twist_a[c, g, 0], k.twist_a[c, g, 1]
         for r in range(3):
-            u, v = rows[r, 0], rows[r, 1]                       # Rz(a)
-            rows[r, 0] = u * ca - v * sa
-            rows[r, 1] = u * sa + v * ca
-            u, v = rows[r, 1], rows[r, 2]                       # W
-            rows[r, 1] = u * wc - v * ws
-            rows[r, 2] = u * ws + v * wc
-            u, v = rows[r, 0], rows[r, 1]                       # Rz(b)
-            rows[r, 0] = u * cb - v * sb
-            rows[r, 1] = u * sb + v * cb
+            if ca != 1.0 or sa != 0.0:
+                u, v = rows[r, 0], rows[r, 1]                   # Rz(a)
+                rows[r, 0] = u * ca - v * sa
+                rows[r, 1] = u * sa + v * ca
+            if wc != 1.0 or ws != 0.0:
+                u, v = rows[r, 1], rows[r, 2]                   # W
+                rows[r, 1] = u * wc - v * ws
+                rows[r, 2] = u * ws + v * wc
+            if cb != 1.0 or sb != 0.0:
+                u, v = rows[r, 0], rows[r, 1]                   # Rz(b)
+                rows[r, 0] = u * cb - v * sb
+                rows[r, 1] = u * sb + v * cb
         for r in range(3):
             for j in range(3):
                 frames[g, r, j] = rows[r, j]
@@ -684,7 +700,7 @@ def _forward(k, a, b, c, hats, rows, frames, local):
         local[g, 0], local[g, 1], local[g, 2] = p0, p1, p2
         if g + 1 < n_g:
             wc, ws = k.twist_b[c, g, 0], k.twist_b[c, g, 1]
-            for r in range(3):
+            for r in range(3 if wc != 1.0 or ws != 0.0 else 0):
                 u, v = rows[r, 1], rows[r, 2]                   # closing twist
                 rows[r, 1] = u * wc - v * ws
                 rows[r, 2] = u * ws + v * wc
