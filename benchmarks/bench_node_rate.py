@@ -227,10 +227,14 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
     node, node_log = _spawn(argv + _ros_args(params), out_dir / f'node_{tag}.log')
     pub = None
     try:
-        deadline = time.monotonic() + 30.0
-        while receiver.node.count_publishers('joint_states') < 1:
+        # Ready: the node's constructor has ended (its last log line; the pipeline's kernel
+        # is compiled or loaded from numba's cache before it, which can take a while).
+        log_path = out_dir / f'node_{tag}.log'
+        deadline = time.monotonic() + 180.0
+        while ('listening on' not in log_path.read_text(errors='replace')
+               or receiver.node.count_publishers('joint_states') < 1):
             if time.monotonic() > deadline or node.poll() is not None:
-                raise RuntimeError(f'node did not come up (see {out_dir}/node_{tag}.log)')
+                raise RuntimeError(f'node did not come up (see {log_path})')
             time.sleep(0.05)
         pub, pub_log = _spawn([sys.executable, '-u', __file__, '--child', 'publisher',
                                '--rate', str(rate), '--seconds', str(seconds), '--seed',
