@@ -342,13 +342,14 @@ def _cor_in_plane(nxt, px, py, origin, marker_sq, difference, cor):
     bx = px[0] * d0 + px[1] * d1 + px[2] * d2
     by = py[0] * d0 + py[1] * d1 + py[2] * d2
     dist = math.sqrt(bx * bx + by * by)
-    along = (difference / dist + dist) * 0.5
+    inv = 1.0 / dist
+    along = (difference * inv + dist) * 0.5
     across2 = marker_sq - along * along
     gap = math.sqrt(-across2) if -across2 > 0.0 else 0.0       # NaN -> 0, as fmax
     across = math.sqrt(across2) if across2 > 0.0 else 0.0      # NaN -> 0, as fmax
     across = math.copysign(across, bx)
-    along /= dist
-    across /= dist
+    along *= inv
+    across *= inv
     wx = bx * along - by * across
     wy = by * along + bx * across
     for k in range(3):
@@ -594,16 +595,19 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
                 local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
     _chains_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
                     True, surf_a[i], surf_b[i], L, skel_d[i], flex, joint, rows)
-    for c in range(n_c):
-        cor_local = chains[c]
-        cor_local[:, :] = local[c]
-        for s in range(n_k):
-            g = k.cor_groups[s]
+    chains[:, :, :] = local
+    # The CoR steps, distal to proximal; each step over all chains (independent: they
+    # overlap).
+    for s in range(n_k):
+        g = k.cor_groups[s]
+        for c in range(n_c):
             for j in range(3):
                 px[j] = flex[c, g, j, 0]
                 py[j] = flex[c, g, j, 1]
-            gap[s, c] = _cor_in_plane(cor_local[g + 1], px, py, local[c, g],
-                                      k.marker_sq[c, g], k.difference[c, g], cor_local[g])
+            gap[s, c] = _cor_in_plane(chains[c, g + 1], px, py, local[c, g],
+                                      k.marker_sq[c, g], k.difference[c, g], chains[c, g])
+    for c in range(n_c):
+        cor_local = chains[c]
         # Back to {BH}: R v + the base point (in place: each point is read before written).
         R = k.R_surface[c]
         for p in range(n_g + 1):
@@ -615,25 +619,24 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
     _skeletal(k, chains, refinements == 0, skel_a[i], skel_b[i], L, skel_d[i], flex, joint,
               local, rows)
     for pass_ in range(refinements):
-        for c in range(n_c):
-            R = k.R_skeletal[c]
-            chain = chains[c]
-            if proximal:
-                for s in range(n_k):
+        if not proximal:
+            chains[:, :, :] = pts
+        for s in range(n_k):
+            for c in range(n_c):
+                R = k.R_skeletal[c]
+                chain = chains[c]
+                if proximal:
                     g = k.cor_groups[n_k - 1 - s]
                     gap[s, c] = 0.0
-                    if s == 0:
-                        if not k.found_first[c]:
-                            for j in range(3):
-                                chain[g, j] = k.o_skeletal[c, j]
-                            continue
+                    if s == 0 and not k.found_first[c]:
+                        for j in range(3):
+                            chain[g, j] = k.o_skeletal[c, j]
+                        continue
                     _planes(R, joint[c, g - 1], px, py)
                     gap[s, c] = _cor_in_plane(chain[g - 1], px, py, pts[c, g],
                                               k.marker_sq[c, g], k.difference_up[c, g],
                                               chain[g])
-            else:
-                chain[:, :] = pts[c]
-                for s in range(n_k):
+                else:
                     g = k.cor_groups[s]
                     _planes(R, flex[c, g], px, py)
                     gap[s, c] = _cor_in_plane(chain[g + 1], px, py, pts[c, g],
