@@ -207,9 +207,9 @@ def test_output_modes(output, ros_context, tmp_path):
 def test_bad_configuration_is_refused(ros_context):
     from hand_kinematics.ros.retargeting_node import HandRetargetingNode
     from rclpy.parameter import Parameter
-    with pytest.raises(ValueError, match="unknown robot 'shadow_right'"):
+    with pytest.raises(ValueError, match="unknown robot 'barrett_right'"):
         HandRetargetingNode(context=ros_context, parameter_overrides=[
-            Parameter('robot', value='shadow_right'), Parameter('robot_urdf', value='x')])
+            Parameter('robot', value='barrett_right'), Parameter('robot_urdf', value='x')])
     with pytest.raises(ValueError, match='robot_urdf is required'):
         HandRetargetingNode(context=ros_context)
     from rclpy.exceptions import InvalidParameterValueException

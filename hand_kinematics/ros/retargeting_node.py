@@ -48,7 +48,7 @@ from hand_kinematics.identification import default_calibration
 from hand_kinematics.model.names import JOINTS
 from hand_kinematics.retargeting import (
     ConfigError, load_robot_hand, make_retargeter, METHODS)
-from hand_kinematics.retargeting.keypoints import human_from_q
+from hand_kinematics.retargeting.smoothing import HumanSmoother
 from hand_kinematics.ros.main import run_node
 from hand_kinematics.ros.parameters import (
     choice_reason, declare_table, validated_update, value_range)
@@ -263,6 +263,8 @@ class HandRetargetingNode(Node):
             cal = default_calibration(side=self._side)
         self._cal, self._cal_status = cal, status
         self._retargeter = make_retargeter(self._robot, self._cfg['method'], cal)
+        # The configuration's input smoothing (One-Euro on the human angles; None = off).
+        self._smoother = HumanSmoother(cal, self._robot.config.smoothing)
         if self._command is not None:
             self._retargeter.q = self._command.copy()
         self.get_logger().info(f'calibration: {status}')
@@ -276,6 +278,7 @@ class HandRetargetingNode(Node):
         self._enabled = bool(request.data)
         if self._enabled and not was:
             self._retargeter.reset()
+            self._smoother.reset()
             self._command = None
         response.success = True
         response.message = ('enabled: commands follow the human hand' if self._enabled
@@ -303,7 +306,8 @@ class HandRetargetingNode(Node):
         self._frames += 1
         if not self._enabled:
             return
-        human = human_from_q(self._cal, q)
+        stamp = msg.header.stamp
+        human = self._smoother(q, stamp.sec + stamp.nanosec * 1e-9)
         t0 = time.perf_counter()
         target = self._retargeter.retarget(human)
         self._solve_ms.append((time.perf_counter() - t0) * 1e3)
