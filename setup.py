@@ -40,6 +40,8 @@ setup(
         ('share/' + package_name + '/config', share_files('config/*')),
         ('share/' + package_name + '/config/retargeting',
          share_files('config/retargeting/*.yaml')),
+        ('share/' + package_name + '/config/label_maps',
+         share_files('config/label_maps/*.yaml')),
         ('share/' + package_name + '/urdf', share_files('urdf/*')),
     ],
     install_requires=['setuptools'],

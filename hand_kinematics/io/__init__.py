@@ -20,7 +20,7 @@ All arrays are SI (m, s, rad) and use the canonical orders of ``hand_kinematics.
 """
 
 import os
-from typing import Dict, Mapping, Optional, Tuple, Union
+from typing import Dict, Mapping, NamedTuple, Optional, Tuple, Union
 
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
@@ -34,41 +34,83 @@ PathLike = Union[str, os.PathLike]
 MARKER_FORMATS = {'.csv': 'csv', '.c3d': 'c3d', '.db3': 'rosbag2', '.mcap': 'rosbag2'}
 
 
-def load_label_map(path: PathLike) -> Dict[str, str]:
+class LabelFile(NamedTuple):
     """
-    Load a label map ``{their_label: canonical_label}`` from a YAML file.
+    A label-map file: the map and, if the file sets one, the subject prefix.
+
+    Attributes
+    ----------
+    label_map : dict
+        ``{their_label: canonical_label}``.
+    label_prefix : str or None
+        The file's ``label_prefix`` (a ROS 2 parameter file may set it); None if it sets
+        none.
+
+    """
+
+    label_map: Dict[str, str]
+    label_prefix: Optional[str] = None
+
+
+def load_label_file(path: PathLike) -> LabelFile:
+    """
+    Load a label-map file: a YAML mapping, or the node's ROS 2 parameter file.
+
+    Two forms are read (``config/label_maps/*.yaml`` are of the second, so that one file
+    serves ``hand_kinematics_node --ros-args --params-file`` and the tool's ``--label-map``):
+
+    * ``{their_label: canonical_label}``;
+    * ``{<node name>: {ros__parameters: {label_map: ['their=canonical', ...],
+      label_prefix: 'RHand:'}}}`` (any node name, e.g. ``/**``; one node).
 
     Parameters
     ----------
     path : str or os.PathLike
-        YAML mapping; values must be canonical labels of ``LANDMARKS``.
+        The YAML file.
 
     Returns
     -------
-    dict
-        ``{str: str}``.
+    LabelFile
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If the file is not a YAML mapping of strings to canonical labels (the bad entries
-        are named).
+        If it is neither form, or a label is not canonical (the bad entries are named).
 
     """
+    from hand_kinematics.labels import parse_label_map
     with open(path, encoding='utf-8') as stream:
         try:
             data = yaml.safe_load(stream)
         except yaml.YAMLError as exc:
             raise ValueError(f'{path}: not valid YAML ({exc})') from None
     if not isinstance(data, dict):
-        raise ValueError(f'{path}: expected a mapping {{their_label: canonical_label}}')
+        raise ValueError(f'{path}: expected a mapping {{their_label: canonical_label}} or a '
+                         'ROS 2 parameter file')
+    nodes = [v for v in data.values() if isinstance(v, dict) and 'ros__parameters' in v]
+    if nodes:
+        if len(nodes) != 1:
+            raise ValueError(f'{path}: a parameter file of {len(nodes)} nodes; expected one')
+        params = nodes[0]['ros__parameters'] or {}
+        entries = [e for e in (params.get('label_map') or []) if e]
+        try:
+            label_map = parse_label_map(entries)
+        except ValueError as exc:
+            raise ValueError(f'{path}: {exc}') from None
+        prefix = params.get('label_prefix')
+        return LabelFile(label_map, None if prefix is None else str(prefix))
     bad = {k: v for k, v in data.items() if str(v) not in LANDMARKS}
     if bad:
         raise ValueError(f'{path}: not canonical label(s) {bad}; expected one of '
                          f'{list(LANDMARKS)}')
-    return {str(k): str(v) for k, v in data.items()}
+    return LabelFile({str(k): str(v) for k, v in data.items()})
+
+
+def load_label_map(path: PathLike) -> Dict[str, str]:
+    """Return the ``{their_label: canonical_label}`` of a file (:func:`load_label_file`)."""
+    return load_label_file(path).label_map
 
 
 def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
@@ -129,4 +171,4 @@ def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
     return read_marker_csv(path, label_map, label_prefix)
 
 
-__all__ = ['MARKER_FORMATS', 'load_label_map', 'read_markers']
+__all__ = ['LabelFile', 'load_label_file', 'load_label_map', 'MARKER_FORMATS', 'read_markers']

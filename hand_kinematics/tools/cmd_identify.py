@@ -40,7 +40,7 @@ from hand_kinematics import subject
 from hand_kinematics.calibration import (
     BH_FITS, COR_ORDERS, PALM_ARC_MODELS, save_calibration, THUMB_DOFS)
 from hand_kinematics.identification import identify
-from hand_kinematics.io import load_label_map, read_markers
+from hand_kinematics.io import LabelFile, load_label_file, read_markers
 from hand_kinematics.labels import absent_by_digit
 from hand_kinematics.model.names import DIGITS, JOINTS, LANDMARKS
 from hand_kinematics.model.offsets import load_offsets
@@ -369,8 +369,10 @@ def run(args: argparse.Namespace) -> int:
     """Identify, print the report and save the calibration atomically; return 0."""
     method = resolve_method(args.method, args.dynamic)
     threshold = _check_threshold(args.stillness_threshold)
-    label_map = load_label_map(args.label_map) if args.label_map else None
-    prefix = args.label_prefix or ''
+    labels = load_label_file(args.label_map) if args.label_map else LabelFile(None)
+    label_map = labels.label_map
+    # --label-prefix wins; else the file's own (a ROS 2 parameter file may set one).
+    prefix = args.label_prefix or labels.label_prefix or ''
     _, reference = read_markers(args.reference, label_map, args.topic, prefix)
     check_reference_complete(reference, str(args.reference))
     check_reference_still(reference, str(args.reference), threshold)

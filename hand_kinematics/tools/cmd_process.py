@@ -43,7 +43,7 @@ import sys
 from typing import Dict, List, NamedTuple, Optional
 
 from hand_kinematics.calibration import load_calibration
-from hand_kinematics.io import load_label_map, read_markers
+from hand_kinematics.io import LabelFile, load_label_file, read_markers
 from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
 from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, PLAUSIBILITY_LIMIT
@@ -180,8 +180,10 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
     cal = load_calibration(calibration_path)
     pipeline = HandPipeline(cal, refine_steps=refine_steps,
                             plausibility_limit=pipeline_limit(plausibility_limit))
-    label_map = load_label_map(label_map_path) if label_map_path else None
-    time, markers = read_markers(input_path, label_map, topic, label_prefix or '')
+    labels = load_label_file(label_map_path) if label_map_path else LabelFile(None)
+    # --label-prefix wins; else the file's own (a ROS 2 parameter file may set one).
+    prefix = label_prefix or labels.label_prefix or ''
+    time, markers = read_markers(input_path, labels.label_map, topic, prefix)
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
     return time, markers, pipeline.process(markers)
