@@ -531,12 +531,12 @@ def _skeletal(k, cors, angles, a, b, L, d, flex, joint, local, rows):
 
 
 @jit
-def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d, joint_R,
+def _closed_form(m, k, i, j0, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d, joint_R,
                  cors, surf_a, surf_b, gaps, edge_large):
     """
     Run steps 1-4 on frame ``i``: {BH}, X, validity, surface pass, skeletal passes.
 
-    Writes ``bh2w[i]``, ``bh_valid[i]``, ``digit_valid[i]`` (before the gate), ``X[i]``
+    Writes ``bh2w[i]``, ``bh_valid[i]``, ``digit_valid[i]`` (before the gate), ``X[j0]``
     (markers in normalised {BH}), the final skeletal a, b, d (C, G), joint frames' rows
     (C, G, 3, 3), CoR chains (C, G + 1, 3) in {BH}, surface a, b and the last pass's gaps
     (K, C).
@@ -553,7 +553,7 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
     valid = _bh_palm(m, k, bh) if palm else _bh_cluster(m, k, bh)
     bh_valid[i] = valid
     # Markers in the normalised {BH}: (m - o) @ R, z flipped for a left hand.
-    Xi = X[i]
+    Xi = X[j0]
     for p in range(m.shape[0]):
         v0, v1, v2 = m[p, 0] - bh[0, 3], m[p, 1] - bh[1, 3], m[p, 2] - bh[2, 3]
         for j in range(3):
@@ -574,11 +574,11 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
     rows = np.empty((n_c, n_g + 3, 3))
     L = np.empty((n_c, n_g))
     flex = np.empty((n_c, n_g, 3, 3))
-    joint = joint_R[i]
+    joint = joint_R[j0]
     px = np.empty(3)
     py = np.empty(3)
-    gap = gaps[i]
-    chains = cors[i]
+    gap = gaps[j0]
+    chains = cors[j0]
     for c in range(n_c):
         for p in range(n_g + 1):
             if p == 0 and k.marker_less[c]:
@@ -594,7 +594,7 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
             for j in range(3):
                 local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
     _chains_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
-                    True, surf_a[i], surf_b[i], L, skel_d[i], flex, joint, rows)
+                    True, surf_a[j0], surf_b[j0], L, skel_d[j0], flex, joint, rows)
     chains[:, :, :] = local
     # The CoR steps, distal to proximal; each step over all chains (independent: they
     # overlap).
@@ -616,7 +616,7 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
                 cor_local[p, j] = (R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2
                                    + pts[c, 0, j])
     # Skeletal passes.
-    _skeletal(k, chains, refinements == 0, skel_a[i], skel_b[i], L, skel_d[i], flex, joint,
+    _skeletal(k, chains, refinements == 0, skel_a[j0], skel_b[j0], L, skel_d[j0], flex, joint,
               local, rows)
     for pass_ in range(refinements):
         if not proximal:
@@ -642,7 +642,7 @@ def _closed_form(m, k, i, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d
                     gap[s, c] = _cor_in_plane(chain[g + 1], px, py, pts[c, g],
                                               k.marker_sq[c, g], k.difference[c, g],
                                               chain[g])
-        _skeletal(k, chains, pass_ + 1 == refinements, skel_a[i], skel_b[i], L, skel_d[i],
+        _skeletal(k, chains, pass_ + 1 == refinements, skel_a[j0], skel_b[j0], L, skel_d[j0],
                   flex, joint, local, rows)
 
 
@@ -719,7 +719,7 @@ def _forward(k, a, b, c, hats, rows, frames, local):
 
 
 @jit
-def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, skel_b,
+def _finish_frame(k, i, j0, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, skel_b,
                   skel_d, joint_R, cors, surf_a, surf_b, gaps, q, Q, cors_w, cor2bh,
                   markers_hat, errors, gap_out, skeletal_d, cor_gap, implausible):
     """Run steps 5-6 on frame ``i``: validation, outputs, masking, gate, back to {W}."""
@@ -732,13 +732,13 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
     for j in range(k.qQ_source.shape[0]):
         part, c, g = k.qQ_source[j, 0], k.qQ_source[j, 1], k.qQ_source[j, 2]
         if part == 0:
-            v = skel_a[i, c, g]
+            v = skel_a[j0, c, g]
         elif part == 1:
-            v = skel_b[i, c, g]
+            v = skel_b[j0, c, g]
         elif part == 2:
-            v = surf_a[i, c, g]
+            v = surf_a[j0, c, g]
         else:
-            v = surf_b[i, c, g]
+            v = surf_b[j0, c, g]
         v -= k.qQ_offset[j]
         if not valid[k.qQ_digit[j]]:
             v = np.nan
@@ -748,14 +748,14 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
             Q[i, j - n_joints] = v
     for j in range(n_joints):
         c, g = k.joint_d_source[j, 0], k.joint_d_source[j, 1]
-        v = skel_d[i, c, g] if k.joint_one_dof[j] else 0.0
+        v = skel_d[j0, c, g] if k.joint_one_dof[j] else 0.0
         skeletal_d[i, j] = v if valid[k.qQ_digit[j]] else 0.0
     # CoRs and their joint frames in the real {BH}.
     n_cor = k.cor_source.shape[0]
     cors_bh = np.empty((n_cor, 3))
     for s in range(n_cor):
         c, p, g = k.cor_source[s, 0], k.cor_source[s, 1], k.cor_source[s, 2]
-        F = joint_R[i, c, g]
+        F = joint_R[j0, c, g]
         Rc = k.cor_rotation[s]
         out = cor2bh[i, s]
         if not valid[c]:
@@ -765,8 +765,8 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
         for r in range(3):
             for j in range(3):
                 out[r, j] = Rc[r, 0] * F[0, j] + Rc[r, 1] * F[1, j] + Rc[r, 2] * F[2, j]
-            out[r, 3] = cors[i, c, p, r]
-            cors_bh[s, r] = cors[i, c, p, r]
+            out[r, 3] = cors[j0, c, p, r]
+            cors_bh[s, r] = cors[j0, c, p, r]
             out[3, r] = 0.0
         out[3, 3] = 1.0
         if reflected:
@@ -786,7 +786,7 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
         frames = np.empty((n_g, 3, 3))
         local = np.empty((n_g, 3))
         for c in range(n_c):
-            _forward(k, skel_a[i, c], skel_b[i, c], c, model[c], rows, frames, local)
+            _forward(k, skel_a[j0, c], skel_b[j0, c], c, model[c], rows, frames, local)
         for s in range(k.lm_dst.shape[0]):
             c, g = k.lm_source[s, 0], k.lm_source[s, 1]
             for j in range(3):
@@ -795,7 +795,7 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
         if not valid[k.lm_source[s, 0]]:
             hat[k.lm_dst[s], :] = np.nan
     # Gaps: the largest per digit and each CoR's.
-    gap = gaps[i]
+    gap = gaps[j0]
     for c in range(n_c):
         worst = gap[0, c]
         for s in range(1, n_k):
@@ -806,7 +806,7 @@ def _finish_frame(k, i, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, sk
         step, c = k.gap_source[s, 0], k.gap_source[s, 1]
         cor_gap[i, s] = gap[step, c] if valid[c] else np.nan
     # Errors, and the gate.
-    Xi = X[i]
+    Xi = X[j0]
     for p in range(X.shape[1]):
         e0, e1, e2 = hat[p, 0] - Xi[p, 0], hat[p, 1] - Xi[p, 1], hat[p, 2] - Xi[p, 2]
         errors[i, p] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
@@ -899,33 +899,47 @@ def _result_arrays(n, n_m, k):
 
 
 @jit
-def _solve_serial(markers, k):
-    n = markers.shape[0]
-    s = _closed_form_arrays(n, markers.shape[1], k)
-    r = _result_arrays(n, markers.shape[1], k)
-    for i in range(n):
-        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                     s[9], s[10], s[11], s[12])
-        _finish_frame(k, i, False, markers, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+def _frame_outputs(n, n_c):
+    """Return bh2w (N, 4, 4), bh_valid (N,), digit_valid (N, C), edge_large (N,)."""
+    return (np.empty((n, 4, 4)), np.empty(n, dtype=np.bool_), np.empty((n, n_c), dtype=np.bool_),
+            np.empty(n, dtype=np.bool_))
+
+
+@jit
+def _solve_frames(markers, k, start, stop, f, r):
+    """Run frames ``start`` ... ``stop`` - 1 on one scratch state (it stays in the cache)."""
+    s = _closed_form_arrays(1, markers.shape[1], k)
+    for i in range(start, stop):
+        _closed_form(markers[i], k, i, 0, f[0], f[1], f[2], s[3], s[4], s[5], s[6], s[7],
+                     s[8], s[9], s[10], s[11], f[3])
+        _finish_frame(k, i, 0, False, markers, f[0], f[2], s[3], s[4], s[5], s[6], s[7], s[8],
                       s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
                       r[8], r[9])
-    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
-            s[12])
+
+
+#: Frames per chunk of a parallel batch (one scratch state each).
+_CHUNK = 32
+
+
+@jit
+def _solve_serial(markers, k):
+    n = markers.shape[0]
+    f = _frame_outputs(n, k.bones.shape[0])
+    r = _result_arrays(n, markers.shape[1], k)
+    _solve_frames(markers, k, 0, n, f, r)
+    return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
+            f[3])
 
 
 @jit(parallel=True)
 def _solve_parallel(markers, k):
     n = markers.shape[0]
-    s = _closed_form_arrays(n, markers.shape[1], k)
+    f = _frame_outputs(n, k.bones.shape[0])
     r = _result_arrays(n, markers.shape[1], k)
-    for i in prange(n):
-        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                     s[9], s[10], s[11], s[12])
-        _finish_frame(k, i, False, markers, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
-                      r[8], r[9])
-    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
-            s[12])
+    for chunk in prange((n + _CHUNK - 1) // _CHUNK):
+        _solve_frames(markers, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), f, r)
+    return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
+            f[3])
 
 
 @jit(parallel=True)
@@ -933,8 +947,8 @@ def _closed_form_parallel(markers, k):
     n = markers.shape[0]
     s = _closed_form_arrays(n, markers.shape[1], k)
     for i in prange(n):
-        _closed_form(markers[i], k, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                     s[9], s[10], s[11], s[12])
+        _closed_form(markers[i], k, i, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
+                     s[8], s[9], s[10], s[11], s[12])
     return s
 
 
@@ -943,7 +957,7 @@ def _finish_parallel(s, hats, k):
     n = s[0].shape[0]
     r = _result_arrays(n, hats.shape[1], k)
     for i in prange(n):
-        _finish_frame(k, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+        _finish_frame(k, i, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
                       s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
                       r[8], r[9])
     return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
