@@ -29,7 +29,9 @@ Frames: a D2 + D3 grasp sequence of the same subject with 0.3 mm marker noise. R
 
 - single frame: one ``refine`` call per (1, ...) frame, median and p90 over the frames;
 - batch, 1 thread: the whole trial in one call, the kernel's serial loop;
-- batch, all cores: the kernel's ``prange`` loop (numba's threads); numpy has one path.
+- batch, all cores: the kernel's ``prange`` loop (numba's threads); numpy has one path;
+- batch, 1 thread, CPU time: the serial batch again on the thread's CPU clock
+  (``time.thread_time``), which a shared machine's load disturbs less than the wall clock.
 
 The numpy reference runs with one BLAS thread. Each batch figure is the best of a few
 repeats, kernel and numpy interleaved. The machine may be shared: the figures are noisy, and
@@ -97,14 +99,11 @@ def single_frames(refiner, args, frames):
     return np.array(out)
 
 
-def best_of(function, repeats):
-    """Return the shortest of ``repeats`` timed calls of ``function()`` (s)."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+def timed(function, clock=time.perf_counter):
+    """Return how long one call of ``function()`` took on ``clock`` (s)."""
+    start = clock()
+    function()
+    return clock() - start
 
 
 def bench(name, cal, subject, quick):
@@ -123,7 +122,7 @@ def bench(name, cal, subject, quick):
     t_slow = single_frames(slow, args, min(n, n_single))
     repeats = 2 if quick else 3
     constants = fast._constants
-    batch = {}
+    batch, cpu = {}, {}
     for _ in range(repeats):     # interleaved, best of each
         for key, run in (
                 ('serial', lambda: refine_kernel.refine_frames(
@@ -131,7 +130,10 @@ def bench(name, cal, subject, quick):
                 ('parallel', lambda: refine_kernel.refine_frames(
                     constants, *args, DEFAULT_ITERATIONS, parallel=True)),
                 ('numpy', lambda: slow.refine(*args, DEFAULT_ITERATIONS))):
-            batch[key] = min(batch.get(key, np.inf), best_of(run, 1))
+            batch[key] = min(batch.get(key, np.inf), timed(run))
+            if key != 'parallel':
+                # The calling thread's CPU time: less sensitive to a shared machine's load.
+                cpu[key] = min(cpu.get(key, np.inf), timed(run, time.thread_time))
     med_f, med_s = np.median(t_fast), np.median(t_slow)
     steps = refine_kernel.refine_frames(constants, *args, DEFAULT_ITERATIONS).steps
     rows = [
@@ -142,6 +144,8 @@ def bench(name, cal, subject, quick):
          f'{n / batch["numpy"]:,.0f} frames/s', f'{batch["numpy"] / batch["serial"]:,.1f}x'],
         ['', f'batch {n}, all cores', f'{n / batch["parallel"]:,.0f} frames/s',
          f'{n / batch["numpy"]:,.0f} frames/s', f'{batch["numpy"] / batch["parallel"]:,.1f}x'],
+        ['', f'batch {n}, 1 thread, CPU time', f'{n / cpu["serial"]:,.0f} frames/s',
+         f'{n / cpu["numpy"]:,.0f} frames/s', f'{cpu["numpy"] / cpu["serial"]:,.1f}x'],
     ]
     note = (f'{name}: {len(t_fast)} / {len(t_slow)} single calls (kernel / numpy); steps '
             f'per frame mean {steps.mean():.2f}, max {steps.max()}; Refiner(kernel=numba) '
@@ -153,7 +157,7 @@ def bench(name, cal, subject, quick):
 def main(argv=None):
     """Run the benchmark and print the table; return 0 (1 if the kernel is unavailable)."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--quick', action='store_true', help='shorter trials (about 30 s)')
+    parser.add_argument('--quick', action='store_true', help='shorter trials (about 10 s)')
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     print('hand_kinematics refinement kernel benchmark' + (' (quick)' if args.quick else ''))
