@@ -40,7 +40,8 @@ not source it):
   - ``p50`` / ``p99`` / ``max`` latency (ms) = JointState receipt - marker stamp (both the
     system clock of this machine);
   - ``CPU %`` = the node's CPU time over the stream (% of one core);
-  - ``RSS`` (MiB) of the node when the stream starts and when it ends (and the growth).
+  - ``RSS`` (MiB) of the node when the stream starts and when it ends, and every minute
+    of a longer case.
 
 ``--seconds 600 --rates 1000`` is the 10-minute memory run of issue 12. Timing results are
 printed, never asserted. The machine line, load average and whether numba is used come first.
@@ -71,6 +72,8 @@ EXECUTORS = {
 #: Targets of issue 12 (printed beside the figures, never asserted).
 TARGET_DROPPED = 1.0  # %
 TARGET_P99 = 2.0  # ms
+#: Period of the node's RSS samples during a case (s; printed for cases longer than it).
+RSS_PERIOD = 60.0
 
 
 def make_executor(name):
@@ -248,7 +251,16 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
             time.monotonic()
         pub.stdin.write('go\n')
         pub.stdin.flush()
+        samples, streaming = [], threading.Event()
+
+        def sample_rss():  # the node's RSS every RSS_PERIOD s while the stream runs
+            while not streaming.wait(RSS_PERIOD):
+                samples.append((live_node.rss_kib(node.pid) or 0) / 1024.0)
+
+        sampler = threading.Thread(target=sample_rss, daemon=True)
+        sampler.start()
         line = pub.stdout.readline().split()
+        streaming.set()
         t1, c1, rss1 = time.monotonic(), live_node.cpu_seconds(node.pid), \
             live_node.rss_kib(node.pid)
         others = sorted({n for n, _ in receiver.node.get_node_names_and_namespaces()}
@@ -278,7 +290,7 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
             'recv': recv, 'dropped': 100.0 * (1.0 - recv / sent) if sent else float('nan'),
             'p50': pct(50), 'p99': pct(99), 'max': float(lat.max()) if recv else float('nan'),
             'cpu': 100.0 * (c1 - c0) / max(t1 - t0, 1e-6),
-            'rss0': (rss0 or 0) / 1024.0, 'rss1': (rss1 or 0) / 1024.0}
+            'rss0': (rss0 or 0) / 1024.0, 'rss1': (rss1 or 0) / 1024.0, 'rss': samples}
 
 
 def main(argv=None):
@@ -353,6 +365,9 @@ def main(argv=None):
                           f'{r["p99"]:7.2f} {r["max"]:7.1f} {r["cpu"]:4.0f}% '
                           f'{r["rss0"]:7.1f}MB {r["rss1"]:6.1f}MB'
                           f'  {"target met" if ok else "target NOT met"}', flush=True)
+                    if r['rss']:
+                        print(f'  node RSS every {RSS_PERIOD:g} s (MB): '
+                              + ' '.join(f'{v:.1f}' for v in r['rss']), flush=True)
         finally:
             stop.set()
             spinner.join(1.0)
