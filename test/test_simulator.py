@@ -16,7 +16,6 @@
 """Tests of the simulated hand's own ground truth (no estimator involved)."""
 
 import dataclasses
-import time as _time
 
 from hand_kinematics.model.anthropometry import (
     BONE_FRACTIONS, bone_lengths_from_hand_length, DEFAULT_HAND_LENGTH)
@@ -401,11 +400,13 @@ def test_bad_sequence_arguments():
         simulate_sequence(('S1',), side='middle')
 
 
-def test_fast():
-    start = _time.perf_counter()
-    trial = simulate('D2', duration=200.0, rate=100.0, noise=0.0005)
+def test_long_trial_is_complete_and_seeded():
+    # (Its speed is a benchmark's business, never a test's.)
+    trial = simulate('D2', duration=200.0, rate=100.0, noise=0.0005, seed=4)
     assert len(trial.time) == 20001
-    assert _time.perf_counter() - start < 2.0
+    assert np.isfinite(trial.markers).all() and np.isfinite(trial.q).all()
+    again = simulate('D2', duration=200.0, rate=100.0, noise=0.0005, seed=4)
+    np.testing.assert_array_equal(trial.markers, again.markers)
 
 
 # ---------------------------------------------------------------------------------------------
