@@ -109,6 +109,21 @@ def batch_fps(pipe, markers, runs):
     return len(markers) / best
 
 
+def serial_cpu_us(pipe, markers, runs):
+    """Return the kernel's serial batch per frame (us) on this thread's CPU clock (best).
+
+    The thread's CPU clock is less disturbed by other jobs on a shared machine than the wall
+    clock: it is the kernel's own cost per frame on one core.
+    """
+    from hand_kinematics.kinematics import kernel
+    best = np.inf
+    for _ in range(runs):
+        t0 = time.thread_time()
+        kernel._solve_serial(markers, pipe._constants)
+        best = min(best, time.thread_time() - t0)
+    return best / len(markers) * 1e6
+
+
 def same(a, b):
     """Return the largest difference between two HandResults (NaN places must agree)."""
     worst = 0.0
@@ -127,6 +142,8 @@ def same(a, b):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--quick', action='store_true', help='fewer calls and frames')
+    parser.add_argument('--no-startup', action='store_true',
+                        help='skip the cold compile and cached start-up probes')
     parser.add_argument('--threads', type=int, default=None,
                         help="numba threads of the kernel's batch (default all cores)")
     args = parser.parse_args()
@@ -148,11 +165,13 @@ def main():
 
     from hand_kinematics.calibration import save_calibration
     cal, markers = frames(n_kernel)
-    with tempfile.TemporaryDirectory() as cache:
-        path = os.path.join(cache, 'calibration.yaml')
-        save_calibration(cal, path)
-        cold = startup(cache, path)
-        warm = startup(cache, path)
+    cold = warm = (np.nan, np.nan)
+    if not args.no_startup:
+        with tempfile.TemporaryDirectory() as cache:
+            path = os.path.join(cache, 'calibration.yaml')
+            save_calibration(cal, path)
+            cold = startup(cache, path)
+            warm = startup(cache, path)
 
     fast = HandPipeline(cal, kernel='numba')
     slow = HandPipeline(cal, kernel='numpy')
@@ -161,6 +180,7 @@ def main():
     s_slow = single_us(slow, markers, calls_numpy)
     b_fast = batch_fps(fast, markers, runs)
     b_slow = batch_fps(slow, markers[:n_numpy], max(2, runs // 2))
+    cpu = serial_cpu_us(fast, markers[:n_numpy], runs)
     single_ok = 'met' if s_fast[0] <= TARGET_SINGLE_US else 'NOT met'
     batch_ok = 'met' if b_fast >= TARGET_BATCH_FPS else 'NOT met'
     rows = [
@@ -170,6 +190,8 @@ def main():
          f'{s_slow[1] / s_fast[1]:,.1f}x', ''],
         ['batch (frames/s)', f'{b_fast:,.0f}', f'{b_slow:,.0f}', f'{b_fast / b_slow:,.1f}x',
          f'>= {TARGET_BATCH_FPS:,.0f}: {batch_ok}'],
+        ['kernel serial batch, thread CPU (us/frame)', f'{cpu:,.2f}', '', '',
+         f'{1e6 / cpu:,.0f} frames/s per core'],
     ]
     print()
     print(table(['', 'kernel (numba)', 'numpy reference', 'ratio', 'target'], rows))
