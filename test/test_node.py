@@ -242,8 +242,11 @@ def test_identify_and_accuracy(node, probe, trials, workdir):
     estimated = probe.snapshot('estimated')
     assert 0 < len(estimated) < 0.6 * len(states)
     assert [m.ns for m in estimated[-1].markers] == ['measured', 'estimated', 'cors']
+    # The latency of a diagnostics period in which frames were processed (a period without
+    # frames reports nan).
     status = latest_status(probe, 'hand_kinematics: node',
-                           lambda s: values(s)['identified'] == 'yes')
+                           lambda s: values(s)['identified'] == 'yes'
+                           and int(values(s)['frames processed']) > 0)
     assert float(values(status)['latency p99 (ms)']) > 0.0
 
 

@@ -197,10 +197,10 @@ def test_identification_from_motion(node, probe, trials, workdir):
     try:
         time.sleep(1.0)
         for service in ('identify', 'stop_recording', 'start_recording'):
-            asked = time.monotonic()
             busy = probe.call(service)
+            # Answered while the identification runs (not queued behind it).
             assert not busy.success and busy.message.startswith('busy'), (service, busy)
-            assert time.monotonic() - asked < 5.0, service
+            assert not future.done(), service
         probe.wait_until(future.done, IDENTIFY_TIMEOUT, 'the answer of ~/stop_recording')
         answered = time.monotonic()
         during = probe.snapshot('joint_states')
