@@ -650,7 +650,9 @@ class HandPipeline:
         made invalid (``HandResult.implausible``): markers of another body, a wrong label
         map. Default ``PLAUSIBILITY_LIMIT``; None keeps every digit (no gate).
     kernel : {'auto', 'numba', 'numpy'}
-        Which implementation runs the closed form (``refine_steps=0``): the compiled kernel
+        Which implementation runs the closed form (``refine_steps=0``; the refinement and
+        the tilted-axes model use the refinement's own kernel unless ``'numpy'``, see
+        ``refinement.Refiner``): the compiled kernel
         (``kinematics.kernel``, equal to the reference to 1e-9, much faster) or the numpy
         reference. ``'auto'`` (default) takes the kernel when ``compiled.kernel_available()``
         and ``refine_steps`` is 0; ``'numba'`` insists on it (ValueError where it cannot
@@ -679,10 +681,15 @@ class HandPipeline:
         if int(refine_steps) != refine_steps or not 0 <= refine_steps <= 50:
             raise ValueError(f'refine_steps must be an integer in [0, 50], got {refine_steps!r}')
         self.refine_steps = int(refine_steps)
-        self._refiner = Refiner(calibration) if self.refine_steps else None
+        # The refinement (and the tilted validation path) has its own compiled kernel
+        # (kinematics.refine_kernel); 'numpy' asks for the reference there too.
+        refiner_kernel = 'numpy' if kernel == 'numpy' else 'auto'
+        self._refiner = (Refiner(calibration, kernel=refiner_kernel) if self.refine_steps
+                         else None)
         # Tilted joint axes (identified from motion) are not in the stacked D-H chains: the
         # validation path then evaluates the full model (kinematics.hand_model).
-        self._tilted = (self._refiner or Refiner(calibration)) if calibration.tilted else None
+        self._tilted = ((self._refiner or Refiner(calibration, kernel=refiner_kernel))
+                        if calibration.tilted else None)
         if cor_order not in COR_ORDERS:
             raise ValueError(f'cor_order must be one of {COR_ORDERS}, got {cor_order!r}')
         if int(refinements) != refinements or refinements < 0:
