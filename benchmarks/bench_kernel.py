@@ -110,7 +110,8 @@ def batch_fps(pipe, markers, runs):
 
 
 def serial_cpu_us(pipe, markers, runs):
-    """Return the kernel's serial batch per frame (us) on this thread's CPU clock (best).
+    """
+    Return the kernel's serial batch per frame (us) on this thread's CPU clock (best).
 
     The thread's CPU clock is less disturbed by other jobs on a shared machine than the wall
     clock: it is the kernel's own cost per frame on one core.
