@@ -34,6 +34,8 @@ the scaled human one ``s R (h_f - h_thumb)`` to length ``pinch_target``, so that
 closes the robot's tips even when the hands' proportions differ.
 """
 
+import math
+
 from hand_kinematics.model.names import DIGITS
 from hand_kinematics.retargeting.base import Retargeter
 import numpy as np
@@ -117,7 +119,10 @@ def align_hands(robot, reference):
 
 def smoothstep(x):
     """Return 3x^2 - 2x^3 of x clipped to [0, 1] (0 below, 1 above)."""
-    x = np.clip(x, 0.0, 1.0)
+    if isinstance(x, float):                       # one value: no array round trip
+        x = min(max(x, 0.0), 1.0)
+    else:
+        x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
 
@@ -220,11 +225,11 @@ class TaskSpaceRetargeter(Retargeter):
                 if not ok[i]:
                     continue
                 hv = h[i] - h[th]
-                d = float(np.linalg.norm(hv))
+                d = math.sqrt(float(hv @ hv))
                 b = float(smoothstep((w['release_distance'] - d)
                                      / (w['release_distance'] - w['pinch_distance'])))
                 v = self.scale * self.rotation @ hv
-                nv = np.linalg.norm(v)
+                nv = math.sqrt(float(v @ v))
                 v = v + offsets[i] - offsets[th]
                 unit = v / nv if nv > 1e-9 else np.zeros(3)
                 vec_rows.append(i)
@@ -268,7 +273,7 @@ class TaskSpaceRetargeter(Retargeter):
                 break
             Ja = J[:, act]
             H = Ja.T @ Ja
-            H[np.diag_indices_from(H)] += ws + wr[act] + lam
+            H.flat[::len(H) + 1] += ws + wr[act] + lam        # the diagonal
             step = np.zeros(model.n)
             step[act] = -np.linalg.solve(H, g[act])
             biggest = np.abs(step).max()
