@@ -83,6 +83,39 @@ def frame_ranges(mask: np.ndarray) -> Tuple[Tuple[int, int], ...]:
     return tuple((int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2]))
 
 
+class _PerFrameResult:
+    """A joint's result whose failing frames are ``failed_frames`` (ranges, inclusive)."""
+
+    @property
+    def passed(self) -> bool:
+        """Return True when no frame failed."""
+        return not self.failed_frames
+
+    @property
+    def failed_count(self) -> int:
+        """Return the number of failing frames."""
+        return frame_count(self.failed_frames)
+
+
+class _PerJointCheck:
+    """A check made of per-joint results ``joints`` (each with ``joint`` and ``passed``)."""
+
+    @property
+    def passed(self) -> bool:
+        """Return True when every joint passed."""
+        return all(j.passed for j in self.joints)
+
+    @property
+    def failed(self) -> Tuple[str, ...]:
+        """Return the names of the joints that failed."""
+        return tuple(j.joint for j in self.joints if not j.passed)
+
+
+def frame_count(ranges: Sequence[Tuple[int, int]]) -> int:
+    """Return the number of frames in inclusive frame ranges ``[(a, b), ...]``."""
+    return sum(b - a + 1 for a, b in ranges)
+
+
 def ranges_text(ranges: Sequence[Tuple[int, int]], most: int = 3) -> str:
     """Return ``'12-15, 40'`` for frame ranges (at most ``most`` of them, then ``...``)."""
     if not ranges:
@@ -96,7 +129,7 @@ def ranges_text(ranges: Sequence[Tuple[int, int]], most: int = 3) -> str:
 # --------------------------------------------------------------------------- limits
 
 @dataclass(frozen=True)
-class JointMargin:
+class JointMargin(_PerFrameResult):
     """
     Limit margins of one joint over a trial.
 
@@ -128,19 +161,9 @@ class JointMargin:
     rest_stop_upper: bool
     failed_frames: Tuple[Tuple[int, int], ...]
 
-    @property
-    def passed(self) -> bool:
-        """Return True when no frame comes within the margin of a limit that fails."""
-        return not self.failed_frames
-
-    @property
-    def failed_count(self) -> int:
-        """Return the number of failing frames."""
-        return sum(b - a + 1 for a, b in self.failed_frames)
-
 
 @dataclass(frozen=True)
-class LimitCheck:
+class LimitCheck(_PerJointCheck):
     """
     The limit-margin check (:func:`check_limits`).
 
@@ -155,16 +178,6 @@ class LimitCheck:
 
     margin: float
     joints: Tuple[JointMargin, ...]
-
-    @property
-    def passed(self) -> bool:
-        """Return True when every joint passed."""
-        return all(j.passed for j in self.joints)
-
-    @property
-    def failed(self) -> Tuple[str, ...]:
-        """Return the names of the joints that failed."""
-        return tuple(j.joint for j in self.joints if not j.passed)
 
 
 def _check_margin(margin: float) -> float:
@@ -246,7 +259,7 @@ def check_limits(q: np.ndarray, names: Sequence[str], lower: np.ndarray, upper: 
 # --------------------------------------------------------------------------- velocity
 
 @dataclass(frozen=True)
-class JointSpeed:
+class JointSpeed(_PerFrameResult):
     """
     Joint speed of one joint over a trial.
 
@@ -273,19 +286,9 @@ class JointSpeed:
     frame_of_max: int
     failed_frames: Tuple[Tuple[int, int], ...]
 
-    @property
-    def passed(self) -> bool:
-        """Return True when no frame exceeds the limit."""
-        return not self.failed_frames
-
-    @property
-    def failed_count(self) -> int:
-        """Return the number of frames above the limit."""
-        return sum(b - a + 1 for a, b in self.failed_frames)
-
 
 @dataclass(frozen=True)
-class VelocityCheck:
+class VelocityCheck(_PerJointCheck):
     """
     The joint-speed check (:func:`check_velocity`).
 
@@ -302,16 +305,6 @@ class VelocityCheck:
     max_velocity: float
     rate: float
     joints: Tuple[JointSpeed, ...]
-
-    @property
-    def passed(self) -> bool:
-        """Return True when every joint passed."""
-        return all(j.passed for j in self.joints)
-
-    @property
-    def failed(self) -> Tuple[str, ...]:
-        """Return the names of the joints that failed."""
-        return tuple(j.joint for j in self.joints if not j.passed)
 
 
 def effective_velocity_limit(max_velocity: float, urdf_velocity: np.ndarray) -> np.ndarray:
@@ -422,7 +415,7 @@ class TipPair:
     @property
     def overlap_count(self) -> int:
         """Return the number of overlapping frames."""
-        return sum(b - a + 1 for a, b in self.overlap_frames)
+        return frame_count(self.overlap_frames)
 
     @property
     def passed(self) -> bool:
@@ -726,6 +719,7 @@ def format_report(report: SafetyReport) -> str:
 
 __all__ = ['check_limits', 'check_tips', 'check_trajectory', 'check_velocity',
            'DEFAULT_MARGIN', 'DEFAULT_MAX_VELOCITY', 'DEFAULT_TIP_RADIUS',
-           'effective_velocity_limit', 'format_report', 'frame_ranges', 'JointMargin',
+           'effective_velocity_limit', 'format_report', 'frame_count', 'frame_ranges',
+           'JointMargin',
            'JointSpeed', 'LimitCheck', 'ranges_text', 'SafetyReport', 'TipCheck', 'TipPair',
            'VelocityCheck']
