@@ -156,6 +156,25 @@ def dynamic_reader_history_env(out_dir):
     return {'FASTDDS_DEFAULT_PROFILES_FILE': path, 'RMW_FASTRTPS_USE_QOS_FROM_XML': '1'}
 
 
+class StampClock:
+    """
+    Marker stamps that keep increasing across the tests of a module (s).
+
+    ``take(n)`` returns the first stamp of ``n`` frames at ``rate`` and moves on by their
+    duration plus half a second, so that no two trials of a module share a stamp.
+    """
+
+    def __init__(self, rate, t0=1.0):
+        self.rate = float(rate)
+        self.t = float(t0)
+
+    def take(self, n_frames):
+        """Return the first stamp (s) of ``n_frames`` frames; reserve them."""
+        t0 = self.t
+        self.t += n_frames / self.rate + 0.5
+        return t0
+
+
 def stamp_seconds(stamp):
     """Return a ``builtin_interfaces/Time`` as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

@@ -31,7 +31,7 @@ from hand_kinematics.calibration import load_calibration, save_calibration
 from hand_kinematics.io import atomic as atomic_module
 from hand_kinematics.model.names import CORS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names
 from hand_kinematics.simulator import simulate
-from node_helpers import NodeProcess, Probe, stamp_seconds
+from node_helpers import NodeProcess, Probe, stamp_seconds, StampClock
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -89,16 +89,8 @@ def node(workdir, probe):
     proc.stop()
 
 
-class Clock:
-    """Marker stamps that keep increasing across tests (s)."""
-
-    t = 1.0
-
-    @classmethod
-    def take(cls, n_frames):
-        t0 = cls.t
-        cls.t += n_frames / RATE + 0.5
-        return t0
+#: Marker stamps that keep increasing across this module's tests (s).
+Clock = StampClock(RATE)
 
 
 def send(probe, markers, wait=True, **kwargs):

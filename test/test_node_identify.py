@@ -29,7 +29,7 @@ import time
 from hand_kinematics.calibration import load_calibration
 from hand_kinematics.model.names import JOINTS, prefixed_joint_names
 from hand_kinematics.simulator import random_subject, simulate, simulate_sequence
-from node_helpers import NodeProcess, Probe, stamp_seconds
+from node_helpers import NodeProcess, Probe, stamp_seconds, StampClock
 import numpy as np
 import pytest
 
@@ -103,16 +103,8 @@ def node(workdir, probe, subject):
     proc.stop()
 
 
-class Clock:
-    """Marker stamps that keep increasing across tests (s)."""
-
-    t = 1.0
-
-    @classmethod
-    def take(cls, n_frames):
-        t0 = cls.t
-        cls.t += n_frames / RATE + 0.5
-        return t0
+#: Marker stamps that keep increasing across this module's tests (s).
+Clock = StampClock(RATE)
 
 
 def send(probe, markers, speed=SPEED, wait=True, stop=None):

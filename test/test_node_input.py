@@ -43,7 +43,7 @@ from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.ros.conversions import marker_array_from_positions
 from hand_kinematics.ros.marker_reader import MAX_MESSAGE_BYTES
 from hand_kinematics.simulator import simulate
-from node_helpers import dynamic_reader_history_env, NodeProcess, Probe, stamp_seconds
+from node_helpers import dynamic_reader_history_env, NodeProcess, Probe, stamp_seconds, StampClock
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
@@ -102,16 +102,8 @@ def node(calibration_file, probe):
     proc.stop()
 
 
-class Clock:
-    """Marker stamps that keep increasing across tests (s)."""
-
-    t = 1.0
-
-    @classmethod
-    def take(cls, n_frames):
-        t0 = cls.t
-        cls.t += n_frames / RATE + 0.5
-        return t0
+#: Marker stamps that keep increasing across this module's tests (s).
+Clock = StampClock(RATE)
 
 
 def expected_q(calibration_file, markers):
