@@ -142,13 +142,17 @@ def test_main_launch_starts_state_publisher_first(repo_root, tmp_path, monkeypat
 def test_main_launch_refuses_before_starting_anything(repo_root, tmp_path, monkeypatch):
     """A missing robot_state_publisher stops the set-up before any action is returned."""
     _launch_imports()
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    import ament_index_python.packages as packages
 
-    try:
-        get_package_prefix('robot_state_publisher')
-        pytest.skip('robot_state_publisher is installed here')
-    except PackageNotFoundError:
-        pass
+    real = packages.get_package_prefix
+
+    def without_state_publisher(name):
+        # robot_state_publisher is missing here, whether or not this machine has it.
+        if name == 'robot_state_publisher':
+            raise packages.PackageNotFoundError(name)
+        return real(name)
+
+    monkeypatch.setattr(packages, 'get_package_prefix', without_state_publisher)
     module = _load_launch_module(repo_root, 'hand_kinematics.launch.py')
     with pytest.raises(RuntimeError, match='robot_state_publisher.*'
                                            'use_robot_state_publisher:=false'):
