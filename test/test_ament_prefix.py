@@ -129,23 +129,24 @@ def test_layout_replaces_the_old_folder_links_without_following_them(tmp_path):
     assert (REPO_ROOT / 'package.xml').is_file()
 
 
-def _venv_prefix():
-    """Return the venv running the tests if it is hand_kinematics' ament prefix, else skip."""
-    try:
-        from ament_index_python.packages import get_package_prefix
-    except ImportError:
-        pytest.skip('ament_index_python is not installed')
-    prefix = Path(get_package_prefix(PACKAGE))
-    if prefix.resolve() != Path(sys.prefix).resolve():
-        pytest.skip(f'hand_kinematics is installed in {prefix}, not in this venv '
-                    '(a colcon workspace)')
-    return prefix
+def _installed_prefix():
+    """Return the ament prefix hand_kinematics is installed in (ament_index_python)."""
+    from ament_index_python.packages import get_package_prefix
+    return Path(get_package_prefix(PACKAGE))
 
 
+#: The tests of the venv's own prefix apply where the venv running them is that prefix (the
+#: plain-Python venv); in a colcon workspace the package lives in its install/ instead.
+in_venv_prefix = pytest.mark.skipif(
+    _installed_prefix().resolve() != Path(sys.prefix).resolve(),
+    reason='hand_kinematics is installed in a colcon workspace, not in this venv')
+
+
+@in_venv_prefix
 def test_venv_is_an_ament_prefix_for_hand_kinematics():
     from ament_index_python.packages import get_package_share_directory, get_resources
 
-    prefix = _venv_prefix()
+    prefix = _installed_prefix()
     assert_prefix_layout(prefix)
     assert Path(get_package_share_directory(PACKAGE)) == prefix / 'share' / PACKAGE
     assert PACKAGE in get_resources('packages')
@@ -153,13 +154,15 @@ def test_venv_is_an_ament_prefix_for_hand_kinematics():
         assert (Path(get_package_share_directory(PACKAGE)) / 'launch' / name).is_file()
 
 
+@in_venv_prefix
 def test_venv_share_files_are_current():
     """The venv's copies match the repository (scripts/test.sh refreshes them first)."""
-    assert_share_files_current(_venv_prefix())
+    assert_share_files_current(_installed_prefix())
 
 
+@in_venv_prefix
 def test_venv_executable_runs():
-    prefix = _venv_prefix()
+    prefix = _installed_prefix()
     tool = prefix / 'lib' / PACKAGE / 'hand_kinematics_tool'
     result = subprocess.run([str(tool), '--help'], capture_output=True, text=True, timeout=60,
                             cwd=str(prefix), check=False)

@@ -201,14 +201,18 @@ def test_tf_message_type_hash_matches_upstream():
         {'transforms': 'sequence<geometry_msgs/TransformStamped>'}
 
 
+def _tf2_msgs_manifest():
+    """Return the package.xml text of the tf2_msgs in use."""
+    from ament_index_python.packages import get_package_share_directory
+    return (Path(get_package_share_directory('tf2_msgs')) / 'package.xml').read_text()
+
+
+@pytest.mark.skipif('Stand-in' not in _tf2_msgs_manifest(),
+                    reason='the real tf2_msgs of a ROS 2 distro is in use')
 def test_stand_in_is_used_only_without_a_distro():
     """In the plain-Python venv, tf2_msgs is the stand-in built from interfaces/tf2_msgs."""
     import tf2_msgs
-    from ament_index_python.packages import get_package_share_directory
 
-    share = Path(get_package_share_directory('tf2_msgs'))
-    manifest = (share / 'package.xml').read_text()
-    if 'Stand-in' not in manifest:
-        pytest.skip('the real tf2_msgs of a ROS 2 distro is in use')
+    manifest = _tf2_msgs_manifest()
     assert manifest == (REPO_ROOT / 'interfaces' / 'tf2_msgs' / 'package.xml').read_text()
     assert Path(tf2_msgs.__file__).resolve().is_relative_to(Path(os.sys.prefix).resolve())
