@@ -175,6 +175,18 @@ class StampClock:
         return t0
 
 
+def latest_status(probe, name, predicate=lambda s: True, timeout=10.0):
+    """Wait for diagnostics whose status ``name`` satisfies ``predicate``; return it."""
+    statuses = probe.wait_for_diagnostics(lambda s: name in s and predicate(s[name]), timeout,
+                                          f'diagnostics status {name!r}')
+    return statuses[name]
+
+
+def values(status):
+    """Return a status's key/values as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
 def stamp_seconds(stamp):
     """Return a ``builtin_interfaces/Time`` as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

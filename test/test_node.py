@@ -31,7 +31,7 @@ from hand_kinematics.calibration import load_calibration, save_calibration
 from hand_kinematics.io import atomic as atomic_module
 from hand_kinematics.model.names import CORS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names
 from hand_kinematics.simulator import simulate
-from node_helpers import NodeProcess, Probe, stamp_seconds, StampClock
+from node_helpers import latest_status, NodeProcess, Probe, stamp_seconds, StampClock, values
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -114,18 +114,6 @@ def tf_by_stamp(probe):
             out.setdefault(round(stamp_seconds(t.header.stamp), 6), {})[t.child_frame_id] = (
                 t.header.frame_id, T)
     return out
-
-
-def latest_status(probe, name, predicate=lambda s: True, timeout=10.0):
-    """Wait for diagnostics whose status ``name`` satisfies ``predicate``; return it."""
-    statuses = probe.wait_for_diagnostics(lambda s: name in s and predicate(s[name]), timeout,
-                                          f'diagnostics status {name!r}')
-    return statuses[name]
-
-
-def values(status):
-    """Return a status's key/values as a dict."""
-    return {kv.key: kv.value for kv in status.values}
 
 
 # ----------------------------------------------------------------------- in-process, no DDS

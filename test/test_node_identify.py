@@ -29,7 +29,7 @@ import time
 from hand_kinematics.calibration import load_calibration
 from hand_kinematics.model.names import JOINTS, prefixed_joint_names
 from hand_kinematics.simulator import random_subject, simulate, simulate_sequence
-from node_helpers import NodeProcess, Probe, stamp_seconds, StampClock
+from node_helpers import latest_status, NodeProcess, Probe, stamp_seconds, StampClock, values
 import numpy as np
 import pytest
 
@@ -144,18 +144,6 @@ def joint_errors(states, t0, truth):
 def rms_deg(errors):
     """Return the RMS (deg) of joint-angle errors (rad), NaN ignored."""
     return float(np.degrees(np.sqrt(np.nanmean(errors ** 2))))
-
-
-def latest_status(probe, name, predicate=lambda s: True, timeout=10.0):
-    """Wait for diagnostics whose status ``name`` satisfies ``predicate``; return it."""
-    statuses = probe.wait_for_diagnostics(lambda s: name in s and predicate(s[name]), timeout,
-                                          f'diagnostics status {name!r}')
-    return statuses[name]
-
-
-def values(status):
-    """Return a status's key/values as a dict."""
-    return {kv.key: kv.value for kv in status.values}
 
 
 def stream_until(probe, markers, stop, sent):

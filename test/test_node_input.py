@@ -43,7 +43,9 @@ from hand_kinematics.pipeline import HandPipeline
 from hand_kinematics.ros.conversions import marker_array_from_positions
 from hand_kinematics.ros.marker_reader import MAX_MESSAGE_BYTES
 from hand_kinematics.simulator import simulate
-from node_helpers import dynamic_reader_history_env, NodeProcess, Probe, stamp_seconds, StampClock
+from node_helpers import (
+    dynamic_reader_history_env, latest_status, NodeProcess, Probe, stamp_seconds, StampClock,
+    values)
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
@@ -140,18 +142,6 @@ def states_by_frame(probe, t0, n):
         if 0 <= i < n:
             out[i] = msg
     return out
-
-
-def latest_status(probe, name, predicate=lambda s: True, timeout=10.0):
-    """Wait for diagnostics whose status ``name`` satisfies ``predicate``; return it."""
-    statuses = probe.wait_for_diagnostics(lambda s: name in s and predicate(s[name]), timeout,
-                                          f'diagnostics status {name!r}')
-    return statuses[name]
-
-
-def values(status):
-    """Return a status's key/values as a dict."""
-    return {kv.key: kv.value for kv in status.values}
 
 
 def rss_mb(pid):
