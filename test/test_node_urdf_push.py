@@ -106,6 +106,30 @@ def test_urdf_goes_only_to_the_configured_robot_state_publisher(tmp_path):
         holders.close()
 
 
+def test_a_robot_state_publisher_that_starts_later_still_gets_the_urdf(tmp_path):
+    # Identification before robot_state_publisher is up: the push waits for it to appear.
+    probe = Probe(target='late/hand_kinematics_node')
+    node = NodeProcess(tmp_path / 'node.log',
+                       {'calibration_file': str(tmp_path / 'cal.yaml'),
+                        'diagnostics_period': 0.3},
+                       extra_args=['-r', '__ns:=/late', '-r', 'markers:=/markers'])
+    holders = None
+    try:
+        probe.wait_for_node(timeout=30.0)
+        s1 = simulate('S1', duration=1.5, rate=RATE, seed=2)
+        probe.publish_frames(s1.markers, t0=1.0, rate=RATE)
+        response = probe.call('identify')
+        assert response.success, response.message
+        assert 'not discovered yet' in response.message, response.message
+        holders = Holders(['/late'])
+        assert 'rh_index_pip_flex' in holders.wait_for_urdf('/late'), node.log_text()[-2000:]
+    finally:
+        node.stop()
+        probe.close()
+        if holders is not None:
+            holders.close()
+
+
 def test_identify_pushes_urdf_to_robot_state_publisher(tmp_path):
     context = Context()
     rclpy.init(context=context)

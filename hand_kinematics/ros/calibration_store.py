@@ -24,11 +24,14 @@ Where the node's calibration lives: the file, the URDF next to it, robot_descrip
   diagnostics, the log, and the URDF pushed to ONE node's ``robot_description``: parameter
   ``robot_state_publisher_node``, default the ``robot_state_publisher`` in this node's own
   namespace, never every node of that name (a teleoperation graph has the robot hand's
-  robot_state_publisher too).
+  robot_state_publisher too). The client of that node is made at start, so that discovery
+  has happened by the first identification; a push to a node not (yet) discovered is retried
+  every :data:`PUSH_RETRY_PERIOD` s for :data:`PUSH_PATIENCE` s, then given up with a warning.
 """
 
 from dataclasses import dataclass
 import os
+import time
 from typing import Dict, Optional, Tuple
 
 from hand_kinematics.calibration import Calibration, CalibrationError, load_calibration
@@ -45,6 +48,10 @@ __all__ = ['CalibrationStore', 'SaveOutcome', 'write_calibration']
 
 #: Clients of robot_description targets kept (one per target name used).
 _MAX_CLIENTS = 8
+#: How long a robot_description push waits for its target to be discovered, s.
+PUSH_PATIENCE = 10.0
+#: How often a waiting push looks for its target, s.
+PUSH_RETRY_PERIOD = 0.2
 
 
 @dataclass
@@ -126,8 +133,12 @@ class CalibrationStore:
         self._node = node
         self._cfg = cfg
         self._clients: Dict[str, Client] = {}
+        # The push waiting for its target: (target, urdf, monotonic deadline).
+        self._pending: Optional[Tuple[str, str, float]] = None
+        self._retry_timer = None
         #: Outcome of the last save for the diagnostics ('' before the first).
         self.save_status = ''
+        self.target_changed()
 
     def path(self, side: str) -> str:
         """Return the calibration file (parameter, or the $ROS_HOME default of ``side``)."""
@@ -209,9 +220,18 @@ class CalibrationStore:
         namespace = self._node.get_namespace().rstrip('/')
         return f'{namespace}/{name}'
 
+    def target_changed(self) -> None:
+        """Make the client of the configured target now, so discovery starts before a push."""
+        target = self.robot_state_publisher()
+        if target is not None:
+            self._client(target)
+
     def push_robot_description(self, urdf: str) -> str:
         """
         Set ``robot_description`` of the configured node to ``urdf`` (asynchronously).
+
+        A target not discovered yet is waited for, up to :data:`PUSH_PATIENCE` s; a newer
+        push replaces a waiting one.
 
         Returns
         -------
@@ -221,7 +241,41 @@ class CalibrationStore:
         """
         target = self.robot_state_publisher()
         if target is None:
+            self._pending = None
             return ''
+        client = self._client(target)
+        if client.service_is_ready():
+            self._pending = None
+            self._send(client, target, urdf)
+            return f'; robot_description of {target} being updated'
+        self._pending = (target, urdf, time.monotonic() + PUSH_PATIENCE)
+        if self._retry_timer is None:
+            self._retry_timer = self._node.create_timer(PUSH_RETRY_PERIOD, self.on_retry)
+        else:
+            self._retry_timer.reset()
+        return (f'; {target} not discovered yet: robot_description is sent when it appears '
+                f'(waiting up to {PUSH_PATIENCE:g} s)')
+
+    def on_retry(self) -> None:
+        """Send the waiting push once its target is discovered; give up after the patience."""
+        if self._pending is None:
+            self._retry_timer.cancel()
+            return
+        target, urdf, deadline = self._pending
+        client = self._client(target)
+        if client.service_is_ready():
+            self._pending = None
+            self._retry_timer.cancel()
+            self._send(client, target, urdf)
+        elif time.monotonic() > deadline:
+            self._pending = None
+            self._retry_timer.cancel()
+            self._node.get_logger().warning(
+                f'{target}/set_parameters did not appear within {PUSH_PATIENCE:g} s; '
+                f'robot_description of {target} not updated (the URDF is in the file next to '
+                'the calibration)')
+
+    def _client(self, target: str) -> Client:
         service = f'{target}/set_parameters'
         client = self._clients.get(service)
         if client is None:
@@ -231,16 +285,14 @@ class CalibrationStore:
                 self._clients.clear()
             client = self._node.create_client(SetParameters, service)
             self._clients[service] = client
-        if not client.service_is_ready():
-            self._node.get_logger().warning(
-                f'{service} is not available; robot_description of {target} not updated')
-            return f'; {target} not running (robot_description not updated)'
+        return client
+
+    def _send(self, client: Client, target: str, urdf: str) -> None:
         request = SetParameters.Request(parameters=[ParameterMsg(
             name='robot_description', value=ParameterValue(
                 type=ParameterType.PARAMETER_STRING, string_value=urdf))])
         future = client.call_async(request)
         future.add_done_callback(lambda f: self.on_robot_description_set(f, target))
-        return f'; robot_description of {target} being updated'
 
     def on_robot_description_set(self, future: Future, target: str) -> None:
         """Log the outcome of setting ``robot_description`` of ``target``."""

@@ -131,6 +131,8 @@ class HandKinematicsNode(Node):
             self._input.update_labels()
         if 'diagnostics_period' in names:
             self._diagnostics.set_period(self._cfg['diagnostics_period'])
+        if 'robot_state_publisher_node' in names:
+            self._store.target_changed()
         return result
 
     # ------------------------------------------------------------------ the model
