@@ -22,6 +22,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- input_type mocap4r2_markers (imported only then); the mocap4r2 drivers' messages -->
+  <exec_depend>mocap4r2_msgs</exec_depend>
   <!-- the Python module tf2_ros (TransformBroadcaster, StaticTransformBroadcaster) -->
   <exec_depend>tf2_ros_py</exec_depend>
   <!-- static_transform_publisher (teleop.launch.py) -->

@@ -19,8 +19,8 @@
 # kind, CI, plain-Python users):
 #   1. the pinned ROS 2 Kilted wheels (rclpy, messages), numpy, scipy, ... and the test tools
 #      from requirements/venv.txt (a complete lock, installed with --no-deps);
-#   2. the tf2_msgs stand-in (interfaces/tf2_msgs), built with cmake against the venv, only
-#      because the distro's tf2_msgs is absent here;
+#   2. the tf2_msgs and mocap4r2_msgs stand-ins (interfaces/tf2_msgs, interfaces/mocap4r2_msgs),
+#      built with cmake against the venv, only because the distro's packages are absent here;
 #   3. this package, editable, with its console scripts in .venv/bin/;
 #   4. the venv made an ament prefix for it, laid out as colcon installs an ament_python
 #      package (scripts/ament_prefix.py): the ament index marker, real copies of package.xml,
@@ -29,11 +29,11 @@
 #
 # Idempotent: a stamp (.venv/.setup-stamp) holds hashes of everything the venv is built from
 # (requirements/*.txt, the interface sources, this script, the Python used; setup.py/setup.cfg;
-# the files copied into the prefix). When it matches and the venv imports rclpy, tf2_msgs.msg
-# and hand_kinematics, it exits in a second. A changed pin, interface or script -> the venv is
-# rebuilt from scratch (under a minute); only setup.py/setup.cfg changed -> just this package
-# is re-installed (seconds); only a launch/config/urdf file or package.xml changed -> just the
-# prefix copy is redone (well under a second).
+# the files copied into the prefix). When it matches and the venv imports rclpy, tf2_msgs.msg,
+# mocap4r2_msgs.msg and hand_kinematics, it exits in a second. A changed pin, interface or
+# script -> the venv is rebuilt from scratch (under a minute); only setup.py/setup.cfg changed
+# -> just this package is re-installed (seconds); only a launch/config/urdf file or
+# package.xml changed -> just the prefix copy is redone (well under a second).
 #
 # Usage: bash scripts/setup_venv.sh [--force]
 # Environment: PYTHON (interpreter to build the venv from, default python3; must be 3.11),
@@ -46,7 +46,7 @@ PYTHON="${PYTHON:-python3}"
 STAMP="$VENV/.setup-stamp"
 BUILD_DIR="$ROOT/build/setup_venv"
 LOG="$BUILD_DIR/setup_venv.log"
-IMPORT_CHECK='import rclpy, tf2_msgs.msg, hand_kinematics'
+IMPORT_CHECK='import rclpy, tf2_msgs.msg, mocap4r2_msgs.msg, hand_kinematics'
 
 FORCE=0
 for arg in "$@"; do
@@ -94,7 +94,7 @@ compute_base_stamp() {
         echo "python: $("$PYTHON" -c 'import sys; print(sys.version)')"
         echo "python-exe: $("$PYTHON" -c 'import sys; print(sys.executable)')"
         echo "venv: $VENV"
-        find requirements interfaces/tf2_msgs -type f \
+        find requirements interfaces/tf2_msgs interfaces/mocap4r2_msgs -type f \
             \( -name '*.txt' -o -name '*.xml' -o -name '*.msg' -o -name '*.srv' \) -print \
             | LC_ALL=C sort \
             | while read -r f; do sha256sum "$f"; done
@@ -233,7 +233,7 @@ PYVER="$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
 "$PYTHON" -c 'import venv, ensurepip' 2>/dev/null \
     || die "'$PYTHON' lacks the venv/ensurepip modules (Debian: apt-get install python3.11-venv)."
 command -v cmake >/dev/null 2>&1 \
-    || die "cmake (>= 3.16) is required to build the tf2_msgs stand-in (Debian: apt-get install cmake)."
+    || die "cmake (>= 3.16) is required to build the message stand-ins (Debian: apt-get install cmake)."
 CMAKE_VER="$(cmake --version | sed -n '1s/[^0-9]*\([0-9][0-9.]*\).*/\1/p')"
 printf '%s\n3.16\n' "$CMAKE_VER" | sort -V -C -r 2>/dev/null \
     || die "cmake >= 3.16 is required, found $CMAKE_VER."
@@ -284,20 +284,26 @@ rewrite_wheel_paths() {
 }
 step "point wheel cmake exports at this venv" rewrite_wheel_paths
 
-# The stand-in tf2_msgs: a real rosidl-generated interface package, installed into the venv.
-TF2_BUILD="$BUILD_DIR/tf2_msgs"
-rm -rf "$TF2_BUILD"
-step "configure tf2_msgs stand-in (cmake)" \
-    env PATH="$VENV/bin:$PATH" cmake -S "$ROOT/interfaces/tf2_msgs" -B "$TF2_BUILD" \
-    "${GENERATOR[@]}" \
-    -DCMAKE_BUILD_TYPE=Release \
-    -DCMAKE_PREFIX_PATH="$VENV" \
-    -DCMAKE_INSTALL_PREFIX="$VENV" \
-    -DPython3_EXECUTABLE="$VPY" \
-    -DPython3_FIND_VIRTUALENV=ONLY \
-    -DBUILD_TESTING=OFF
-step "build and install tf2_msgs stand-in" \
-    env PATH="$VENV/bin:$PATH" cmake --build "$TF2_BUILD" --target install --parallel 2
+# The stand-ins tf2_msgs and mocap4r2_msgs: real rosidl-generated interface packages from
+# interfaces/<name>, installed into the venv (tf2_msgs first; mocap4r2_msgs needs only the
+# wheels' std_msgs and geometry_msgs).
+build_stand_in() {
+    local name="$1" build="$BUILD_DIR/$1"
+    rm -rf "$build"
+    step "configure $name stand-in (cmake)" \
+        env PATH="$VENV/bin:$PATH" cmake -S "$ROOT/interfaces/$name" -B "$build" \
+        "${GENERATOR[@]}" \
+        -DCMAKE_BUILD_TYPE=Release \
+        -DCMAKE_PREFIX_PATH="$VENV" \
+        -DCMAKE_INSTALL_PREFIX="$VENV" \
+        -DPython3_EXECUTABLE="$VPY" \
+        -DPython3_FIND_VIRTUALENV=ONLY \
+        -DBUILD_TESTING=OFF
+    step "build and install $name stand-in" \
+        env PATH="$VENV/bin:$PATH" cmake --build "$build" --target install --parallel 2
+}
+build_stand_in tf2_msgs
+build_stand_in mocap4r2_msgs
 
 install_package
 
