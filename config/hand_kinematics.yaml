@@ -10,11 +10,14 @@ hand_kinematics_node:
     prefix: ''                   # '' = 'rh_' / 'lh_' by side (next identification)
     hand_length: 0.1838          # m, [0.05, 0.40] (next identification)
     offsets_file: ''             # '' = packaged config/marker_offsets.yaml
-    label_source: 'ns'           # 'ns' | 'text': marker field holding the label
+    input_type: 'marker_array'   # 'marker_array' | 'mocap4r2_markers' (read-only)
+    label_source: 'ns'           # 'ns' | 'text': MarkerArray field holding the label
     label_prefix: ''             # stripped from labels, e.g. 'RHand:'
     # 'their_label=canonical' entries; '' entries are ignored (an empty list [] is not a
     # valid value in a ROS 2 params file).
     label_map: ['']
+    # 'marker_index=label' entries for mocap4r2 markers without a name ('' ignored).
+    marker_index_map: ['']
     unit_scale: 1.0              # (0, 1]: 1.0 metres, 0.001 millimetres
     calibration_file: ''         # '' = $ROS_HOME/hand_kinematics/calibration_<side>.yaml;
                                  # any other path must be in an existing folder

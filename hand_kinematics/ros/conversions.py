@@ -20,7 +20,8 @@ Everything the node publishes or reads is converted here and nowhere else, and t
 is the one place that knows the ROS quaternion order (x, y, z, w).
 
 Input: a :class:`hand_kinematics.ros.marker_reader.ParsedMarkers` record (from the raw CDR
-reader or from a deserialised ``visualization_msgs/MarkerArray``) becomes a (25, 3) array of
+reader or from a deserialised ``visualization_msgs/MarkerArray``, or from a
+``mocap4r2_msgs/Markers`` by :func:`parsed_from_mocap4r2`) becomes a (25, 3) array of
 canonical markers (metres, NaN where missing) and a :class:`MarkerReport` of what was wrong
 with the labels. The label is the marker's ``ns`` or ``text``, resolved by the one rule of
 :mod:`hand_kinematics.labels` (``LabelResolver``, the same as every file reader's; written
@@ -36,11 +37,12 @@ Output: ``sensor_msgs/JointState`` (only the joints of valid digits, never NaN),
 """
 
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence, Tuple, Union
+from typing import List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, TransformStamped
 from hand_kinematics.labels import LabelResolver, parse_label_map  # noqa: F401
+from hand_kinematics.mocap_labels import marker_label
 from hand_kinematics.model.names import (
     CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names)
 from hand_kinematics.pipeline import HandResult
@@ -349,6 +351,73 @@ def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_m
     if not present.all():
         report.missing = [LANDMARKS[i] for i in np.flatnonzero(~present)]
     return markers, report
+
+
+class MocapParsed(NamedTuple):
+    """
+    A ``mocap4r2_msgs/Markers`` message as the MarkerArray path reads it.
+
+    Attributes
+    ----------
+    parsed : ParsedMarkers
+        The markers that have a label (``ns`` and ``text`` both hold it), with the message's
+        ``header`` stamp and frame for each; ``ids`` are the ``marker_index`` values.
+    unknown_indices : tuple of int
+        ``marker_index`` of the markers without a name to use whose index is not in the
+        index map (left out of ``parsed``), in message order, each once.
+
+    """
+
+    parsed: ParsedMarkers
+    unknown_indices: Tuple[int, ...]
+
+
+def parsed_from_mocap4r2(msg: object, index_map: Mapping) -> MocapParsed:
+    """
+    Read a deserialised ``mocap4r2_msgs/msg/Markers`` into the MarkerArray path's record.
+
+    Each marker's label is its name or its index through ``index_map``
+    (:func:`hand_kinematics.mocap_labels.marker_label`); the frame and stamp of every marker
+    are the message's ``header``. The result goes through :func:`markers_from_parsed` with
+    ``label_source='ns'``, exactly as a MarkerArray does.
+
+    Parameters
+    ----------
+    msg : mocap4r2_msgs.msg.Markers
+        The message (any object with ``header`` and ``markers``, each marker with
+        ``id_type``, ``marker_index``, ``marker_name`` and ``translation``).
+    index_map : mapping
+        ``{marker_index: label}`` (``mocap_labels.parse_index_map``).
+
+    Returns
+    -------
+    MocapParsed
+        The record (positions (K, 3) in the message's unit, normally metres) and the unknown
+        indices.
+
+    """
+    header = msg.header
+    stamp = (int(header.stamp.sec), int(header.stamp.nanosec))
+    frame_id = header.frame_id
+    labels = []
+    ids = []
+    positions = []
+    unknown = {}
+    for marker in msg.markers:
+        label = marker_label(marker.id_type, marker.marker_index, marker.marker_name, index_map)
+        if label is None:
+            unknown.setdefault(int(marker.marker_index), None)
+            continue
+        labels.append(label)
+        ids.append(int(marker.marker_index))
+        p = marker.translation
+        positions.append((p.x, p.y, p.z))
+    count = len(labels)
+    parsed = ParsedMarkers(
+        stamp[0], stamp[1], frame_id, labels, list(labels),
+        np.array(positions, dtype=np.float64).reshape(count, 3), [frame_id] * count,
+        tuple(ids), (), np.tile(np.array(stamp, dtype=np.int64), (count, 1)))
+    return MocapParsed(parsed, tuple(unknown))
 
 
 # ------------------------------------------------------------------------------- rotations

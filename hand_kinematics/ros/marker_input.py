@@ -14,7 +14,13 @@
 #
 # SPDX-License-Identifier: Apache-2.0
 """
-The ``markers`` subscription: MarkerArray messages in, canonical marker frames out.
+The ``markers`` subscription: MarkerArray (or mocap4r2 Markers) messages in, marker frames out.
+
+The parameter ``input_type`` chooses the message type: ``marker_array``
+(``visualization_msgs/MarkerArray``) or ``mocap4r2_markers`` (``mocap4r2_msgs/Markers``, the
+mocap4r2 drivers; read as deserialised messages, converted at one boundary by
+``conversions.parsed_from_mocap4r2`` into the record a MarkerArray gives, and from there on
+the same path). ``mocap4r2_msgs`` is imported only for that input type.
 
 For every message :class:`MarkerInput` reads the labels and positions (raw CDR bytes through
 ``marker_reader.MarkerArrayReader``, or a deserialised message), resolves the labels into
@@ -36,32 +42,40 @@ reason                        when
 ``millimetres?``              BH0-BHx longer than 0.5 "m" (set ``unit_scale``)
 ============================  =========================================================
 
+A mocap4r2 marker without a name to use whose ``marker_index`` is not in
+``marker_index_map`` is ignored, the rest of its message used; the indices are listed in a
+throttled warning ("unknown labels (ignored): index 7 not in marker_index_map")
+and in the diagnostics' unknown labels.
+
 The node never stops on bad input, and what it keeps between messages is bounded whatever
 a publisher sends (see ``marker_reader`` and the diagnostics).
 """
 
 import math
 import time
-from typing import Callable, Dict, Tuple, Union
+from typing import Any, Callable, Dict, Tuple, Union
 
+from hand_kinematics.mocap_labels import parse_index_map
 from hand_kinematics.pipeline import MAX_PLAUSIBLE_CLUSTER_EDGE
 from hand_kinematics.ros import conversions
 from hand_kinematics.ros.diagnostics import HandDiagnostics
 from hand_kinematics.ros.frame_buffer import FrameBuffer
 from hand_kinematics.ros.marker_reader import (
     declared_marker_count, MarkerArrayReader, MAX_FRAME_ID_BYTES, MAX_MARKERS,
-    MAX_MESSAGE_BYTES, parsed_from_msg)
+    MAX_MESSAGE_BYTES, parsed_from_msg, ParsedMarkers)
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-__all__ = ['MarkerInput', 'TIME_JUMP']
+__all__ = ['markers_type', 'MarkerInput', 'TIME_JUMP', 'UNKNOWN_INDEX']
 
 #: A marker time that goes back more than this (s) empties the frame buffer.
 TIME_JUMP = 1.0
 #: The frame used when the markers have no ``header.frame_id``.
 DEFAULT_FRAME = 'world'
+#: An unknown mocap4r2 marker index as named among the unknown labels (log, diagnostics).
+UNKNOWN_INDEX = 'index {} not in marker_index_map'
 
 #: on_frame(markers (25, 3), stamp (sec, nanosec), time (s), marker frame).
 FrameCallback = Callable[[np.ndarray, Tuple[int, int], float, str], None]
@@ -76,8 +90,10 @@ class MarkerInput:
     node : rclpy.node.Node
         The node.
     cfg : dict
-        The node's parameter values: ``qos_depth``, ``qos_reliability``, ``fast_reader``
-        (read at construction), ``label_source``, ``unit_scale`` (read every frame).
+        The node's parameter values: ``input_type``, ``qos_depth``, ``qos_reliability``,
+        ``fast_reader`` (read at construction), ``label_source``, ``unit_scale`` (read every
+        frame), ``label_map``, ``label_prefix``, ``marker_index_map`` (see
+        :meth:`update_labels`).
     buffer : FrameBuffer
         Receives every usable frame.
     diagnostics : HandDiagnostics
@@ -94,17 +110,23 @@ class MarkerInput:
         self._buffer = buffer
         self._diagnostics = diagnostics
         self._on_frame = on_frame
-        self._fast = bool(cfg['fast_reader'])
+        self._mocap = cfg.get('input_type', 'marker_array') == 'mocap4r2_markers'
+        self._fast = bool(cfg['fast_reader']) and not self._mocap
         self._reader = MarkerArrayReader(max_cached_bytes=MAX_MESSAGE_BYTES)
         self._resolver = self.make_resolver()
+        self._index_map = self.make_index_map()
         self._plans = conversions.LabelPlanCache()
         self._frame_id = None
         self._empty_frame_warned = False
         reliability = (ReliabilityPolicy.RELIABLE if cfg['qos_reliability'] == 'reliable'
                        else ReliabilityPolicy.BEST_EFFORT)
         qos = QoSProfile(depth=int(cfg['qos_depth']), reliability=reliability)
-        self._sub = node.create_subscription(MarkerArray, 'markers', self.on_markers, qos,
-                                             raw=self._fast)
+        if self._mocap:
+            self._sub = node.create_subscription(markers_type(), 'markers',
+                                                 self.on_mocap_markers, qos)
+        else:
+            self._sub = node.create_subscription(MarkerArray, 'markers', self.on_markers, qos,
+                                                 raw=self._fast)
 
     @property
     def topic(self) -> str:
@@ -118,17 +140,52 @@ class MarkerInput:
 
     def describe(self) -> str:
         """Return how the markers are read (for the start-up log)."""
-        return (f'{self.topic} ({self._cfg["qos_reliability"]}, depth {self._cfg["qos_depth"]}, '
-                f'{"raw CDR reader" if self._fast else "messages"})')
+        kind = 'mocap4r2_msgs/Markers' if self._mocap else 'MarkerArray'
+        return (f'{self.topic} ({kind}, {self._cfg["qos_reliability"]}, depth '
+                f'{self._cfg["qos_depth"]}, {"raw CDR reader" if self._fast else "messages"})')
 
     def make_resolver(self) -> conversions.LabelResolver:
         """Return the label resolver of ``label_map`` and ``label_prefix``."""
         entries = [e for e in (self._cfg.get('label_map') or []) if e]
         return conversions.LabelResolver(entries, self._cfg.get('label_prefix') or '')
 
+    def make_index_map(self) -> Dict[int, str]:
+        """Return ``{marker_index: label}`` of ``marker_index_map``."""
+        return parse_index_map(self._cfg.get('marker_index_map') or [])
+
     def update_labels(self) -> None:
-        """Resolve labels with the current ``label_map`` and ``label_prefix``."""
+        """Resolve labels with the current ``label_map``, ``label_prefix``, index map."""
         self._resolver = self.make_resolver()
+        self._index_map = self.make_index_map()
+
+    def on_mocap_markers(self, msg: Any) -> None:
+        """Read one ``mocap4r2_msgs/Markers`` into a frame (the MarkerArray path from there)."""
+        t_start = time.perf_counter()
+        diagnostics = self._diagnostics
+        diagnostics.received()
+        try:
+            count = len(msg.markers)
+        except (TypeError, AttributeError):
+            count = None
+        if count is not None and count > MAX_MARKERS:
+            diagnostics.reject('too many markers', (
+                f'dropped a Markers message of {count} markers (at most {MAX_MARKERS} are '
+                'accepted)'))
+            return
+        try:
+            mocap = conversions.parsed_from_mocap4r2(msg, self._index_map)
+        except (ValueError, AttributeError, TypeError) as exc:
+            diagnostics.reject('malformed message', f'dropped a malformed Markers: {exc}')
+            return
+        unknown = [UNKNOWN_INDEX.format(i) for i in mocap.unknown_indices]
+        if not mocap.parsed.ns:
+            if unknown:
+                diagnostics.note_labels(conversions.MarkerReport(unknown=unknown))
+            diagnostics.reject('empty MarkerArray', (
+                'dropped a Markers message without a labelled marker' if count else
+                'dropped an empty Markers message'))
+            return
+        self._process(mocap.parsed, 'Markers message', t_start, unknown)
 
     def on_markers(self, msg: Union[bytes, MarkerArray]) -> None:
         """Read one MarkerArray (raw CDR bytes with ``fast_reader``) into a frame."""
@@ -159,13 +216,20 @@ class MarkerInput:
         if not parsed.ns:
             diagnostics.reject('empty MarkerArray', 'dropped an empty MarkerArray')
             return
+        self._process(parsed, 'MarkerArray', t_start)
+
+    def _process(self, parsed: ParsedMarkers, what: str, t_start: float,
+                 unknown: Tuple[str, ...] = ()) -> None:
+        """Convert a parsed message into a frame, check it, commit it, hand it on."""
+        diagnostics = self._diagnostics
+        stats = diagnostics.stats
         buffer = self._buffer
         try:
             markers, report = conversions.markers_from_parsed(
                 parsed, self._cfg['label_source'], resolver=self._resolver,
                 unit_scale=self._cfg['unit_scale'], out=buffer.next_slot(), cache=self._plans)
         except ValueError as exc:
-            diagnostics.reject('bad positions', f'dropped a MarkerArray: {exc}')
+            diagnostics.reject('bad positions', f'dropped a {what}: {exc}')
             return
         stats.deleted += len(report.deleted)
         if report.live == 0:
@@ -173,10 +237,11 @@ class MarkerInput:
                 f'dropped a MarkerArray whose {len(parsed.ns)} markers are all DELETE/DELETEALL '
                 'or deleted by one'))
             return
+        report.unknown[:0] = unknown
         frame_id = report.frame_id
         if len(frame_id.encode('utf-8', 'replace')) > MAX_FRAME_ID_BYTES:
             diagnostics.reject('frame_id too long', (
-                f'dropped a MarkerArray whose header.frame_id has more than '
+                f'dropped a {what} whose header.frame_id has more than '
                 f'{MAX_FRAME_ID_BYTES} bytes'))
             return
         if report.label_problems:
@@ -213,3 +278,23 @@ class MarkerInput:
         stats.processed += 1
         self._on_frame(markers, (sec, nanosec), t, frame_id)
         stats.add_latency(time.perf_counter() - t_start)
+
+
+def markers_type() -> type:
+    """
+    Return the ``mocap4r2_msgs/msg/Markers`` class (imported only for that input type).
+
+    Raises
+    ------
+    ValueError
+        If ``mocap4r2_msgs`` is not installed (the message says how to get it).
+
+    """
+    try:
+        from mocap4r2_msgs.msg import Markers
+    except ImportError as exc:
+        raise ValueError(
+            "input_type 'mocap4r2_markers' needs the mocap4r2_msgs package (on a ROS 2 distro: "
+            'apt install ros-$ROS_DISTRO-mocap4r2-msgs, or rosdep install; the plain-Python '
+            f'venv builds it in scripts/setup_venv.sh): {exc}') from None
+    return Markers

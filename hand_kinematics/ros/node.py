@@ -16,7 +16,8 @@
 """
 The ``hand_kinematics_node``: motion-capture markers in, skeletal hand out.
 
-Subscribes ``markers`` (visualization_msgs/MarkerArray), publishes ``joint_states``
+Subscribes ``markers`` (visualization_msgs/MarkerArray, or mocap4r2_msgs/Markers with
+``input_type``), publishes ``joint_states``
 (sensor_msgs/JointState), TF (``{marker frame} -> {prefix}bh -> {prefix}cor_<cor>``, static
 ``{prefix}bh -> {prefix}bt``), ``~/markers_estimated`` and ``/diagnostics``; offers the
 ``~/identify``, ``~/start_recording``, ``~/stop_recording`` and ``~/reset`` services
@@ -127,7 +128,7 @@ class HandKinematicsNode(Node):
                 self._cfg.update(previous)
                 return SetParametersResult(successful=False,
                                            reason=f'cannot be applied: {exc}')
-        if names & {'label_map', 'label_prefix'}:
+        if names & {'label_map', 'label_prefix', 'marker_index_map'}:
             self._input.update_labels()
         if 'diagnostics_period' in names:
             self._diagnostics.set_period(self._cfg['diagnostics_period'])

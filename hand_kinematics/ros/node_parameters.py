@@ -30,16 +30,19 @@ from typing import Any, Dict, Optional, Tuple
 from hand_kinematics.calibration import (
     BH_FITS, COR_ORDERS, IDENTIFICATION_METHODS, PALM_ARC_MODELS, SIDES)
 from hand_kinematics.labels import parse_label_map
+from hand_kinematics.mocap_labels import parse_index_map
 from hand_kinematics.model.names import CORS
 from hand_kinematics.model.offsets import load_offsets, OFFSET_RANGE
 from hand_kinematics.pipeline import PLAUSIBILITY_LIMIT
 from hand_kinematics.ros.parameters import choice_reason, value_range
 from rcl_interfaces.msg import ParameterType
 
-__all__ = ['default_calibration_folder', 'default_calibration_path', 'PARAMETERS',
-           'PLAUSIBILITY_RANGE', 'REFINE_STEPS_RANGE', 'validate_parameter']
+__all__ = ['default_calibration_folder', 'default_calibration_path', 'INPUT_TYPES',
+           'PARAMETERS', 'PLAUSIBILITY_RANGE', 'REFINE_STEPS_RANGE', 'validate_parameter']
 
 _NEXT_ID = ' Takes effect at the next identification.'
+#: Values of ``input_type``: the message type of the ``markers`` topic.
+INPUT_TYPES = ('marker_array', 'mocap4r2_markers')
 #: Range of ``refine_steps`` (also in its descriptor).
 REFINE_STEPS_RANGE = (0, 10)
 #: Range of ``plausibility_limit`` (m; 0 = no gate).
@@ -54,12 +57,21 @@ PARAMETERS = [
      '[0.05, 0.40].' + _NEXT_ID, value_range(0.05, 0.40)),
     ('offsets_file', '', "YAML of marker-to-CoR distances ||h|| (m) per CoR; '' = the "
      'packaged config/marker_offsets.yaml.' + _NEXT_ID, {}),
-    ('label_source', 'ns', "Marker field that carries the label: 'ns' or 'text'.", {}),
+    ('input_type', 'marker_array', "Message type of the markers topic: 'marker_array' "
+     "(visualization_msgs/MarkerArray) or 'mocap4r2_markers' (mocap4r2_msgs/Markers, the "
+     'mocap4r2 drivers). Read-only.', {'read_only': True}),
+    ('label_source', 'ns', "MarkerArray field that carries the label: 'ns' or 'text' "
+     "(input_type 'marker_array').", {}),
     ('label_prefix', '', "Subject prefix of the labels (e.g. 'RHand:', a Vicon subject "
      "name + ':'): labels with another prefix are ignored; '' = any 'Subject:' prefix is "
      'stripped. The rule: docs/conventions.md, Labels.', {}),
     ('label_map', [''], "Entries 'their_label=canonical' (canonical: BH0 ... Tip5); empty "
      'entries are ignored.', {'type': ParameterType.PARAMETER_STRING_ARRAY}),
+    ('marker_index_map', [''], "Entries 'marker_index=label' (input_type "
+     "'mocap4r2_markers'): the label of a marker that has no marker_name (or id_type "
+     'USE_INDEX), resolved then like a name (label_map, label_prefix); markers with an index '
+     'not in the map are ignored with a warning. Empty entries are ignored.',
+     {'type': ParameterType.PARAMETER_STRING_ARRAY}),
     ('unit_scale', 1.0, 'Factor from the source unit to metres, (0, 1]: 1.0 for metres, '
      '0.001 for millimetres.', value_range(0.0, 1.0)),
     ('calibration_file', '', 'Calibration YAML loaded at start and written by the services; '
@@ -127,6 +139,7 @@ PARAMETERS += [
 
 _CHOICES: Dict[str, Tuple[str, ...]] = {
     'side': SIDES,
+    'input_type': INPUT_TYPES,
     'label_source': ('ns', 'text'),
     'palm_arc': PALM_ARC_MODELS,
     'cor_order': COR_ORDERS,
@@ -203,6 +216,11 @@ def validate_parameter(name: str, value: Any) -> Optional[str]:
     if name == 'label_map':
         try:
             parse_label_map([e for e in (value or []) if e])
+        except ValueError as exc:
+            return str(exc)
+    if name == 'marker_index_map':
+        try:
+            parse_index_map(value or [])
         except ValueError as exc:
             return str(exc)
     if name == 'offsets_file' and value:
