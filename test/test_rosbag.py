@@ -260,7 +260,7 @@ def test_topic_choice_and_errors(tmp_path, trials):
                                                   'std_msgs/msg/String'))
     with pytest.raises(ValueError, match='std_msgs/msg/String, not visualization_msgs'):
         read_rosbag(other, topic='/markers')
-    with pytest.raises(ValueError, match='no visualization_msgs/msg/MarkerArray topic'):
+    with pytest.raises(ValueError, match='no marker topic'):
         read_rosbag(other)
 
 

@@ -14,15 +14,23 @@
 #
 # SPDX-License-Identifier: Apache-2.0
 """
-Marker trials from rosbag2 recordings of ``visualization_msgs/msg/MarkerArray`` messages.
+Marker trials from rosbag2 recordings of MarkerArray or mocap4r2 Markers messages.
+
+The types are ``visualization_msgs/msg/MarkerArray`` and ``mocap4r2_msgs/msg/Markers``.
 
 A lab records its motion-capture stream with ``ros2 bag record /markers``; the bag (its
 folder, or one ``.db3`` / ``.mcap`` storage file) is read here with the pure-Python
-``rosbags`` package, without ROS: no rclpy and no message packages are imported.
+``rosbags`` package, without ROS: no rclpy and no message packages are imported. The bag's
+one marker topic is read (``topic=`` chooses one of several); a bag without one is refused
+in one line that lists the topics and types it has.
 
-Each message is one frame. Its time is the ``header.stamp`` of its first marker (s), or the
-bag's receive time when that stamp is zero; frames are sorted by time. The label of each
-marker is its ``ns`` (default) or ``text`` field, resolved by the live node's own resolver
+Each message is one frame. Its time is the ``header.stamp`` of its first marker (of the
+message, for ``Markers``) (s), or the bag's receive time when that stamp is zero; frames are
+sorted by time. The label of each MarkerArray marker is its ``ns`` (default) or ``text``
+field; the label of a ``Markers`` marker is its ``marker_name``, or its ``marker_index``
+through ``index_map`` (the node's ``marker_index_map``; the rule:
+:mod:`hand_kinematics.mocap_labels`; markers with an unknown index are ignored, the indices
+logged once). Labels are resolved by the live node's own resolver
 (:class:`hand_kinematics.labels.LabelResolver`, marker by marker and frame by frame), so a
 bag recorded from the node's topic resolves offline as the node resolved it, given the same
 ``label_map`` and ``label_prefix``. Positions are ``pose.position`` times ``unit_scale``
@@ -34,7 +42,9 @@ frame gives is NaN throughout, with one warning line per digit; only a missing p
 
 Messages are deserialised with the message definitions stored in the bag when it has them
 (mcap; sqlite3 bags of version 9), else with the ``rosbags`` type store of the bag's ROS
-distribution (the latest one if the bag does not name it).
+distribution (the latest one if the bag does not name it), to which the ``mocap4r2_msgs``
+definitions (:data:`MOCAP4R2_DEFINITIONS`, upstream's files, equal to
+``interfaces/mocap4r2_msgs/msg/``: a test checks it) are added.
 """
 
 import logging
@@ -43,6 +53,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Tuple, Union
 
 from hand_kinematics.labels import check_absent, LabelResolver, match_labels
+from hand_kinematics.mocap_labels import IndexMapEntries, marker_label, parse_index_map
 from hand_kinematics.model.names import LANDMARKS
 import numpy as np
 
@@ -51,8 +62,29 @@ _LOG = logging.getLogger(__name__)
 #: A file name: ``str`` or ``os.PathLike``.
 PathLike = Union[str, os.PathLike]
 
-#: The message type read.
+#: The message types read.
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+MOCAP4R2_MARKERS = 'mocap4r2_msgs/msg/Markers'
+MARKER_TYPES = (MARKER_ARRAY, MOCAP4R2_MARKERS)
+
+#: The ``mocap4r2_msgs`` message definitions the type store needs for ``Markers`` (upstream
+#: MOCAP4ROS2-Project/mocap4r2_msgs 0.0.3, Apache-2.0; the same text as
+#: interfaces/mocap4r2_msgs/msg/*.msg).
+MOCAP4R2_DEFINITIONS = {
+    'mocap4r2_msgs/msg/Marker': (
+        'int8 USE_NAME=0\n'
+        'int8 USE_INDEX=1\n'
+        'int8 USE_BOTH=2\n'
+        '\n'
+        'int8 id_type\n'
+        'int32 marker_index\n'
+        'string marker_name\n'
+        'geometry_msgs/Point translation'),
+    'mocap4r2_msgs/msg/Markers': (
+        'std_msgs/Header header\n'
+        'uint32 frame_number\n'
+        'mocap4r2_msgs/Marker[] markers\n'),
+}
 
 #: Storage file extensions of rosbag2 (a bag folder holds one or more of them).
 STORAGE_EXTENSIONS = ('.db3', '.mcap')
@@ -70,6 +102,14 @@ def _rosbags():
         raise ValueError('reading rosbag2 files needs the rosbags package '
                          '(pip install rosbags)') from None
     return rosbag2, typesys
+
+
+def register_mocap4r2(typesys, store) -> None:
+    """Add the ``mocap4r2_msgs`` Marker and Markers types to a rosbags type store."""
+    types = {}
+    for name, text in MOCAP4R2_DEFINITIONS.items():
+        types.update(typesys.get_types_from_msg(text, name))
+    store.register(types)
 
 
 def _typestore(typesys, connection, distro):
@@ -91,7 +131,10 @@ def _typestore(typesys, connection, distro):
         name = typesys.Stores(f'ros2_{distro}')
     except ValueError:
         name = typesys.Stores.LATEST
-    return typesys.get_typestore(name)
+    store = typesys.get_typestore(name)
+    if connection.msgtype == MOCAP4R2_MARKERS:
+        register_mocap4r2(typesys, store)
+    return store
 
 
 def _open_reader(rosbag2, path):
@@ -113,30 +156,69 @@ def _open_reader(rosbag2, path):
     return reader
 
 
+def _topic_list(topics):
+    """Return ``'topic (type), ...'`` of a bag's topics, or a phrase for none."""
+    if not topics:
+        return 'no topics at all'
+    return ', '.join(f'{name} ({info.msgtype})' for name, info in sorted(topics.items()))
+
+
 def _choose_topic(path, reader, topic):
-    """Return the connections of the MarkerArray topic to read."""
+    """Return the name, connections and message type of the marker topic to read."""
     topics = reader.topics
+    kinds = ' or '.join(MARKER_TYPES)
     if topic is not None:
         if topic not in topics:
-            raise ValueError(f'{path}: no topic {topic!r}; the bag has '
-                             f'{ {name: info.msgtype for name, info in topics.items()} }')
+            raise ValueError(f'{path}: no topic {topic!r}; the bag has {_topic_list(topics)}')
         info = topics[topic]
-        if info.msgtype != MARKER_ARRAY:
-            raise ValueError(f'{path}: topic {topic!r} is {info.msgtype}, not {MARKER_ARRAY}')
-        return topic, info.connections
-    arrays = sorted(name for name, info in topics.items() if info.msgtype == MARKER_ARRAY)
-    if not arrays:
-        raise ValueError(f'{path}: no {MARKER_ARRAY} topic; the bag has '
-                         f'{ {name: info.msgtype for name, info in topics.items()} }')
-    if len(arrays) > 1:
-        raise ValueError(f'{path}: several {MARKER_ARRAY} topics {arrays}; choose one '
-                         '(topic=...)')
-    return arrays[0], topics[arrays[0]].connections
+        if info.msgtype not in MARKER_TYPES:
+            raise ValueError(f'{path}: topic {topic!r} is {info.msgtype}, not {kinds}')
+        return topic, info.connections, info.msgtype
+    found = sorted(name for name, info in topics.items() if info.msgtype in MARKER_TYPES)
+    if not found:
+        raise ValueError(f'{path}: no marker topic ({kinds}); the bag has '
+                         f'{_topic_list(topics)}')
+    if len(found) > 1:
+        raise ValueError(f'{path}: several marker topics {found}; choose one (topic=..., '
+                         '--topic)')
+    return found[0], topics[found[0]].connections, topics[found[0]].msgtype
 
 
-def _read_frames(path, reader, typesys, connections, label_source):
+def _array_frame(msg, receive_ns, label_source):
+    """Return (time, labels, frame ids, positions) of a MarkerArray, None without markers."""
+    markers = [m for m in msg.markers if m.action not in _DELETE_ACTIONS]
+    if not markers:
+        return None
+    stamp = markers[0].header.stamp
+    t = stamp.sec + stamp.nanosec * 1e-9 if (stamp.sec or stamp.nanosec) else receive_ns * 1e-9
+    labels = [str(getattr(m, label_source)).strip() for m in markers]
+    frame_ids = [m.header.frame_id for m in markers]
+    xyz = np.array([(m.pose.position.x, m.pose.position.y, m.pose.position.z)
+                    for m in markers], dtype=float)
+    return t, labels, frame_ids, xyz
+
+
+def _mocap_frame(msg, receive_ns, index_map, unknown):
+    """Return (time, labels, frame ids, positions) of a Markers, None without a label."""
+    labels = []
+    xyz = []
+    for m in msg.markers:
+        label = marker_label(m.id_type, m.marker_index, m.marker_name, index_map)
+        if label is None:
+            unknown[int(m.marker_index)] = unknown.get(int(m.marker_index), 0) + 1
+            continue
+        labels.append(label)
+        xyz.append((m.translation.x, m.translation.y, m.translation.z))
+    if not labels:
+        return None
+    stamp = msg.header.stamp
+    t = stamp.sec + stamp.nanosec * 1e-9 if (stamp.sec or stamp.nanosec) else receive_ns * 1e-9
+    return t, labels, [msg.header.frame_id] * len(labels), np.array(xyz, dtype=float)
+
+
+def _read_frames(path, reader, typesys, connections, msgtype, label_source, index_map):
     """
-    Deserialise the frames of ``connections``.
+    Deserialise the frames of ``connections`` (messages of ``msgtype``).
 
     Returns
     -------
@@ -144,6 +226,8 @@ def _read_frames(path, reader, typesys, connections, label_source):
         Time (s), labels, frame ids and positions of each message, in bag order.
     empty : int
         Number of messages without markers (skipped).
+    unknown : dict
+        ``{marker_index: markers ignored}`` of ``Markers`` markers with an unknown index.
 
     """
     distro = getattr(reader, 'ros_distro', None) or ''
@@ -151,53 +235,51 @@ def _read_frames(path, reader, typesys, connections, label_source):
     frames = []
     empty = 0
     count = 0
+    unknown = {}
     try:
         for connection, receive_ns, raw in reader.messages(connections=connections):
             count += 1
             msg = stores[connection.id].deserialize_cdr(raw, connection.msgtype)
-            markers = [m for m in msg.markers if m.action not in _DELETE_ACTIONS]
-            if not markers:
-                empty += 1
-                continue
-            stamp = markers[0].header.stamp
-            if stamp.sec or stamp.nanosec:
-                t = stamp.sec + stamp.nanosec * 1e-9
+            if msgtype == MOCAP4R2_MARKERS:
+                frame = _mocap_frame(msg, receive_ns, index_map, unknown)
             else:
-                t = receive_ns * 1e-9
-            labels = [str(getattr(m, label_source)).strip() for m in markers]
-            frame_ids = [m.header.frame_id for m in markers]
-            xyz = np.array([(m.pose.position.x, m.pose.position.y, m.pose.position.z)
-                            for m in markers], dtype=float)
-            frames.append((t, labels, frame_ids, xyz))
+                frame = _array_frame(msg, receive_ns, label_source)
+            if frame is None:
+                empty += 1
+            else:
+                frames.append(frame)
     except Exception as exc:  # noqa: BLE001 - rosbags SerdeError, storage errors on bad data
-        raise ValueError(f'{path}: cannot read message {count} of {MARKER_ARRAY} '
+        raise ValueError(f'{path}: cannot read message {count} of {msgtype} '
                          f'(truncated or corrupt data? {type(exc).__name__}: {exc})') from None
-    return frames, empty
+    return frames, empty, unknown
 
 
 def read_rosbag(path: PathLike, topic: Optional[str] = None,
                 label_map: Optional[Mapping] = None, label_source: str = 'ns',
-                unit_scale: float = 1.0,
-                label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
+                unit_scale: float = 1.0, label_prefix: str = '',
+                index_map: IndexMapEntries = None) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Read the 25 canonical markers from a rosbag2 recording of MarkerArray messages.
+    Read the 25 canonical markers from a rosbag2 of MarkerArray or mocap4r2 Markers messages.
 
     Parameters
     ----------
     path : str or os.PathLike
         A rosbag2 folder (with ``metadata.yaml``) or one ``.db3`` / ``.mcap`` file.
     topic : str, optional
-        The MarkerArray topic; default the only ``visualization_msgs/msg/MarkerArray``
-        topic of the bag.
+        The marker topic; default the only ``visualization_msgs/msg/MarkerArray`` or
+        ``mocap4r2_msgs/msg/Markers`` topic of the bag.
     label_map : dict, optional
         ``{their_label: canonical_label}`` (``hand_kinematics.labels`` for the rule).
     label_source : {'ns', 'text'}
-        The marker field that carries the label.
+        The MarkerArray marker field that carries the label (not used for ``Markers``).
     unit_scale : float
         Factor from the bag's unit to metres (1.0; 0.001 for millimetres).
     label_prefix : str
         Subject prefix of the labels (the node's ``label_prefix``); empty: a ``Subject:``
         prefix is stripped from any label that has one.
+    index_map : sequence of str or mapping, optional
+        ``Markers`` only: ``'index=label'`` entries or ``{marker_index: label}`` (the node's
+        ``marker_index_map``), the labels of markers without a name to use.
 
     Returns
     -------
@@ -212,8 +294,10 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
     FileNotFoundError
         If the path does not exist.
     ValueError
-        If the path is not a rosbag2, the topic is missing or ambiguous or not a MarkerArray,
-        a message does not deserialise (truncated data), ``label_map`` does not parse, or
+        If the path is not a rosbag2, the bag has no marker topic (the message lists the
+        topics and types it has), the topic is missing or ambiguous or of another type, a
+        message does not deserialise (truncated data), ``label_map`` or ``index_map`` does
+        not parse, or
         no frame gives a label of the palm cluster BH0, BHx, BHy (the message lists the
         labels found).
 
@@ -227,13 +311,19 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
     if not os.path.exists(path):
         raise FileNotFoundError(f'no such rosbag2: {path}')
     resolver = LabelResolver(label_map, label_prefix)  # the live node's rule, per marker
+    index_map = parse_index_map(index_map)
     rosbag2, typesys = _rosbags()
     reader = _open_reader(rosbag2, path)
     try:
-        topic, connections = _choose_topic(path, reader, topic)
-        frames, empty = _read_frames(path, reader, typesys, connections, label_source)
+        topic, connections, msgtype = _choose_topic(path, reader, topic)
+        frames, empty, unknown_index = _read_frames(path, reader, typesys, connections,
+                                                    msgtype, label_source, index_map)
     finally:
         reader.close()
+    if unknown_index:
+        _LOG.warning('%s: %s: ignored %d marker(s) with a marker_index not in the index map '
+                     '(marker_index_map) and no marker_name: indices %s', path, topic,
+                     sum(unknown_index.values()), sorted(unknown_index)[:40])
     if empty:
         _LOG.warning('%s: %s: skipped %d message(s) without markers', path, topic, empty)
     if not frames:
@@ -276,10 +366,12 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
     unknown = match_labels(labels, resolver.label_map, label_prefix).unknown
     absent = [name for name, seen in zip(LANDMARKS, present) if not seen]
     duplicates = {k: tuple(sorted(v)) for k, v in ambiguous.items()}
-    for line in check_absent(absent, f'{source}: marker {label_source} labels', labels,
+    what = 'Markers labels' if msgtype == MOCAP4R2_MARKERS else f'marker {label_source} labels'
+    for line in check_absent(absent, f'{source}: {what}', labels,
                              duplicates, unknown):
         _LOG.warning('%s', line)
     return time, np.ascontiguousarray(markers)
 
 
-__all__ = ['LABEL_SOURCES', 'MARKER_ARRAY', 'STORAGE_EXTENSIONS', 'read_rosbag']
+__all__ = ['LABEL_SOURCES', 'MARKER_ARRAY', 'MARKER_TYPES', 'MOCAP4R2_DEFINITIONS',
+           'MOCAP4R2_MARKERS', 'read_rosbag', 'register_mocap4r2', 'STORAGE_EXTENSIONS']
