@@ -254,6 +254,13 @@ def _read_frames(path, reader, typesys, connections, msgtype, label_source, inde
     return frames, empty, unknown
 
 
+def _index_list(indices, most=40):
+    """Return ``'3, 7, 12'`` of sorted indices (at most ``most``, then ``(+N more)``)."""
+    ordered = sorted(indices)
+    text = ', '.join(str(i) for i in ordered[:most])
+    return text + (f' (+{len(ordered) - most} more)' if len(ordered) > most else '')
+
+
 def read_rosbag(path: PathLike, topic: Optional[str] = None,
                 label_map: Optional[Mapping] = None, label_source: str = 'ns',
                 unit_scale: float = 1.0, label_prefix: str = '',
@@ -297,7 +304,7 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
         If the path is not a rosbag2, the bag has no marker topic (the message lists the
         topics and types it has), the topic is missing or ambiguous or of another type, a
         message does not deserialise (truncated data), ``label_map`` or ``index_map`` does
-        not parse, or
+        not parse, no ``Markers`` marker has a label (unknown indices, named), or
         no frame gives a label of the palm cluster BH0, BHx, BHy (the message lists the
         labels found).
 
@@ -320,10 +327,14 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
                                                     msgtype, label_source, index_map)
     finally:
         reader.close()
+    if unknown_index and not frames:
+        raise ValueError(f'{path}: {topic}: no marker has a label: marker_index '
+                         f'{_index_list(unknown_index)} not in the index map '
+                         "(marker_index_map: 'index=label' entries) and no marker_name")
     if unknown_index:
         _LOG.warning('%s: %s: ignored %d marker(s) with a marker_index not in the index map '
                      '(marker_index_map) and no marker_name: indices %s', path, topic,
-                     sum(unknown_index.values()), sorted(unknown_index)[:40])
+                     sum(unknown_index.values()), _index_list(unknown_index))
     if empty:
         _LOG.warning('%s: %s: skipped %d message(s) without markers', path, topic, empty)
     if not frames:
