@@ -166,15 +166,21 @@ def test_bag_without_a_marker_topic_is_one_clear_line(tmp_path, capsys):
 
 
 def test_identify_and_process_markers_bags_end_to_end(tmp_path, trials, capsys):
+    """Identify from a named bag, process an indexed one with the node's parameter file."""
     s1, d2 = trials
     cal = tmp_path / 'cal.yaml'
     result_csv = tmp_path / 'result.csv'
     s1_bag = write_bag(tmp_path / 's1', s1.markers, storage=StoragePlugin.MCAP)
-    d2_bag = write_bag(tmp_path / 'd2', d2.markers)
+    d2_bag = write_bag(tmp_path / 'd2', d2.markers, by='index')
+    # The node's parameter file gives the index map to the tool too.
+    params = tmp_path / 'labels.yaml'
+    entries = ', '.join(f"'{i}={name}'" for i, name in INDEX_MAP.items())
+    params.write_text(f'/**:\n  ros__parameters:\n    marker_index_map: [{entries}]\n')
     assert main(['identify', '--reference', str(s1_bag), '--hand-length',
                  str(s1.hand_length), '--output', str(cal)]) == 0, capsys.readouterr().err
     assert main(['process', '--calibration', str(cal), '--input', str(d2_bag),
-                 '--output', str(result_csv)]) == 0, capsys.readouterr().err
+                 '--label-map', str(params), '--output', str(result_csv)]) == 0, \
+        capsys.readouterr().err
     result = read_result_csv(result_csv)
     idx = [j for j, name in enumerate(JOINTS) if name.endswith(('_pip_flex', '_dip_flex'))]
     assert np.degrees(np.ptp(d2.q[:, idx], axis=0)).min() > 10.0  # the check is not trivial

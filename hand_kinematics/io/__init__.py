@@ -45,11 +45,15 @@ class LabelFile(NamedTuple):
     label_prefix : str or None
         The file's ``label_prefix`` (a ROS 2 parameter file may set it); None if it sets
         none.
+    index_map : dict or None
+        ``{marker_index: label}``, the file's ``marker_index_map`` (a ROS 2 parameter file may
+        set it; used for ``mocap4r2_msgs/Markers`` bags); None if it sets none.
 
     """
 
     label_map: Dict[str, str]
     label_prefix: Optional[str] = None
+    index_map: Optional[Dict[int, str]] = None
 
 
 def load_label_file(path: PathLike) -> LabelFile:
@@ -61,7 +65,8 @@ def load_label_file(path: PathLike) -> LabelFile:
 
     * ``{their_label: canonical_label}``;
     * ``{<node name>: {ros__parameters: {label_map: ['their=canonical', ...],
-      label_prefix: 'RHand:'}}}`` (any node name, e.g. ``/**``; one node).
+      label_prefix: 'RHand:', marker_index_map: ['index=label', ...]}}}`` (any node name,
+      e.g. ``/**``; one node; ``marker_index_map`` optional).
 
     Parameters
     ----------
@@ -100,7 +105,14 @@ def load_label_file(path: PathLike) -> LabelFile:
         except ValueError as exc:
             raise ValueError(f'{path}: {exc}') from None
         prefix = params.get('label_prefix')
-        return LabelFile(label_map, None if prefix is None else str(prefix))
+        index_map = None
+        if params.get('marker_index_map') is not None:
+            from hand_kinematics.mocap_labels import parse_index_map
+            try:
+                index_map = parse_index_map(params['marker_index_map'])
+            except ValueError as exc:
+                raise ValueError(f'{path}: {exc}') from None
+        return LabelFile(label_map, None if prefix is None else str(prefix), index_map)
     bad = {k: v for k, v in data.items() if str(v) not in LANDMARKS}
     if bad:
         raise ValueError(f'{path}: not canonical label(s) {bad}; expected one of '
@@ -114,8 +126,8 @@ def load_label_map(path: PathLike) -> Dict[str, str]:
 
 
 def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
-                 topic: Optional[str] = None,
-                 label_prefix: str = '') -> Tuple[np.ndarray, np.ndarray]:
+                 topic: Optional[str] = None, label_prefix: str = '',
+                 index_map: Optional[Mapping] = None) -> Tuple[np.ndarray, np.ndarray]:
     """
     Read a marker trial: CSV or C3D by file name extension, or a rosbag2.
 
@@ -123,7 +135,8 @@ def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
     ----------
     path : str or os.PathLike
         ``*.csv`` (see ``markers_csv``), ``*.c3d`` (see ``c3d``), or a rosbag2 folder or
-        its ``*.db3`` / ``*.mcap`` storage file of MarkerArray messages (see ``rosbag``).
+        its ``*.db3`` / ``*.mcap`` storage file of MarkerArray or mocap4r2 Markers messages
+        (see ``rosbag``).
     label_map : dict, optional
         ``{their_label: canonical_label}``.
     topic : str, optional
@@ -132,6 +145,9 @@ def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
         Subject prefix of the labels (e.g. ``'RHand:'``); empty: a ``Subject:`` prefix is
         stripped from any label that has one. Labels resolve by ``hand_kinematics.labels``,
         the live node's rule, in every format.
+    index_map : dict, optional
+        rosbag2 of ``mocap4r2_msgs/Markers`` only: ``{marker_index: label}`` (the node's
+        ``marker_index_map``).
 
     Returns
     -------
@@ -152,7 +168,8 @@ def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
     """
     if os.path.isdir(path):
         from hand_kinematics.io.rosbag import read_rosbag
-        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix)
+        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix,
+                           index_map=index_map)
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if not ext and not os.path.exists(path):
         raise FileNotFoundError(f'no such file or rosbag2 folder: {path}')
@@ -163,7 +180,8 @@ def read_markers(path: PathLike, label_map: Optional[Mapping] = None,
         raise FileNotFoundError(f'no such file: {path}')
     if MARKER_FORMATS[ext] == 'rosbag2':
         from hand_kinematics.io.rosbag import read_rosbag
-        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix)
+        return read_rosbag(path, topic=topic, label_map=label_map, label_prefix=label_prefix,
+                           index_map=index_map)
     if ext == '.c3d':
         from hand_kinematics.io.c3d import read_c3d
         return read_c3d(path, label_map, label_prefix)

@@ -373,10 +373,12 @@ def run(args: argparse.Namespace) -> int:
     label_map = labels.label_map
     # --label-prefix wins; else the file's own (a ROS 2 parameter file may set one).
     prefix = args.label_prefix or labels.label_prefix or ''
-    _, reference = read_markers(args.reference, label_map, args.topic, prefix)
+    index_map = labels.index_map
+    _, reference = read_markers(args.reference, label_map, args.topic, prefix, index_map)
     check_reference_complete(reference, str(args.reference))
     check_reference_still(reference, str(args.reference), threshold)
-    dynamic = [read_markers(path, label_map, args.topic, prefix)[1] for path in args.dynamic]
+    dynamic = [read_markers(path, label_map, args.topic, prefix, index_map)[1]
+               for path in args.dynamic]
     offsets = load_offsets(args.offsets) if args.offsets else None
     run_method = _identify_motion if method == 'motion' else _identify_table
     cal, extra, warnings = run_method(args, reference, dynamic, offsets)

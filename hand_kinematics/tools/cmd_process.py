@@ -120,7 +120,8 @@ def add_label_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--label-map', metavar='YAML',
                         help="{their_label: canonical_label} for the trial's labels (CSV, "
                              "C3D, rosbag2), as the node's label_map (docs/conventions.md, "
-                             '"Labels")')
+                             '"Labels"); a node parameter file may also give '
+                             'marker_index_map (mocap4r2 Markers bags)')
     parser.add_argument('--label-prefix', default='', metavar='TEXT',
                         help="subject prefix of the labels (e.g. RHand:), as the node's "
                              "label_prefix; default: a Subject: prefix (up to the last ':') "
@@ -183,7 +184,7 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
     labels = load_label_file(label_map_path) if label_map_path else LabelFile(None)
     # --label-prefix wins; else the file's own (a ROS 2 parameter file may set one).
     prefix = label_prefix or labels.label_prefix or ''
-    time, markers = read_markers(input_path, labels.label_map, topic, prefix)
+    time, markers = read_markers(input_path, labels.label_map, topic, prefix, labels.index_map)
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
     return time, markers, pipeline.process(markers)
