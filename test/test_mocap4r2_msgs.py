@@ -184,3 +184,13 @@ def test_unknown_indices_are_left_out_and_named():
     assert report.missing == ['Tip4', 'Tip5']
     known = [k for k, name in enumerate(LANDMARKS) if name not in ('Tip4', 'Tip5')]
     np.testing.assert_array_equal(markers[known], frame[known])
+
+
+def test_node_parameters_refuse_bad_values():
+    node_parameters = pytest.importorskip('hand_kinematics.ros.node_parameters')
+    validate = node_parameters.validate_parameter
+    assert validate('input_type', 'mocap4r2_markers') is None
+    assert 'input_type' in validate('input_type', 'markers')
+    assert validate('marker_index_map', ['']) is None
+    assert validate('marker_index_map', ['3=BH0', '4=RHand:BHx']) is None
+    assert 'not an integer' in validate('marker_index_map', ['three=BH0'])

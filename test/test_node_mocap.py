@@ -207,3 +207,22 @@ def test_unknown_indices_are_warned_and_ignored(named, node, probe, trials):
     # The node goes on with known markers.
     again, _ = stream(probe, frames[:5], by='index')
     assert len(again) == 5 and node.alive
+
+
+def test_index_map_changes_at_run_time(named, node, probe, trials):
+    frames = trials['D2'].markers[:10]
+    tip5 = LANDMARKS.index('Tip5')
+
+    def unmap_tip5(msg):
+        msg.markers[tip5].marker_index = UNKNOWN[0]
+
+    bad = probe.set_parameters(marker_index_map=['1=BH0', '1=BHx'])
+    assert not bad[0].successful and 'mapped twice' in bad[0].reason
+    entries = [f'{i}={name}' for i, name in zip(INDICES, LANDMARKS) if name != 'Tip5']
+    (result,) = probe.set_parameters(marker_index_map=entries + [f'{UNKNOWN[0]}=Tip5'])
+    assert result.successful, result.reason
+    states, _ = stream(probe, frames, edit=unmap_tip5, by='index')
+    assert len(states) == len(frames)
+    for i, msg in states.items():
+        assert list(msg.name) == NAMES
+        np.testing.assert_array_equal(msg.position, named[0][i].position)
