@@ -35,7 +35,8 @@ from hand_kinematics import __version__
 PROG = 'hand_kinematics_tool'
 
 #: Subcommand modules ``hand_kinematics.tools.cmd_<name>``, in help order.
-_COMMANDS = ('simulate', 'identify', 'process', 'evaluate', 'urdf', 'render', 'retarget')
+_COMMANDS = ('simulate', 'identify', 'process', 'evaluate', 'urdf', 'render', 'retarget',
+             'report')
 
 #: Exit status of a user error (same as argparse's usage errors).
 USER_ERROR = 2
