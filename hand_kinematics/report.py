@@ -420,8 +420,8 @@ def qq_figure(q: np.ndarray, Q: np.ndarray, fits: Dict[str, dict],
                 if fit is not None:
                     ax.plot(span, fit['slope'] * span + fit['intercept'] * _DEG, color='k',
                             lw=1.3)
-                    text = (f"q = {fit['slope']:.3f} Q {fit['intercept'] * _DEG:+.1f}\u00b0\n"
-                            f"R\u00b2 = {fit['r2']:.3f}")
+                    b = _signed(fit['intercept'] * _DEG, 1)
+                    text = f"q = {fit['slope']:.3f} Q {b}\u00b0\nR\u00b2 = {fit['r2']:.3f}"
                 else:
                     text = 'did not move\n(no fit)'
                 if name in stored:
@@ -437,6 +437,11 @@ def qq_figure(q: np.ndarray, Q: np.ndarray, fits: Dict[str, dict],
                 if c == 0:
                     ax.set_ylabel('q, skeletal (deg)')
         return _png(fig)
+
+
+def _signed(value: float, decimals: int) -> str:
+    """Return ``value`` with its sign, never as ``-0.0``."""
+    return f'{round(float(value), decimals) + 0.0:+.{decimals}f}'
 
 
 def _qq_joints(digit: str) -> Tuple[str, ...]:
@@ -540,7 +545,8 @@ table { border-collapse: collapse; margin: 8px 0 12px; font-size: 0.9em; }
 th, td { border: 1px solid #ccd; padding: 3px 8px; text-align: right; }
 th { background: #eef0f6; }
 td:first-child, th:first-child { text-align: left; }
-#coverage-table td:nth-child(3), #coverage-table td:nth-child(5) { text-align: left; }
+#coverage-table td:nth-child(3), #coverage-table td:nth-child(5),
+#coverage-table th:nth-child(3), #coverage-table th:nth-child(5) { text-align: left; }
 tr:nth-child(even) td { background: #fafbfd; }
 figure { margin: 10px 0 18px; }
 figure img { max-width: 100%; height: auto; border: 1px solid #e2e4ea; }
@@ -727,7 +733,7 @@ def identification_section(cal, source: str, full: bool = True) -> str:
             + '; diamonds: the anthropometric table &times; the given hand length.'))
     if cal.regression:
         rows = [({'joint': j}, [f'<code>{_e(j)}</code>', f"{r['slope']:.3f}",
-                                f"{r['intercept'] * _DEG:+.2f}", f"{r['r2']:.4f}",
+                                _signed(r['intercept'] * _DEG, 2), f"{r['r2']:.4f}",
                                 str(int(r['n']))])
                 for j, r in cal.regression.items()]
         parts.append(_details('q-Q regression stored in the calibration (from its dynamic '
@@ -831,7 +837,7 @@ def qq_section(cal, trials: Sequence[TrialData], missing: str) -> str:
         cells = [f'<code>{_e(j)}</code>']
         for r in (f, s):
             cells += (['-'] * 4 if r is None else
-                      [f"{r['slope']:.3f}", f"{r['intercept'] * _DEG:+.2f}", f"{r['r2']:.4f}",
+                      [f"{r['slope']:.3f}", _signed(r['intercept'] * _DEG, 2), f"{r['r2']:.4f}",
                        str(int(r['n']))])
         attrs = {'joint': j}
         if f is not None:
