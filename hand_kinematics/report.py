@@ -326,7 +326,12 @@ def joint_angle_figure(trials: Sequence[TrialData]) -> str:
                     ax.plot(tt, t.q[:, j] * _DEG, lw=1.2, color=f'C{k}',
                             label=_short(name, digit) if i == 0 else None)
             ax.set_ylabel(f'{digit}\nangle (deg)')
-            ax.legend(loc='upper left', bbox_to_anchor=(1.0, 1.0), frameon=False)
+            if any(np.isfinite(t.q[:, JOINTS.index(names[0])]).any() for t in trials):
+                ax.legend(loc='upper left', bbox_to_anchor=(1.0, 1.0), frameon=False)
+            else:
+                ax.set_yticks([])
+                ax.text(0.5, 0.5, 'no valid frame (markers missing or not fitting the hand)',
+                        transform=ax.transAxes, ha='center', va='center', color='0.3')
             if len(trials) > 1:
                 for x0, _ in starts[1:]:
                     ax.axvline(x0 - 0.25, color='0.4', lw=0.8, ls='--')
@@ -343,6 +348,8 @@ def joint_angle_figure(trials: Sequence[TrialData]) -> str:
 
 def error_unit(largest_mm: float) -> Tuple[str, float, int]:
     """Return (unit, factor from mm, decimals) to show errors whose largest is given (mm)."""
+    if np.isfinite(largest_mm) and largest_mm < 1e-4:
+        return 'nm', 1e6, 2
     if np.isfinite(largest_mm) and largest_mm < 0.1:
         return '\u00b5m', 1000.0, 2
     return 'mm', 1.0, 2
@@ -366,6 +373,9 @@ def marker_error_figure(stats: Sequence[ErrorStats]) -> str:
             if np.isfinite(v):
                 ax.annotate(f'[{v:.{decimals}f}]', (i, v), xytext=(0, 5),
                             textcoords='offset points', ha='center', va='bottom', fontsize=8)
+            else:
+                ax.annotate('n/a', (i, 0), xytext=(0, 3), textcoords='offset points',
+                            ha='center', va='bottom', fontsize=8, color='0.4')
         ylim = max(top * 1.3, 1e-6)
         if scale == 1.0 and SUB_MM * _MM <= ylim:
             ax.axhline(SUB_MM * _MM, color='0.3', ls=':', lw=1, label='1 mm')
@@ -407,7 +417,10 @@ def qq_figure(q: np.ndarray, Q: np.ndarray, fits: Dict[str, dict],
                     ok = np.sort(rng.choice(ok, MAX_SCATTER_POINTS, replace=False))
                 ax.set_title(name.replace('_', ' '), fontsize=10)
                 if not len(ok):
-                    ax.text(0.5, 0.5, 'no valid frame', transform=ax.transAxes, ha='center')
+                    ax.set_xticks([])
+                    ax.set_yticks([])
+                    ax.text(0.5, 0.5, 'no valid frame', transform=ax.transAxes, ha='center',
+                            va='center', color='0.3')
                     continue
                 ax.plot(x[ok], y[ok], ls='none', marker='.', ms=2.5, alpha=0.35,
                         color=DIGIT_COLOURS[c])
@@ -783,9 +796,12 @@ def marker_error_section(trials: Sequence[TrialData], missing: str) -> str:
     fitted = {t.fitted for t in trials}
     estimate = _estimate_text(fitted.pop() if len(fitted) == 1 else None)
     finite = errors[np.isfinite(errors)] * _MM
-    overall = (f'All landmarks: RMS {np.sqrt((finite ** 2).mean()):.4f} mm, largest '
-               f'{finite.max():.4f} mm over {len(finite)} samples' if len(finite) else
-               'No valid sample')
+    if len(finite):
+        unit, scale, _ = error_unit(float(finite.max()))
+        overall = (f'All landmarks: RMS {np.sqrt((finite ** 2).mean()) * scale:.3f} {unit}, '
+                   f'largest {finite.max() * scale:.3f} {unit} over {len(finite)} samples')
+    else:
+        overall = 'No valid sample'
     parts = [f'<p>Estimate: {estimate}. {overall}.</p>']
     if not len(finite):
         parts.append(_empty('No digit was valid in any frame: no marker error to show.'))
@@ -796,7 +812,6 @@ def marker_error_section(trials: Sequence[TrialData], missing: str) -> str:
         "X&#770; per landmark, as in the paper's Figure 7: bars the RMS over the "
         'frames, ticks and bracketed numbers the largest. Colours: thumb, index, middle, '
         'ring, little. The BH and BT clusters define the frames and are not reconstructed.'))
-    unit, scale, _ = error_unit(float(finite.max()))
     rows = [({'landmark': s.landmark, 'rms-mm': f'{s.rms:.6f}', 'max-mm': f'{s.largest:.6f}'},
              [_e(s.landmark), _num(s.mean * scale, '.3f'), _num(s.rms * scale, '.3f'),
               _num(s.largest * scale, '.3f'), str(s.n)]) for s in stats]

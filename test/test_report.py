@@ -297,3 +297,23 @@ def test_markers_that_do_not_fit_the_hand_are_refused(work, tmp_path, capsys):
     assert status == 2 and 'do not fit this hand' in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / 'out').exists()
+
+
+def test_a_digit_missing_throughout_is_reported_not_fatal(work, tmp_path, capsys):
+    # Tip5 absent from the file: the little finger is invalid in every frame (a warning), the
+    # other digits are reported as before.
+    lines = (work / 'd2.csv').read_text().splitlines()
+    header = lines[0].split(',')
+    keep = [i for i, c in enumerate(header) if not c.startswith('Tip5')]
+    trial = tmp_path / 'no_tip5.csv'
+    trial.write_text('\n'.join(','.join(line.split(',')[i] for i in keep) for line in lines)
+                     + '\n')
+    status, _, err = run_tool(capsys, 'report', '--calibration', work / 'cal.yaml', '--trial',
+                              trial, '--refine-steps', '0', '--output', tmp_path / 'out')
+    assert status == 0, err
+    page = read_page(tmp_path / 'out' / 'trial-no_tip5.html')
+    errors = {r['data-landmark']: float(r['data-max-mm'])
+              for r in page.rows('marker-error-table')}
+    assert all(np.isnan(errors[m]) for m in ('MCP5', 'PIP5', 'DIP5', 'Tip5'))
+    assert max(v for k, v in errors.items() if not k.endswith('5')) < 0.5
+    assert len(page.images()) == 4
