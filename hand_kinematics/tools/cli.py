@@ -36,7 +36,7 @@ PROG = 'hand_kinematics_tool'
 
 #: Subcommand modules ``hand_kinematics.tools.cmd_<name>``, in help order.
 _COMMANDS = ('simulate', 'identify', 'process', 'evaluate', 'urdf', 'render', 'retarget',
-             'opensim')
+             'opensim', 'report')
 
 #: Exit status of a user error (same as argparse's usage errors).
 USER_ERROR = 2
