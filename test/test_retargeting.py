@@ -316,11 +316,16 @@ def test_joint_mapping_moves_every_mapped_joint(robot, hands):
     assert not stuck, f'{robot}: joints that fist and spread poses do not move: {stuck}'
 
 
+@pytest.mark.parametrize('method', METHODS)
 @pytest.mark.parametrize('robot', ROBOTS)
-def test_flat_hand_gives_the_open_robot_hand_whatever_came_before(robot, hands, calibrations):
+def test_flat_hand_gives_the_open_robot_hand_whatever_came_before(robot, method, hands,
+                                                                  calibrations):
+    # Joint mapping: a joint's offset is what the flat hand (every human angle 0) gives; an
+    # offset away from the open posture (LEAP's thumb joint 12 had 0.3 rad) bends the open
+    # robot hand.
     rh = hands[robot]
     cal = calibrations[rh.config.side]
-    rt = make_retargeter(rh, 'task_space', cal)
+    rt = make_retargeter(rh, method, cal)
     flat = human_from_q(cal, np.zeros(len(JOINTS)))
     for before in (FIST, SPREAD, FIST):
         held = human_from_q(cal, human_q(**before))
@@ -330,7 +335,7 @@ def test_flat_hand_gives_the_open_robot_hand_whatever_came_before(robot, hands, 
             q = rt.retarget(flat)
         worst = np.abs(q - rh.rest)
         assert worst.max() <= 0.1, (
-            f'{robot}: flat hand after {sorted(before)[:2]}...: '
+            f'{robot} {method}: flat hand after {sorted(before)[:2]}...: '
             f'{rh.joint_names[int(worst.argmax())]} {worst.max():.2f} rad from the open posture')
 
 

@@ -18,6 +18,8 @@ fingers:
   ring: {human: ring, tip_link: link_11.0_tip}
 # Joint mapping: q_robot = offset + sum(gain * q_human) (rad), then clipped to limits.
 # Unlisted independent joints stay at rest. Mimic joints are never listed.
+# Offsets are the open posture (rest: the zero pose clipped to the limits; joint_12.0
+# starts at 0.263), so that the flat human hand (every angle 0) gives the open hand.
 joint_mapping:
   'joint_0.0': {offset: 0.0, gains: {index_mcp_abd: -1.0}}
   'joint_1.0': {offset: 0.0, gains: {index_mcp_flex: 1.0}}
@@ -31,7 +33,7 @@ joint_mapping:
   'joint_9.0': {offset: 0.0, gains: {ring_mcp_flex: 1.0}}
   'joint_10.0': {offset: 0.0, gains: {ring_pip_flex: 1.0}}
   'joint_11.0': {offset: 0.0, gains: {ring_dip_flex: 1.0}}
-  'joint_12.0': {offset: 0.3, gains: {thumb_cmc_flex: 1.0, thumb_cmc_abd: 0.5}}
+  'joint_12.0': {offset: 0.263, gains: {thumb_cmc_flex: 1.0, thumb_cmc_abd: 0.5}}
   'joint_13.0': {offset: 0.0, gains: {thumb_mcp_abd: 1.0, thumb_cmc_abd: 0.5}}
   'joint_14.0': {offset: 0.0, gains: {thumb_mcp_flex: 1.0}}
   'joint_15.0': {offset: 0.0, gains: {thumb_ip_flex: 1.0}}

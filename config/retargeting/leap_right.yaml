@@ -18,6 +18,8 @@ fingers:
   ring: {human: ring, tip_link: ring_tip_head}
 # Joint mapping: q_robot = offset + sum(gain * q_human) (rad), then clipped to limits.
 # Unlisted independent joints stay at rest. Mimic joints are never listed.
+# Offsets are the open posture (rest: the zero pose clipped to the limits), so that the
+# flat human hand (every angle 0) gives the open robot hand.
 joint_mapping:
   '0': {offset: 0.0, gains: {index_mcp_abd: 1.0}}
   '1': {offset: 0.0, gains: {index_mcp_flex: 1.0}}
@@ -31,7 +33,7 @@ joint_mapping:
   '9': {offset: 0.0, gains: {ring_mcp_flex: 1.0}}
   '10': {offset: 0.0, gains: {ring_pip_flex: 1.0}}
   '11': {offset: 0.0, gains: {ring_dip_flex: 1.0}}
-  '12': {offset: 0.3, gains: {thumb_cmc_flex: 1.0, thumb_cmc_abd: 0.5}}
+  '12': {offset: 0.0, gains: {thumb_cmc_flex: 1.0, thumb_cmc_abd: 0.5}}
   '13': {offset: 0.0, gains: {thumb_mcp_abd: 1.0, thumb_cmc_abd: 0.5}}
   '14': {offset: 0.0, gains: {thumb_mcp_flex: 1.0}}
   '15': {offset: 0.0, gains: {thumb_ip_flex: 1.0}}
