@@ -20,6 +20,7 @@ Usage::
 
     .venv/bin/python benchmarks/bench_retargeting.py [--robots allegro_right leap_right ...]
         [--robot-dir test/data/robot_hands] [--peer-python /tmp/dexvenv/bin/python]
+        [--no-reference]
 
 Per robot hand: the human motions (simulated D2 and D3 grasps, truth joint angles through the
 default hand's model, 100 Hz; and the synthetic thumb-index pinch of
@@ -38,7 +39,13 @@ joint values:
 * limits: joint values beyond the URDF position limits by more than 1e-6 rad (count) and the
   largest excess (rad);
 * step (rad): largest joint change between consecutive frames (after the first 10);
-* time (ms per frame, median / p99), measured around each method's per-frame call;
+* time (ms per frame, median / p99), measured around each method's per-frame call; the
+  task-space method runs twice, on the compiled FK kernel (``retargeting.fk_kernel``, the
+  default) and on the numpy reference FK (``--no-reference`` skips it), taking turns frame
+  by frame, and a last line per
+  robot gives the ratios of the medians measured in this run (the machine may be shared:
+  compare ratios, not absolute times across runs) and the largest command difference
+  between the two FKs;
 * open (rad): the flat human hand (S1) after a held fist, a held spread hand and a held
   flat hand (0.5 s each, then 0.5 s flat): the largest ``|q - rest|`` of any joint at the end
   of the flat holds (target <= 0.1);
@@ -159,16 +166,24 @@ def smoothing_lag(cal):
           f'{np.degrees(yh[100:].std()):.2f} deg')
 
 
-def _run_ours(rt, human):
-    rt.reset()
-    q = np.empty((len(human), rt.robot.model.n))
-    times = np.empty(len(human))
+def _run_ours(rts, human):
+    """
+    Retarget ``human`` with each retargeter of ``rts``; return [(q, times)], one per.
+
+    The retargeters take turns frame by frame, so that a shared machine's load falls on all
+    of them alike and the ratios of their times are fair.
+    """
+    for rt in rts:
+        rt.reset()
+    q = [np.empty((len(human), rt.robot.model.n)) for rt in rts]
+    times = [np.empty(len(human)) for _ in rts]
     for i in range(len(human)):
         frame = human.frame(i)
-        t0 = time.perf_counter()
-        q[i] = rt.retarget(frame)
-        times[i] = time.perf_counter() - t0
-    return q, times
+        for k, rt in enumerate(rts):
+            t0 = time.perf_counter()
+            q[k][i] = rt.retarget(frame)
+            times[k][i] = time.perf_counter() - t0
+    return list(zip(q, times))
 
 
 def _metrics(rh, align, q_grasp, q_pinch, human, times):
@@ -266,6 +281,8 @@ def main(argv=None):
     parser.add_argument('--robot-dir', default=str(REPO / 'test' / 'data' / 'robot_hands'))
     parser.add_argument('--peer-python', default=None,
                         help='interpreter with dex-retargeting installed (else: not run)')
+    parser.add_argument('--no-reference', action='store_true',
+                        help='skip the task-space run on the numpy reference FK')
     parser.add_argument('--peer-worker', nargs=2, metavar=('IN', 'OUT'),
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -297,21 +314,42 @@ def main(argv=None):
         cal = cals[side]
         human = _motions(cal)
         align = align_hands(rh, human_from_q(cal, np.zeros(26)))
-        for method in ('task_space', 'joint_mapping'):
-            rt = make_retargeter(rh, method, cal)
-            qg, tg = _run_ours(rt, human['grasp'])
-            qp, tp = _run_ours(rt, human['pinch'])
-            m = _metrics(rh, align, qg, qp, human, np.concatenate([tg, tp]))
-            worst, fist = _holds(rt, cal)
-            print(ROW.format(robot=robot, method=f'ours {method}', open=f'{worst:.3f}',
-                             fist=f'{fist:.0f}', **m))
+        # (label, retargeters run side by side): the task-space method on the compiled FK
+        # and on the numpy reference FK take turns frame by frame.
+        runs = [('task_space', [make_retargeter(rh, 'task_space', cal)]),
+                ('joint_mapping', [make_retargeter(rh, 'joint_mapping', cal)])]
+        if not args.no_reference and rh.points.kernel == 'numba':
+            ref = load_robot_hand(robot, urdf, kernel='numpy')
+            runs[0][1].append(make_retargeter(ref, 'task_space', cal))
+        medians, commands = {}, {}
+        for method, rts in runs:
+            grasp = _run_ours(rts, human['grasp'])
+            pinch = _run_ours(rts, human['pinch'])
+            for k, rt in enumerate(rts):
+                label = method if k == 0 else f'{method} numpy FK'
+                (qg, tg), (qp, tp) = grasp[k], pinch[k]
+                m = _metrics(rh, align, qg, qp, human, np.concatenate([tg, tp]))
+                worst, fist = _holds(rt, cal)
+                medians[label], commands[label] = m['ms_med'], np.concatenate([qg, qp])
+                print(ROW.format(robot=robot, method=f'ours {label}', open=f'{worst:.3f}',
+                                 fist=f'{fist:.0f}', **m))
         if args.peer_python:
             q, times = _run_peer(args.peer_python, rh, kind, side, urdf, align, human)
             m = _metrics(rh, align, q['grasp'], q['pinch'], human, times)
+            medians['dex-retargeting'] = m['ms_med']
             print(ROW.format(robot=robot, method='dex-retargeting DexPilot', open='-',
                              fist='-', **m))
         else:
             print(f'{robot:<14} {"dex-retargeting":<24} peer not run (give --peer-python)')
+        ours = medians['task_space']
+        parts = [f'task_space ({rh.points.kernel} FK) median {ours:.3f} ms']
+        if 'task_space numpy FK' in medians:
+            same = np.abs(commands['task_space'] - commands['task_space numpy FK']).max()
+            parts.append(f'numpy FK {medians["task_space numpy FK"] / ours:.2f}x slower '
+                         f'(same commands: max |dq| {same:.1e} rad)')
+        if 'dex-retargeting' in medians:
+            parts.append(f'dex-retargeting {medians["dex-retargeting"] / ours:.2f}x slower')
+        print(f'{robot:<14} same-run speed: ' + '; '.join(parts))
         sys.stdout.flush()
     smoothing_lag(next(iter(cals.values())))
     return 0

@@ -18,6 +18,7 @@
 import copy
 from pathlib import Path
 
+from hand_kinematics.compiled import kernel_available
 from hand_kinematics.identification import default_calibration
 from hand_kinematics.model.names import DIGITS, JOINTS
 from hand_kinematics.retargeting import (
@@ -92,16 +93,117 @@ def test_fk_equals_yourdfpy(robot):
                                        atol=1e-9, err_msg=f'{robot} {link}')
 
 
+@pytest.mark.parametrize('kernel', ['auto', 'numpy'])
 @pytest.mark.parametrize('robot', ROBOTS)
-def test_jacobian_matches_finite_differences(robot, hands):
+def test_jacobian_matches_finite_differences(robot, kernel, hands):
     rh = hands[robot]
+    points = rh.model.point_set(rh.points.links, rh.config.base_link, kernel=kernel)
     rng = np.random.default_rng(3)
     q = rng.uniform(rh.model.lower, rh.model.upper)
-    pos, jac = rh.points.evaluate(q)
+    pos, jac = points.evaluate(q)
     eps = 1e-6
-    num = np.stack([(rh.points.evaluate(q + e * eps)[0] - rh.points.evaluate(q - e * eps)[0])
+    num = np.stack([(points.evaluate(q + e * eps)[0] - points.evaluate(q - e * eps)[0])
                     / (2 * eps) for e in np.eye(rh.model.n)], axis=-1)
     np.testing.assert_allclose(jac, num, atol=1e-8)
+
+
+# ------------------------------------------------------- the compiled FK kernel
+
+#: A small tree with what the shipped hands lack: a prismatic joint, a mimic of a mimic
+#: with offsets, a continuous joint, and a base link below a moving joint.
+KERNEL_URDF = """<robot name="kernel_cases">
+  <link name="root"/><link name="wrist"/><link name="palm"/><link name="a"/><link name="b"/>
+  <link name="c"/><link name="d"/><link name="tip"/>
+  <joint name="w" type="revolute"><parent link="root"/><child link="wrist"/>
+    <origin xyz="0 0 0.05" rpy="0.1 0.2 0.3"/><axis xyz="1 1 0"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="fix" type="fixed"><parent link="wrist"/><child link="palm"/>
+    <origin xyz="0.01 0.02 0.03" rpy="0 0.5 0"/></joint>
+  <joint name="slide" type="prismatic"><parent link="palm"/><child link="a"/>
+    <origin xyz="0 0.01 0" rpy="0.3 0 0"/><axis xyz="0 0.6 0.8"/>
+    <limit lower="0" upper="0.05" effort="1" velocity="1"/></joint>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0.03 0 0" rpy="0 0 0.4"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="m1" type="revolute"><parent link="b"/><child link="c"/>
+    <origin xyz="0.03 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/>
+    <mimic joint="j1" multiplier="0.7" offset="0.1"/></joint>
+  <joint name="m2" type="revolute"><parent link="c"/><child link="d"/>
+    <origin xyz="0.02 0 0.01"/><axis xyz="1 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/>
+    <mimic joint="m1" multiplier="-1.5" offset="0.2"/></joint>
+  <joint name="spin" type="continuous"><parent link="d"/><child link="tip"/>
+    <origin xyz="0.02 0 0"/><axis xyz="0 0 1"/></joint>
+</robot>"""
+
+
+def _random_q(model, rng):
+    """Return q uniform within the limits, and up to 0.5 past them (rad)."""
+    lo = np.where(np.isfinite(model.lower), model.lower, -np.pi) - 0.5
+    hi = np.where(np.isfinite(model.upper), model.upper, np.pi) + 0.5
+    return rng.uniform(lo, hi)
+
+
+@pytest.mark.skipif(not kernel_available(), reason='numba kernel unavailable')
+@pytest.mark.parametrize('robot', ROBOTS + ['inspire_right', 'inspire_left', 'kernel_cases'])
+def test_fk_kernel_equals_the_numpy_reference(robot, hands, tmp_path):
+    # Every shipped robot (the Inspire through its stand-in URDF), every link as a target,
+    # in the configured base frame and in the root frame.
+    if robot == 'kernel_cases':
+        model, bases = RobotModel(KERNEL_URDF), ['palm', None, 'a']
+    elif robot.startswith('inspire'):
+        model = load_robot_hand(robot, inspire_stand_in(tmp_path)[0]).model
+        bases = [load_config(robot).base_link, None]
+    else:
+        model, bases = hands[robot].model, [hands[robot].config.base_link, None]
+    rng = np.random.default_rng(11)
+    for base in bases:
+        fast = model.point_set(model.links, base, kernel='numba')
+        slow = model.point_set(model.links, base, kernel='numpy')
+        assert fast.kernel == 'numba' and slow.kernel == 'numpy'
+        for _ in range(20):
+            q = _random_q(model, rng)
+            (p1, j1), (p2, j2) = fast.evaluate(q), slow.evaluate(q)
+            assert p1.shape == p2.shape and j1.shape == j2.shape
+            np.testing.assert_allclose(p1, p2, rtol=0, atol=1e-9, err_msg=f'{robot} {base}')
+            np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-9, err_msg=f'{robot} {base}')
+            np.testing.assert_allclose(p2, fast.evaluate_reference(q)[0], rtol=0, atol=0)
+    if robot == 'kernel_cases':   # the reference itself on the odd joints: against FD
+        points = model.point_set(['tip', 'c'], 'palm', kernel='numba')
+        q = _random_q(model, rng)
+        eps = 1e-6
+        num = np.stack([(points.evaluate(q + e * eps)[0] - points.evaluate(q - e * eps)[0])
+                        / (2 * eps) for e in np.eye(model.n)], axis=-1)
+        np.testing.assert_allclose(points.evaluate(q)[1], num, atol=1e-8)
+
+
+def test_fk_kernel_choice_is_checked():
+    model = RobotModel(KERNEL_URDF)
+    assert model.point_set(['tip'], kernel='numpy').kernel == 'numpy'
+    assert model.point_set(['tip']).kernel == ('numba' if kernel_available() else 'numpy')
+    with pytest.raises(ValueError, match='kernel must be one of'):
+        model.point_set(['tip'], kernel='fortran')
+
+
+@pytest.mark.skipif(not kernel_available(), reason='numba kernel unavailable')
+@pytest.mark.parametrize('robot', [r for r in ROBOTS if r.endswith('_right')])
+def test_task_space_solve_is_the_same_on_either_fk(robot, motions, calibrations):
+    # The solver on the kernel FK and on the numpy reference FK, from the same warm start
+    # each frame: the same commands. Not to 1e-9 as the FK: the two FKs differ by round-off
+    # (1e-16 m), which the damped normal equations (weak posture term, small damping) raise
+    # to about 1e-7 rad (measured 1.2e-7, Allegro); a different solver decision (a step
+    # taken or not, a stop) would show as 1e-4 rad or more.
+    cal = calibrations['right']
+    rts = [make_retargeter(load_robot_hand(robot, urdf_path(robot), kernel=k), 'task_space',
+                           cal) for k in ('numba', 'numpy')]
+    human = motions['D2']
+    worst = 0.0
+    for i in range(len(human)):
+        q = [rt.retarget(human.frame(i)) for rt in rts]
+        worst = max(worst, float(np.abs(q[0] - q[1]).max()))
+        rts[1].q = rts[0].q.copy()
+    assert worst <= 1e-6, f'{robot}: commands differ by {worst:.2e} rad'
 
 
 def test_svh_mimic_joints_are_not_commanded(hands):

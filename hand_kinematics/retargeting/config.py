@@ -310,6 +310,9 @@ class RobotHand:
         Configuration, shipped name or YAML path.
     urdf : str or Path or RobotModel
         The robot's URDF (path or text) or an already loaded model.
+    kernel : {'auto', 'numba', 'numpy'}
+        How the fingertip FK and Jacobians are computed (``robot_model.PointSet``): the
+        compiled kernel, the numpy reference, or (default) the kernel where available.
 
     Attributes
     ----------
@@ -330,7 +333,7 @@ class RobotHand:
 
     """
 
-    def __init__(self, config, urdf):
+    def __init__(self, config, urdf, kernel='auto'):
         self.config = config if isinstance(config, RetargetingConfig) else load_config(config)
         self.model = urdf if isinstance(urdf, RobotModel) else RobotModel(urdf)
         cfg, m = self.config, self.model
@@ -375,7 +378,7 @@ class RobotHand:
         self.rest = m.clip(rest)
         self.points = m.point_set([f.tip_link for f in self.fingers]
                                   + [self.root_links[f.name] for f in self.fingers],
-                                  base=cfg.base_link)
+                                  base=cfg.base_link, kernel=kernel)
 
     def _auto_root(self, finger):
         m = self.model
@@ -418,9 +421,9 @@ class RobotHand:
         return pos[:len(self.fingers)]
 
 
-def load_robot_hand(robot, urdf):
-    """Load a configuration (shipped name or YAML path) and bind it to a URDF (path)."""
-    return RobotHand(load_config(robot), urdf)
+def load_robot_hand(robot, urdf, kernel='auto'):
+    """Load a configuration (shipped name or YAML path), bind it to a URDF; see RobotHand."""
+    return RobotHand(load_config(robot), urdf, kernel)
 
 
 __all__ = ['config_folder', 'config_from_dict', 'ConfigError', 'FingerConfig', 'JointMap',

@@ -30,11 +30,16 @@ prismatic joint).
 
 Speed
 -----
-Joints are grouped by their depth in the tree; each depth level is one batched numpy step
+The readable reference (:meth:`RobotModel.transforms`, :meth:`PointSet.evaluate_reference`):
+joints are grouped by their depth in the tree; each depth level is one batched numpy step
 (Rodrigues rotations and ``matmul`` on stacks), so a 16-joint hand's FK costs a handful of
-numpy calls, not one per joint. Point Jacobians are analytic: for a revolute joint with
-world axis ``a`` through origin ``o``, ``dp/dq = a x (p - o)``; prismatic ``dp/dq = a``;
-mimic joints add ``multiplier`` times their column to their master's.
+numpy calls, not one per joint. :meth:`PointSet.evaluate` runs the same arithmetic as one
+compiled kernel (:mod:`fk_kernel`, numba) where ``compiled.kernel_available()``, a few
+microseconds instead of about a hundred; a test holds the two equal to 1e-9.
+
+Point Jacobians are analytic: for a revolute joint with world axis ``a`` through origin
+``o``, ``dp/dq = a x (p - o)``; prismatic ``dp/dq = a``; mimic joints add ``multiplier``
+times their column to their master's.
 
 """
 
@@ -42,8 +47,14 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.retargeting import fk_kernel
 from lxml import etree
 import numpy as np
+
+#: ``PointSet(kernel=...)`` choices: the compiled kernel, the numpy reference, or the kernel
+#: where it is available.
+KERNELS = ('auto', 'numba', 'numpy')
 
 MOVABLE_TYPES = ('revolute', 'continuous', 'prismatic')
 SUPPORTED_TYPES = MOVABLE_TYPES + ('fixed',)
@@ -345,6 +356,17 @@ class RobotModel:
         self._K4[:, :3, :3] = self._K
         self._K24[:, :3, :3] = self._K2
         self._P4[self._prismatic, :3, 3] = self._axis[self._prismatic]
+        # The compiled kernel's per-link data (fk_kernel): joint kind, driving independent
+        # joint (one per link: B has at most one entry per row) and its multiplier.
+        self._kind = np.where(self._revolute, fk_kernel.REVOLUTE,
+                              np.where(self._prismatic, fk_kernel.PRISMATIC,
+                                       fk_kernel.FIXED)).astype(np.int64)
+        self._col = np.full(nl, -1, dtype=np.int64)
+        self._mult = np.zeros(nl)
+        for i in range(nl):
+            nz = np.nonzero(self._B[i])[0]
+            if len(nz):
+                self._col[i], self._mult[i] = nz[0], self._B[i, nz[0]]
 
     # ------------------------------------------------------------------ queries
 
@@ -439,7 +461,7 @@ class RobotModel:
             out[name] = T
         return out
 
-    def point_set(self, links, base=None):
+    def point_set(self, links, base=None, kernel='auto'):
         """
         Return a :class:`PointSet`: fast positions and Jacobians of the origins of ``links``.
 
@@ -451,9 +473,11 @@ class RobotModel:
             Express positions in this link's frame; None = the root frame. Joints between
             the root and the base (a wrist) do not change the results
             (``PointSet.base_joints``).
+        kernel : {'auto', 'numba', 'numpy'}
+            See :class:`PointSet`.
 
         """
-        return PointSet(self, links, base)
+        return PointSet(self, links, base, kernel)
 
     def positions_and_jacobians(self, q, links, base=None):
         """Return ``(pos (m, 3), jac (m, 3, n))`` of ``links`` (see :class:`PointSet`)."""
@@ -471,10 +495,33 @@ class PointSet:
     base : str or None
         Frame of the results, None = root. Joints above it (``base_joints``) move the base
         and the links together and have zero Jacobian columns.
+    kernel : {'auto', 'numba', 'numpy'}
+        How :meth:`evaluate` computes: ``'numba'`` the compiled kernel (:mod:`fk_kernel`),
+        ``'numpy'`` the reference (:meth:`evaluate_reference`), ``'auto'`` (default) the
+        kernel where ``compiled.kernel_available()``, else numpy. Same results (1e-9).
+
+    Attributes
+    ----------
+    kernel : str
+        The implementation in use: ``'numba'`` or ``'numpy'``.
+
+    Raises
+    ------
+    ValueError
+        If ``kernel`` is not one of ``KERNELS``.
+    RuntimeError
+        If ``kernel`` is ``'numba'`` and the compiled kernel cannot be used.
 
     """
 
-    def __init__(self, model, links, base=None):
+    def __init__(self, model, links, base=None, kernel='auto'):
+        if not isinstance(kernel, str) or kernel not in KERNELS:
+            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
+        if kernel == 'numba' and not kernel_available():
+            raise RuntimeError("kernel='numba': the compiled kernel cannot be used: "
+                               f'{kernel_unavailable_reason()}')
+        self.kernel = 'numba' if kernel == 'numba' or (
+            kernel == 'auto' and kernel_available()) else 'numpy'
         self.model = model
         self.links = tuple(links)
         self._idx = model.link_index(self.links)
@@ -507,10 +554,39 @@ class PointSet:
         self._S = np.zeros((m, len(pairs)))
         self._S[self._pt, np.arange(len(pairs))] = 1.0
         self._Bp = model._B[self._pj]
+        self._kernel_args = (
+            model._kind, model._col, model._mult, model._c, model._parent,
+            np.ascontiguousarray(model._R_o), np.ascontiguousarray(model._t_o),
+            np.ascontiguousarray(model._axis), self._idx, self._pt, self._pj,
+            -1 if self._base is None else int(self._base),
+            np.ascontiguousarray(self._Rb, dtype=float),
+            np.ascontiguousarray(self._pb, dtype=float))
 
     def evaluate(self, q):
         """
-        Positions and Jacobians at ``q``.
+        Positions and Jacobians at ``q`` (the compiled kernel or the reference, ``kernel``).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Independent joint values (rad / m).
+
+        Returns
+        -------
+        pos : ndarray, shape (m, 3)
+            Link origins (m), in the base frame.
+        jac : ndarray, shape (m, 3, n)
+            d pos / d q (m/rad or m/m), in the base frame.
+
+        """
+        if self.kernel == 'numba':
+            return fk_kernel.points_and_jacobians(
+                np.ascontiguousarray(q, dtype=float), *self._kernel_args)
+        return self.evaluate_reference(q)
+
+    def evaluate_reference(self, q):
+        """
+        Positions and Jacobians at ``q``: the readable numpy reference of :meth:`evaluate`.
 
         Parameters
         ----------
@@ -542,4 +618,4 @@ class PointSet:
         return (pts - pb) @ Rb, jac
 
 
-__all__ = ['parse_urdf', 'PointSet', 'RobotModel', 'rpy_matrix', 'UrdfJoint']
+__all__ = ['KERNELS', 'parse_urdf', 'PointSet', 'RobotModel', 'rpy_matrix', 'UrdfJoint']

@@ -1,0 +1,165 @@
+# Copyright 2026 hand_kinematics contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+#
+# SPDX-License-Identifier: Apache-2.0
+"""
+A robot hand's link positions and point Jacobians as one compiled kernel (numba).
+
+Units: metres and radians (m for a prismatic joint).
+
+This is ``robot_model.PointSet.evaluate_reference`` (the readable numpy reference: batched
+Rodrigues rotations per tree level, then ``a x (p - o)`` Jacobian columns) written as loops
+over scalars, for the few links of a hand: each link's root transform is its parent's times
+the joint origin times the joint motion (``R_j = cos t I + (1 - cos t) a a^T + sin t [a]x``
+for a revolute joint, ``t a`` for a prismatic one), links in breadth-first order so that a
+parent is always done before its children. A mimic joint's value is ``multiplier * q[master]
++ offset`` and its Jacobian column adds to its master's, as in the reference. A test holds the
+two equal to 1e-9 on every shipped robot (``test/test_retargeting_kernel.py``).
+
+Loaded through ``hand_kinematics.compiled`` (nopython, ``cache=True``; the numpy reference
+where numba is unavailable or ``HAND_KINEMATICS_KERNEL=numpy``): callers check
+``compiled.kernel_available()`` first, as without numba the function here is plain Python.
+"""
+
+from hand_kinematics.compiled import jit
+import numpy as np
+
+__all__ = ['points_and_jacobians']
+
+#: ``kind`` codes of a link's parent joint.
+FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
+
+
+@jit
+def points_and_jacobians(q, kind, col, mult, off, parent, R_o, t_o, axis, idx, pair_target,
+                         pair_link, base, Rb0, pb0):
+    """
+    Positions and Jacobians of some links' origins, in a base frame.
+
+    Parameters
+    ----------
+    q : ndarray, shape (n,)
+        Independent joint values (rad / m).
+    kind : ndarray of int64, shape (L,)
+        Each link's parent joint: ``FIXED``, ``REVOLUTE`` or ``PRISMATIC`` (root: ``FIXED``).
+    col : ndarray of int64, shape (L,)
+        The independent joint that drives the link's parent joint (its master for a mimic
+        joint), -1 for a fixed joint.
+    mult, off : ndarray, shape (L,)
+        Joint value ``mult * q[col] + off`` (1, 0 unless mimic).
+    parent : ndarray of int64, shape (L,)
+        Parent link (internal breadth-first order, a parent before its children).
+    R_o : ndarray, shape (L, 3, 3)
+        Joint origin rotations, parent link frame.
+    t_o : ndarray, shape (L, 3)
+        Joint origins (m), parent link frame.
+    axis : ndarray, shape (L, 3)
+        Unit joint axes, joint frame.
+    idx : ndarray of int64, shape (m,)
+        The links whose origins are wanted.
+    pair_target, pair_link : ndarray of int64, shape (P,)
+        (target row in ``idx``, link whose parent joint moves it) pairs, movable joints below
+        the base only.
+    base : int
+        Link whose frame the results are in when it moves with ``q``, else -1.
+    Rb0 : ndarray, shape (3, 3)
+        The base frame's rotation when ``base`` is -1.
+    pb0 : ndarray, shape (3,)
+        The base frame's origin when ``base`` is -1 (m).
+
+    Returns
+    -------
+    pos : ndarray, shape (m, 3)
+        Link origins (m), base frame.
+    jac : ndarray, shape (m, 3, n)
+        d pos / d q, base frame.
+
+    """
+    nl = parent.shape[0]
+    n = q.shape[0]
+    R = np.empty((nl, 3, 3))
+    p = np.empty((nl, 3))
+    for r in range(3):
+        p[0, r] = 0.0
+        for c in range(3):
+            R[0, r, c] = 1.0 if r == c else 0.0
+    Rl = np.empty((3, 3))      # parent link -> link rotation
+    tl = np.empty(3)
+    for i in range(1, nl):
+        k = kind[i]
+        theta = 0.0
+        if k != FIXED:
+            theta = mult[i] * q[col[i]] + off[i]
+        if k == REVOLUTE:
+            ct, st = np.cos(theta), np.sin(theta)
+            ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
+            vt = 1.0 - ct
+            Rj00, Rj01, Rj02 = ct + vt * ax * ax, vt * ax * ay - st * az, vt * ax * az + st * ay
+            Rj10, Rj11, Rj12 = vt * ax * ay + st * az, ct + vt * ay * ay, vt * ay * az - st * ax
+            Rj20, Rj21, Rj22 = vt * ax * az - st * ay, vt * ay * az + st * ax, ct + vt * az * az
+            for r in range(3):
+                o0, o1, o2 = R_o[i, r, 0], R_o[i, r, 1], R_o[i, r, 2]
+                Rl[r, 0] = o0 * Rj00 + o1 * Rj10 + o2 * Rj20
+                Rl[r, 1] = o0 * Rj01 + o1 * Rj11 + o2 * Rj21
+                Rl[r, 2] = o0 * Rj02 + o1 * Rj12 + o2 * Rj22
+                tl[r] = t_o[i, r]
+        else:
+            for r in range(3):
+                tl[r] = t_o[i, r]
+                for c in range(3):
+                    Rl[r, c] = R_o[i, r, c]
+            if k == PRISMATIC:
+                for r in range(3):
+                    tl[r] += theta * (R_o[i, r, 0] * axis[i, 0] + R_o[i, r, 1] * axis[i, 1]
+                                      + R_o[i, r, 2] * axis[i, 2])
+        j = parent[i]
+        for r in range(3):
+            p[i, r] = (p[j, r] + R[j, r, 0] * tl[0] + R[j, r, 1] * tl[1]
+                       + R[j, r, 2] * tl[2])
+            for c in range(3):
+                R[i, r, c] = R[j, r, 0] * Rl[0, c] + R[j, r, 1] * Rl[1, c] + R[j, r, 2] * Rl[2, c]
+    Rb = Rb0
+    pb = pb0
+    if base >= 0:
+        Rb = R[base]
+        pb = p[base]
+    m = idx.shape[0]
+    pos = np.empty((m, 3))
+    for t in range(m):
+        d0 = p[idx[t], 0] - pb[0]
+        d1 = p[idx[t], 1] - pb[1]
+        d2 = p[idx[t], 2] - pb[2]
+        for c in range(3):         # (p - pb) @ Rb: into the base frame
+            pos[t, c] = d0 * Rb[0, c] + d1 * Rb[1, c] + d2 * Rb[2, c]
+    jac = np.zeros((m, 3, n))
+    w = np.empty(3)
+    for e in range(pair_target.shape[0]):
+        t, k = pair_target[e], pair_link[e]
+        a0 = R[k, 0, 0] * axis[k, 0] + R[k, 0, 1] * axis[k, 1] + R[k, 0, 2] * axis[k, 2]
+        a1 = R[k, 1, 0] * axis[k, 0] + R[k, 1, 1] * axis[k, 1] + R[k, 1, 2] * axis[k, 2]
+        a2 = R[k, 2, 0] * axis[k, 0] + R[k, 2, 1] * axis[k, 1] + R[k, 2, 2] * axis[k, 2]
+        if kind[k] == PRISMATIC:
+            w[0], w[1], w[2] = a0, a1, a2
+        else:
+            l0 = p[idx[t], 0] - p[k, 0]
+            l1 = p[idx[t], 1] - p[k, 1]
+            l2 = p[idx[t], 2] - p[k, 2]
+            w[0] = a1 * l2 - a2 * l1
+            w[1] = a2 * l0 - a0 * l2
+            w[2] = a0 * l1 - a1 * l0
+        g = mult[k]
+        jc = col[k]
+        for c in range(3):
+            jac[t, c, jc] += g * (w[0] * Rb[0, c] + w[1] * Rb[1, c] + w[2] * Rb[2, c])
+    return pos, jac
