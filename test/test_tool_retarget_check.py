@@ -104,7 +104,9 @@ def test_report_has_three_sections_with_numbers(work, capsys, robot):
 def test_json_report_matches_the_trial(simulated, robot):
     status, report = simulated
     assert report['frames'] == 101 and report['passed'] == (status == 0)
+    # The Allegro has no mimic joints: the commanded joints only.
     assert [j['joint'] for j in report['limits']['joints']] == list(robot.joint_names)
+    assert all(j['mimic_of'] is None for j in report['limits']['joints'])
     assert report['velocity']['rate_hz'] == pytest.approx(50.0)
     for j, lo, hi in zip(report['limits']['joints'], robot.model.lower, robot.model.upper):
         assert j['to_lower'] >= -1e-12 and j['to_upper'] >= -1e-12   # the retargeter clips
@@ -236,6 +238,66 @@ def test_limits_rest_stop_and_margin_zero():
     assert safety.check_limits(q, ['a', 'b'], lower, upper, margin=0.0).passed
     beyond = safety.check_limits(q + 0.1, ['a', 'b'], lower, upper, margin=0.0)
     assert beyond.failed == ('b',) and beyond.joints[1].to_upper == pytest.approx(-0.1)
+
+
+def test_limits_beyond_a_rest_stop_fails():
+    # A mimic joint is not clipped by the retargeting: it may pass even the limit its rest
+    # posture lies on, and that fails.
+    q = np.array([[0.0], [-0.01], [0.5]])
+    check = safety.check_limits(q, ['a'], np.array([0.0]), np.array([1.0]),
+                                rest=np.array([0.0]), margin=0.05, masters=['m'])
+    a = check.joints[0]
+    assert a.rest_stop_lower and a.master == 'm' and a.to_lower == pytest.approx(-0.01)
+    assert a.failed_frames == ((1, 1),) and check.failed == ('a',)
+    with pytest.raises(ValueError, match='masters'):
+        safety.check_limits(q, ['a'], np.array([0.0]), np.array([1.0]), masters=[])
+
+
+SVH_URDF = ROOT / 'test/data/robot_hands/schunk_svh_hand/schunk_svh_hand_right.urdf'
+#: An SVH commanded joint whose mimic (multiplier 1.0454) passes its own 1.334 rad limit
+#: before the master reaches its own 1.334 rad.
+SVH_MASTER, SVH_MIMIC = 'right_hand_Middle_Finger_Distal', 'right_hand_j15'
+
+
+def test_mimic_joints_are_checked_against_their_own_limits(tmp_path, capsys):
+    svh = load_robot_hand('svh_right', SVH_URDF)
+    model = svh.model
+    assert model.mimic_joints[SVH_MIMIC][0] == SVH_MASTER
+    k = svh.joint_names.index(SVH_MASTER)
+    time = np.arange(51) / 50.0
+    q = np.tile(svh.rest, (len(time), 1))
+    q[:, k] = np.linspace(0.0, model.upper[k], len(time))     # the master up to its limit
+    report = safety.check_trajectory(svh, time, q, margin=0.0)
+    joints = {j.joint: j for j in report.limits.joints}
+    assert set(joints) == set(svh.joint_names) | set(model.mimic_joints)
+    master, mimic = joints[SVH_MASTER], joints[SVH_MIMIC]
+    assert master.passed and master.master == '' and master.to_upper == pytest.approx(0.0)
+    mult = model.mimic_joints[SVH_MIMIC][1]
+    limit = model.joint(SVH_MIMIC).upper
+    assert mimic.master == SVH_MASTER and not mimic.passed
+    assert mimic.to_upper == pytest.approx(limit - mult * model.upper[k])     # -0.061 rad
+    first = int(np.argmax(mult * q[:, k] > limit + safety.BEYOND_TOLERANCE))
+    assert mimic.failed_frames == ((first, len(time) - 1),)
+    assert report.limits.failed == (SVH_MIMIC,)
+    # The master kept 0.1 rad inside the mimic's limit passes; the command line says which
+    # joint is a mimic joint and what drives it.
+    q[:, k] = np.minimum(q[:, k], (limit - 0.1) / mult)
+    assert safety.check_trajectory(svh, time, q, margin=0.0).limits.passed
+    q[-1, k] = model.upper[k]
+    path = tmp_path / 'svh.csv'
+    np.savetxt(path, np.column_stack([time, q]), delimiter=',',
+               header='time,' + ','.join(svh.joint_names), comments='')
+    status, out, _ = run_tool(capsys, 'retarget', '--robot', 'svh_right', '--robot-urdf',
+                              SVH_URDF, '--joints', path, '--check', '--margin', '0',
+                              '--json', tmp_path / 'svh.json')
+    assert status == CHECK_FAILED
+    # (the last frame's jump also fails the velocity check)
+    assert verdict(out).startswith(f'FAIL: svh_right: limit margin 0 rad ({SVH_MIMIC});')
+    row = next(ln for ln in out.splitlines() if ln.startswith(f'{SVH_MIMIC} '))
+    assert f'(mimic of {SVH_MASTER})' in row and row.endswith('FAIL frames 50')
+    data = json.loads((tmp_path / 'svh.json').read_text())
+    entry = next(j for j in data['limits']['joints'] if j['joint'] == SVH_MIMIC)
+    assert entry['mimic_of'] == SVH_MASTER and not entry['passed']
 
 
 def test_velocity_counts_frames_and_rejects_bad_time():

@@ -26,6 +26,11 @@ order:
   on which the joint's rest (open) posture lies -- a *rest stop*, e.g. every SVH lower limit
   -- is counted apart and does not fail: the open hand sits there by design. Any other limit
   fails when a frame comes within ``margin`` of it; ``margin = 0`` fails only beyond it.
+  Mimic joints (URDF ``<mimic>``) are checked against their own limits too, at
+  ``multiplier * q[master] + offset``: the retargeting clips only the commanded joints, so a
+  master inside its range may drive a mimic joint past its own (the SVH right middle distal
+  mimic ``right_hand_j15`` reaches 1.395 rad against its 1.334 limit). A frame beyond a limit
+  (by more than ``BEYOND_TOLERANCE``) fails even at a rest stop.
 * **joint speed** (:func:`check_velocity`): per joint ``max |dq/dt|`` (rad/s) between
   consecutive frames, against the limit that ``hand_retargeting_node`` enforces, the smaller
   of ``max_velocity`` (its parameter, default :data:`DEFAULT_MAX_VELOCITY`) and the URDF's
@@ -42,7 +47,7 @@ order:
 from dataclasses import dataclass
 import itertools
 import math
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -54,6 +59,8 @@ DEFAULT_MARGIN = 0.02
 DEFAULT_TIP_RADIUS = 0.01
 #: A limit within this of the rest posture (rad) is the joint's rest stop.
 REST_STOP_TOLERANCE = 1e-6
+#: A joint more than this beyond a limit (rad) fails, rest stop or not.
+BEYOND_TOLERANCE = 1e-6
 #: Relative tolerance of the velocity comparison (float round-off of dq / dt).
 VELOCITY_TOLERANCE = 1e-9
 #: The robot finger whose contacts with the others are pinches.
@@ -144,9 +151,13 @@ class JointMargin(_PerFrameResult):
     near_lower, near_upper : int
         Frames with ``q - lower < margin`` (resp. ``upper - q < margin``).
     rest_stop_lower, rest_stop_upper : bool
-        The rest posture lies on that limit: its frames are counted but do not fail.
+        The rest posture lies on that limit: its frames are counted but do not fail (unless
+        beyond it).
     failed_frames : tuple of (int, int)
-        Frame ranges near a limit that is not a rest stop (:func:`frame_ranges`).
+        Frame ranges near a limit that is not a rest stop, or beyond any limit
+        (:func:`frame_ranges`).
+    master : str
+        For a mimic joint, the commanded joint that drives it; '' for a commanded joint.
 
     """
 
@@ -160,6 +171,7 @@ class JointMargin(_PerFrameResult):
     rest_stop_lower: bool
     rest_stop_upper: bool
     failed_frames: Tuple[Tuple[int, int], ...]
+    master: str = ''
 
 
 @dataclass(frozen=True)
@@ -172,7 +184,7 @@ class LimitCheck(_PerJointCheck):
     margin : float
         rad.
     joints : tuple of JointMargin
-        Robot joint order.
+        Robot joint order, then the mimic joints (URDF order) when checked.
 
     """
 
@@ -204,7 +216,8 @@ def _trajectory(q: np.ndarray, names: Sequence[str]) -> np.ndarray:
 
 def check_limits(q: np.ndarray, names: Sequence[str], lower: np.ndarray, upper: np.ndarray,
                  rest: Optional[np.ndarray] = None,
-                 margin: float = DEFAULT_MARGIN) -> LimitCheck:
+                 margin: float = DEFAULT_MARGIN,
+                 masters: Optional[Sequence[str]] = None) -> LimitCheck:
     """
     Check how close each joint comes to its position limits.
 
@@ -221,6 +234,9 @@ def check_limits(q: np.ndarray, names: Sequence[str], lower: np.ndarray, upper: 
         stop, which does not fail. None: no rest stops.
     margin : float
         rad, >= 0: a frame with ``q - lower < margin`` or ``upper - q < margin`` is near.
+    masters : sequence of str, length n, optional
+        Per joint, the joint driving it when it is a mimic joint, else '' (the report says
+        which joints are mimic). None: all ''.
 
     Returns
     -------
@@ -247,11 +263,15 @@ def check_limits(q: np.ndarray, names: Sequence[str], lower: np.ndarray, upper: 
         rest = np.asarray(rest, dtype=float)
         stop_lo = np.abs(rest - lower) <= REST_STOP_TOLERANCE
         stop_hi = np.abs(upper - rest) <= REST_STOP_TOLERANCE
-    fails = (near_lo & ~stop_lo) | (near_hi & ~stop_hi)
+    masters = [''] * len(names) if masters is None else [str(m) for m in masters]
+    if len(masters) != len(names):
+        raise ValueError(f'masters: expected {len(names)} names, got {len(masters)}')
+    beyond = (to_lower < -BEYOND_TOLERANCE) | (to_upper < -BEYOND_TOLERANCE)
+    fails = (near_lo & ~stop_lo) | (near_hi & ~stop_hi) | beyond
     joints = tuple(JointMargin(
         str(name), float(lower[j]), float(upper[j]), float(to_lower[:, j].min()),
         float(to_upper[:, j].min()), int(near_lo[:, j].sum()), int(near_hi[:, j].sum()),
-        bool(stop_lo[j]), bool(stop_hi[j]), frame_ranges(fails[:, j]))
+        bool(stop_lo[j]), bool(stop_hi[j]), frame_ranges(fails[:, j]), masters[j])
         for j, name in enumerate(names))
     return LimitCheck(margin, joints)
 
@@ -580,7 +600,8 @@ class SafetyReport:
             'limits': {
                 'passed': self.limits.passed, 'margin_rad': self.limits.margin,
                 'joints': [{
-                    'joint': j.joint, 'lower': number(j.lower), 'upper': number(j.upper),
+                    'joint': j.joint, 'mimic_of': j.master or None,
+                    'lower': number(j.lower), 'upper': number(j.upper),
                     'to_lower': number(j.to_lower), 'to_upper': number(j.to_upper),
                     'near_lower': j.near_lower, 'near_upper': j.near_upper,
                     'rest_stop_lower': j.rest_stop_lower, 'rest_stop_upper': j.rest_stop_upper,
@@ -605,11 +626,66 @@ class SafetyReport:
         }
 
 
+class MimicTrajectory(NamedTuple):
+    """
+    The mimic joints' values along a trajectory (:func:`mimic_trajectory`).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Mimic joints, URDF order.
+    masters : tuple of str
+        The commanded joint driving each.
+    q : ndarray, shape (N, k)
+        ``multiplier * q[master] + offset`` (rad; m for a prismatic joint).
+    lower, upper : ndarray, shape (k,)
+        The mimic joints' own URDF limits.
+
+    """
+
+    names: Tuple[str, ...]
+    masters: Tuple[str, ...]
+    q: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def mimic_trajectory(model, q: np.ndarray) -> MimicTrajectory:
+    """
+    Return the values and limits of a robot's mimic joints along a trajectory.
+
+    Parameters
+    ----------
+    model : hand_kinematics.retargeting.robot_model.RobotModel
+        The robot (mimic map, joint limits).
+    q : ndarray, shape (N, n)
+        Commanded (independent) joints, ``model.joint_names`` order (rad).
+
+    Returns
+    -------
+    MimicTrajectory
+        Empty (k = 0) for a robot without mimic joints.
+
+    """
+    q = np.asarray(q, dtype=float)
+    items = list(model.mimic_joints.items())
+    cols = [model.joint_names.index(master) for _, (master, _, _) in items]
+    mult = np.array([m for _, (_, m, _) in items])
+    off = np.array([o for _, (_, _, o) in items])
+    values = q[:, cols] * mult + off if items else np.zeros((len(q), 0))
+    return MimicTrajectory(
+        tuple(name for name, _ in items), tuple(master for _, (master, _, _) in items),
+        values, np.array([model.joint(name).lower for name, _ in items]),
+        np.array([model.joint(name).upper for name, _ in items]))
+
+
 def check_trajectory(robot, time: np.ndarray, q: np.ndarray, margin: float = DEFAULT_MARGIN,
                      max_velocity: float = DEFAULT_MAX_VELOCITY,
                      tip_radius: float = DEFAULT_TIP_RADIUS, source: str = '') -> SafetyReport:
     """
     Run the three checks on a robot joint trajectory.
+
+    The limit check covers the mimic joints too (:func:`mimic_trajectory`).
 
     Parameters
     ----------
@@ -637,7 +713,13 @@ def check_trajectory(robot, time: np.ndarray, q: np.ndarray, margin: float = DEF
     names = list(robot.joint_names)
     q = _trajectory(q, names)
     time = np.asarray(time, dtype=float).reshape(-1)
-    limits = check_limits(q, names, model.lower, model.upper, robot.rest, margin)
+    mimic = mimic_trajectory(model, q)
+    rest_mimic = mimic_trajectory(model, robot.rest[None])
+    limits = check_limits(np.hstack([q, mimic.q]), names + list(mimic.names),
+                          np.concatenate([model.lower, mimic.lower]),
+                          np.concatenate([model.upper, mimic.upper]),
+                          np.concatenate([robot.rest, rest_mimic.q[0]]), margin,
+                          [''] * len(names) + list(mimic.masters))
     velocity = check_velocity(q, time, names, model.velocity, max_velocity)
     tips = np.array([robot.tips(x) for x in q])
     contacts = check_tips(tips, [f.name for f in robot.fingers], tip_radius)
@@ -677,12 +759,14 @@ def format_report(report: SafetyReport) -> str:
     out = [f'safety check: {report.robot}, {report.source}, {report.frames} frames, '
            f'{report.duration:.2f} s at {vel.rate:.4g} Hz', '']
     out.append(f'limit margins (rad; near = frames within {lim.margin:g} rad of the limit; '
-               '* = rest stop: counted, never fails)')
+               '* = rest stop: counted, fails only beyond it; "(mimic of J)": a mimic joint, '
+               'driven by the commanded joint J)')
     rows = []
     for j in lim.joints:
         stop_lo = '*' if j.rest_stop_lower else ''
         stop_hi = '*' if j.rest_stop_upper else ''
-        rows.append([j.joint, _num(j.lower, '.3f'), _num(j.upper, '.3f'),
+        name = f'{j.joint} (mimic of {j.master})' if j.master else j.joint
+        rows.append([name, _num(j.lower, '.3f'), _num(j.upper, '.3f'),
                      _num(j.to_lower, '.4f') + stop_lo, _num(j.to_upper, '.4f') + stop_hi,
                      f'{j.near_lower}{stop_lo}', f'{j.near_upper}{stop_hi}',
                      'ok' if j.passed else f'FAIL frames {ranges_text(j.failed_frames)}'])
@@ -717,9 +801,8 @@ def format_report(report: SafetyReport) -> str:
     return '\n'.join(out) + '\n'
 
 
-__all__ = ['check_limits', 'check_tips', 'check_trajectory', 'check_velocity',
-           'DEFAULT_MARGIN', 'DEFAULT_MAX_VELOCITY', 'DEFAULT_TIP_RADIUS',
+__all__ = ['BEYOND_TOLERANCE', 'check_limits', 'check_tips', 'check_trajectory',
+           'check_velocity', 'DEFAULT_MARGIN', 'DEFAULT_MAX_VELOCITY', 'DEFAULT_TIP_RADIUS',
            'effective_velocity_limit', 'format_report', 'frame_count', 'frame_ranges',
-           'JointMargin',
-           'JointSpeed', 'LimitCheck', 'ranges_text', 'SafetyReport', 'TipCheck', 'TipPair',
-           'VelocityCheck']
+           'JointMargin', 'JointSpeed', 'LimitCheck', 'mimic_trajectory', 'MimicTrajectory',
+           'ranges_text', 'SafetyReport', 'TipCheck', 'TipPair', 'VelocityCheck']
