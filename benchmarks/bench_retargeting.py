@@ -40,12 +40,13 @@ joint values:
   largest excess (rad);
 * step (rad): largest joint change between consecutive frames (after the first 10);
 * time (ms per frame, median / p99), measured around each method's per-frame call; the
-  task-space method runs twice, on the compiled FK kernel (``retargeting.fk_kernel``, the
-  default) and on the numpy reference FK (``--no-reference`` skips it), taking turns frame
+  task-space method runs twice, compiled (``retargeting.fk_kernel``: FK and solve, the
+  default) and as its numpy reference (``--no-reference`` skips it), taking turns frame
   by frame, and a last line per
   robot gives the ratios of the medians measured in this run (the machine may be shared:
-  compare ratios, not absolute times across runs) and the largest command difference
-  between the two FKs;
+  compare ratios, not absolute times across runs; the peer runs in its own process, not
+  interleaved) and the largest command difference between the two (from the same start,
+  the trajectories drift apart by round-off only);
 * open (rad): the flat human hand (S1) after a held fist, a held spread hand and a held
   flat hand (0.5 s each, then 0.5 s flat): the largest ``|q - rest|`` of any joint at the end
   of the flat holds (target <= 0.1);
@@ -282,7 +283,7 @@ def main(argv=None):
     parser.add_argument('--peer-python', default=None,
                         help='interpreter with dex-retargeting installed (else: not run)')
     parser.add_argument('--no-reference', action='store_true',
-                        help='skip the task-space run on the numpy reference FK')
+                        help='skip the task-space run on the numpy reference')
     parser.add_argument('--peer-worker', nargs=2, metavar=('IN', 'OUT'),
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -314,8 +315,8 @@ def main(argv=None):
         cal = cals[side]
         human = _motions(cal)
         align = align_hands(rh, human_from_q(cal, np.zeros(26)))
-        # (label, retargeters run side by side): the task-space method on the compiled FK
-        # and on the numpy reference FK take turns frame by frame.
+        # (label, retargeters run side by side): the task-space method compiled and its
+        # numpy reference (FK and solver) take turns frame by frame.
         runs = [('task_space', [make_retargeter(rh, 'task_space', cal)]),
                 ('joint_mapping', [make_retargeter(rh, 'joint_mapping', cal)])]
         if not args.no_reference and rh.points.kernel == 'numba':
@@ -326,7 +327,7 @@ def main(argv=None):
             grasp = _run_ours(rts, human['grasp'])
             pinch = _run_ours(rts, human['pinch'])
             for k, rt in enumerate(rts):
-                label = method if k == 0 else f'{method} numpy FK'
+                label = method if k == 0 else f'{method} numpy'
                 (qg, tg), (qp, tp) = grasp[k], pinch[k]
                 m = _metrics(rh, align, qg, qp, human, np.concatenate([tg, tp]))
                 worst, fist = _holds(rt, cal)
@@ -342,10 +343,10 @@ def main(argv=None):
         else:
             print(f'{robot:<14} {"dex-retargeting":<24} peer not run (give --peer-python)')
         ours = medians['task_space']
-        parts = [f'task_space ({rh.points.kernel} FK) median {ours:.3f} ms']
-        if 'task_space numpy FK' in medians:
-            same = np.abs(commands['task_space'] - commands['task_space numpy FK']).max()
-            parts.append(f'numpy FK {medians["task_space numpy FK"] / ours:.2f}x slower '
+        parts = [f'task_space ({rh.points.kernel}) median {ours:.3f} ms']
+        if 'task_space numpy' in medians:
+            same = np.abs(commands['task_space'] - commands['task_space numpy']).max()
+            parts.append(f'numpy reference {medians["task_space numpy"] / ours:.2f}x slower '
                          f'(same commands: max |dq| {same:.1e} rad)')
         if 'dex-retargeting' in medians:
             parts.append(f'dex-retargeting {medians["dex-retargeting"] / ours:.2f}x slower')

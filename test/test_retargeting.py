@@ -188,15 +188,16 @@ def test_fk_kernel_choice_is_checked():
 
 @pytest.mark.skipif(not kernel_available(), reason='numba kernel unavailable')
 @pytest.mark.parametrize('robot', [r for r in ROBOTS if r.endswith('_right')])
-def test_task_space_solve_is_the_same_on_either_fk(robot, motions, calibrations):
-    # The solver on the kernel FK and on the numpy reference FK, from the same warm start
-    # each frame: the same commands. Not to 1e-9 as the FK: the two FKs differ by round-off
-    # (1e-16 m), which the damped normal equations (weak posture term, small damping) raise
-    # to about 1e-7 rad (measured 1.2e-7, Allegro); a different solver decision (a step
-    # taken or not, a stop) would show as 1e-4 rad or more.
+def test_compiled_task_space_solve_equals_the_reference(robot, motions, calibrations):
+    # The compiled solve (fk_kernel.solve_frame) and the numpy reference (solve_reference on
+    # the numpy FK), from the same warm start each frame: the same commands. Not to 1e-9 as
+    # the FK: the two FKs differ by round-off (1e-16 m), which the damped normal equations
+    # (weak posture term, small damping) raise to about 1e-7 rad (measured 7e-8); a
+    # different step taken would show as 1e-4 rad or more.
     cal = calibrations['right']
     rts = [make_retargeter(load_robot_hand(robot, urdf_path(robot), kernel=k), 'task_space',
                            cal) for k in ('numba', 'numpy')]
+    assert [rt.kernel for rt in rts] == ['numba', 'numpy']
     human = motions['D2']
     worst = 0.0
     for i in range(len(human)):

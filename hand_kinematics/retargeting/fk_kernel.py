@@ -14,28 +14,41 @@
 #
 # SPDX-License-Identifier: Apache-2.0
 """
-A robot hand's link positions and point Jacobians as one compiled kernel (numba).
+The task-space retargeting's per-frame arithmetic as compiled kernels (numba).
+
+Two kernels: the robot FK with point Jacobians, and the whole frame's solve.
 
 Units: metres and radians (m for a prismatic joint).
 
-This is ``robot_model.PointSet.evaluate_reference`` (the readable numpy reference: batched
-Rodrigues rotations per tree level, then ``a x (p - o)`` Jacobian columns) written as loops
-over scalars, for the few links of a hand: each link's root transform is its parent's times
-the joint origin times the joint motion (``R_j = cos t I + (1 - cos t) a a^T + sin t [a]x``
-for a revolute joint, ``t a`` for a prismatic one), links in breadth-first order so that a
-parent is always done before its children. A mimic joint's value is ``multiplier * q[master]
-+ offset`` and its Jacobian column adds to its master's, as in the reference. A test holds the
-two equal to 1e-9 on every shipped robot (``test/test_retargeting_kernel.py``).
+:func:`points_and_jacobians` is ``robot_model.PointSet.evaluate_reference`` (the readable
+numpy reference: batched Rodrigues rotations per tree level, then ``a x (p - o)`` Jacobian
+columns) written as loops over scalars, for the few links of a hand: each link's root
+transform is its parent's times the joint origin times the joint motion
+(``R_j = cos t I + (1 - cos t) a a^T + sin t [a]x`` for a revolute joint, ``t a`` for a
+prismatic one), links in breadth-first order so that a parent is always done before its
+children. A mimic joint's value is ``multiplier * q[master] + offset`` and its Jacobian
+column adds to its master's, as in the reference.
+
+:func:`solve_frame` is ``task_space.TaskSpaceRetargeter.solve_reference`` (the damped
+Gauss-Newton loop with box limits, active set and trust region) on that FK, the same steps
+in the same order; only the per-frame set-up (targets, pinch blend, rows and weights) stays
+in Python.
+
+Tests (``test/test_retargeting.py``) hold the FK and Jacobians equal to the reference to
+1e-9 on every shipped robot, and the solved commands equal to 1e-6 rad: the FKs differ by
+round-off (1e-16 m), which the damped normal equations raise to about 1e-7 rad, and a stop
+decided on a cost tie at round-off may take one iteration more or less.
 
 Loaded through ``hand_kinematics.compiled`` (nopython, ``cache=True``; the numpy reference
 where numba is unavailable or ``HAND_KINEMATICS_KERNEL=numpy``): callers check
-``compiled.kernel_available()`` first, as without numba the function here is plain Python.
+``compiled.kernel_available()`` first (``PointSet.kernel``), as without numba the functions
+here are plain Python.
 """
 
 from hand_kinematics.compiled import jit
 import numpy as np
 
-__all__ = ['points_and_jacobians']
+__all__ = ['points_and_jacobians', 'solve_frame']
 
 #: ``kind`` codes of a link's parent joint.
 FIXED, REVOLUTE, PRISMATIC = 0, 1, 2
@@ -163,3 +176,183 @@ def points_and_jacobians(q, kind, col, mult, off, parent, R_o, t_o, axis, idx, p
         for c in range(3):
             jac[t, c, jc] += g * (w[0] * Rb[0, c] + w[1] * Rb[1, c] + w[2] * Rb[2, c])
     return pos, jac
+
+
+@jit
+def solve_frame(q_prev, free, target, tip_rows, vec_rows, vec_t, sw, thumb, ws, wr, rest,
+                lower, upper, max_iterations, tolerance, max_step, kind, col, mult, off,
+                parent, R_o, t_o, axis, idx, pair_target, pair_link, base, Rb0, pb0):
+    """
+    One frame's task-space solve: ``task_space.TaskSpaceRetargeter.solve_reference`` compiled.
+
+    The damped Gauss-Newton loop with box limits, active set and trust region, on the
+    residual rows of the fingertip targets and the thumb -> finger vectors, with the FK of
+    :func:`points_and_jacobians` (whose trailing arguments, ``kind`` to ``pb0``, are passed
+    through).
+
+    Parameters
+    ----------
+    q_prev : ndarray, shape (n,)
+        The warm start, the previous command (rad).
+    free : ndarray of bool, shape (n,)
+        Joints that may move (the others hold).
+    target : ndarray, shape (F, 3)
+        Fingertip targets (m, base frame).
+    tip_rows, vec_rows : ndarray of int64
+        Fingers with a tip row, fingers with a thumb -> finger vector row.
+    vec_t : ndarray, shape (V, 3)
+        The vectors' targets (m).
+    sw : ndarray, shape (T + V,)
+        Square roots of the rows' weights.
+    thumb : int
+        The thumb's finger index (-1: none, then ``vec_rows`` is empty).
+    ws : float
+        Weight of ``||q - q_prev||^2``.
+    wr : ndarray, shape (n,)
+        Per-joint weights of ``(q - rest)^2``.
+    rest, lower, upper : ndarray, shape (n,)
+        Rest posture and limits (rad).
+    max_iterations : int
+        Most solver iterations.
+    tolerance : float
+        rad: a taken step moving no joint more than this ends the loop.
+    max_step : float
+        Trust region: the largest joint change of one iteration (rad).
+    kind, col, mult, off, parent : ndarray, shape (L,)
+        As :func:`points_and_jacobians`.
+    R_o : ndarray, shape (L, 3, 3)
+        As :func:`points_and_jacobians`.
+    t_o, axis : ndarray, shape (L, 3)
+        As :func:`points_and_jacobians`.
+    idx, pair_target, pair_link : ndarray of int64
+        As :func:`points_and_jacobians`.
+    base : int
+        As :func:`points_and_jacobians`.
+    Rb0 : ndarray, shape (3, 3)
+        As :func:`points_and_jacobians`.
+    pb0 : ndarray, shape (3,)
+        As :func:`points_and_jacobians`.
+
+    Returns
+    -------
+    q : ndarray, shape (n,)
+        The solution (rad), within the limits (not yet NaN-guarded or held).
+    iterations : int
+
+    """
+    n = q_prev.shape[0]
+    q = q_prev.copy()
+    r, J = _residual(q, target, tip_rows, vec_rows, vec_t, sw, thumb, kind, col, mult, off,
+                     parent, R_o, t_o, axis, idx, pair_target, pair_link, base, Rb0, pb0)
+    c = _cost(r, q, q_prev, ws, wr, rest)
+    lam = 1e-6
+    it = 0
+    g = np.empty(n)
+    act = np.empty(n, dtype=np.bool_)
+    for it in range(1, max_iterations + 1):
+        for j in range(n):
+            s = 0.0
+            for k in range(r.shape[0]):
+                s += J[k, j] * r[k]
+            g[j] = s + ws * (q[j] - q_prev[j]) + wr[j] * (q[j] - rest[j])
+        na = 0
+        for j in range(n):
+            at_lo = q[j] <= lower[j] + 1e-12 and g[j] > 0
+            at_hi = q[j] >= upper[j] - 1e-12 and g[j] < 0
+            act[j] = free[j] and not at_lo and not at_hi
+            if act[j]:
+                na += 1
+        if na == 0:
+            break
+        cols = np.empty(na, dtype=np.int64)
+        a = 0
+        for j in range(n):
+            if act[j]:
+                cols[a] = j
+                a += 1
+        H = np.empty((na, na))
+        ga = np.empty(na)
+        for u in range(na):
+            ju = cols[u]
+            ga[u] = g[ju]
+            for v in range(u, na):
+                jv = cols[v]
+                s = 0.0
+                for k in range(r.shape[0]):
+                    s += J[k, ju] * J[k, jv]
+                H[u, v] = s
+                H[v, u] = s
+            H[u, u] += ws + wr[ju] + lam
+        sol = np.linalg.solve(H, ga)
+        step = np.zeros(n)
+        biggest = 0.0
+        for u in range(na):
+            step[cols[u]] = -sol[u]
+            if abs(sol[u]) > biggest:
+                biggest = abs(sol[u])
+        if biggest > max_step:
+            for j in range(n):
+                step[j] *= max_step / biggest
+        q_new = np.empty(n)
+        for j in range(n):
+            q_new[j] = min(max(q[j] + step[j], lower[j]), upper[j])
+        r_new, J_new = _residual(q_new, target, tip_rows, vec_rows, vec_t, sw, thumb, kind,
+                                 col, mult, off, parent, R_o, t_o, axis, idx, pair_target,
+                                 pair_link, base, Rb0, pb0)
+        c_new = _cost(r_new, q_new, q_prev, ws, wr, rest)
+        if c_new <= c:
+            moved = 0.0
+            for j in range(n):
+                if abs(q_new[j] - q[j]) > moved:
+                    moved = abs(q_new[j] - q[j])
+            gain = c - c_new
+            q, r, J, c = q_new, r_new, J_new, c_new
+            lam = max(lam * 0.3, 1e-9)
+            if moved < tolerance or gain <= 1e-3 * c:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e3:
+                break
+    return q, it
+
+
+@jit
+def _residual(q, target, tip_rows, vec_rows, vec_t, sw, thumb, kind, col, mult, off, parent,
+              R_o, t_o, axis, idx, pair_target, pair_link, base, Rb0, pb0):
+    """Return the weighted residual (3 rows,) and its Jacobian (3 rows, n)."""
+    pos, jac = points_and_jacobians(q, kind, col, mult, off, parent, R_o, t_o, axis, idx,
+                                    pair_target, pair_link, base, Rb0, pb0)
+    n = q.shape[0]
+    nt, nv = tip_rows.shape[0], vec_rows.shape[0]
+    r = np.empty(3 * (nt + nv))
+    J = np.empty((3 * (nt + nv), n))
+    for a in range(nt):
+        f = tip_rows[a]
+        for c in range(3):
+            r[3 * a + c] = (pos[f, c] - target[f, c]) * sw[a]
+            for j in range(n):
+                J[3 * a + c, j] = jac[f, c, j] * sw[a]
+    for b in range(nv):
+        f = vec_rows[b]
+        w = sw[nt + b]
+        for c in range(3):
+            row = 3 * (nt + b) + c
+            r[row] = (pos[f, c] - pos[thumb, c] - vec_t[b, c]) * w
+            for j in range(n):
+                J[row, j] = (jac[f, c, j] - jac[thumb, c, j]) * w
+    return r, J
+
+
+@jit
+def _cost(r, q, q_prev, ws, wr, rest):
+    """Return ``r.r + ws |q - q_prev|^2 + sum wr (q - rest)^2``."""
+    s = 0.0
+    for k in range(r.shape[0]):
+        s += r[k] * r[k]
+    d = 0.0
+    e = 0.0
+    for j in range(q.shape[0]):
+        d += (q[j] - q_prev[j]) ** 2
+        e += wr[j] * (q[j] - rest[j]) ** 2
+    return s + ws * d + e

@@ -35,8 +35,10 @@ closes the robot's tips even when the hands' proportions differ.
 """
 
 import math
+from typing import NamedTuple
 
 from hand_kinematics.model.names import DIGITS
+from hand_kinematics.retargeting import fk_kernel
 from hand_kinematics.retargeting.base import Retargeter
 import numpy as np
 
@@ -117,6 +119,41 @@ def align_hands(robot, reference):
     return umeyama(np.array(src), np.array(dst), robot.config.scale)
 
 
+class FrameProblem(NamedTuple):
+    """
+    One frame's least-squares problem, as the solver (compiled or reference) takes it.
+
+    Attributes
+    ----------
+    q_prev : ndarray, shape (n,)
+        The warm start, the previous command (rad).
+    free : ndarray of bool, shape (n,)
+        Joints that may move (False: the joint moves a held finger).
+    target : ndarray, shape (F, 3)
+        Fingertip targets (m, robot base frame), configuration finger order.
+    tip_rows : ndarray of int64, shape (T,)
+        Fingers whose tip is a residual row (the valid ones).
+    vec_rows : ndarray of int64, shape (V,)
+        Fingers whose thumb -> finger vector is a residual row.
+    vec_t : ndarray, shape (V, 3)
+        Those vectors' targets (m).
+    sw : ndarray, shape (T + V,)
+        Square roots of the rows' weights (tip rows, then vector rows).
+    thumb : int
+        The thumb's finger index; -1 when the robot has none (then V = 0).
+
+    """
+
+    q_prev: np.ndarray
+    free: np.ndarray
+    target: np.ndarray
+    tip_rows: np.ndarray
+    vec_rows: np.ndarray
+    vec_t: np.ndarray
+    sw: np.ndarray
+    thumb: int
+
+
 def smoothstep(x):
     """Return 3x^2 - 2x^3 of x clipped to [0, 1] (0 below, 1 above)."""
     if isinstance(x, float):                       # one value: no array round trip
@@ -146,6 +183,10 @@ class TaskSpaceRetargeter(Retargeter):
         m.
     iterations : int
         Solver iterations of the last frame.
+    kernel : str
+        ``'numba'``: each frame is solved by the compiled ``fk_kernel.solve_frame``;
+        ``'numpy'``: by :meth:`solve_reference`, the readable reference (same results to
+        round-off). The robot's choice (``RobotHand(kernel=...)``, ``robot.points.kernel``).
 
     """
 
@@ -174,6 +215,15 @@ class TaskSpaceRetargeter(Retargeter):
         self._thumb = names.index('thumb') if 'thumb' in names else None
         self._others = [i for i in range(len(names)) if i != self._thumb]
         self.iterations = 0
+        self.kernel = robot.points.kernel
+        if self.kernel == 'numba':
+            # Compile (first use after an install: seconds) or load the cached solve now,
+            # not on the first frame a teleoperation sends.
+            nf = len(robot.fingers)
+            self._solve(FrameProblem(
+                robot.rest.copy(), np.zeros(robot.model.n, dtype=bool), rest_pos[:nf].copy(),
+                np.arange(nf, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 3)),
+                np.ones(nf), -1 if self._thumb is None else self._thumb))
 
     def targets(self, tips):
         """Return robot-frame targets, shape (F, 3) (m), of human fingertips (F, 3) in {BH}."""
@@ -200,45 +250,30 @@ class TaskSpaceRetargeter(Retargeter):
         """
         return self.targets(tips) + self.open_blend(tips)[..., None] * self.tip_offsets
 
-    def _step(self, frame):
+    def solve_reference(self, problem):
+        """
+        Solve one frame: the readable numpy reference of the compiled ``solve_frame``.
+
+        Parameters
+        ----------
+        problem : FrameProblem
+            The frame's residual rows and targets (built by the per-frame step).
+
+        Returns
+        -------
+        q : ndarray, shape (n,)
+            The solution (rad), within the limits (before the NaN guard and the holds).
+        iterations : int
+
+        """
         robot, w = self.robot, self._w
         model = robot.model
-        valid_f = self.valid_fingers(frame.valid[0])
-        held = robot.held_joints(valid_f)
-        if held.all():
-            return self.q.copy()
-        free = ~held
         nf = len(robot.fingers)
-        ok = np.array([valid_f[f.name] for f in robot.fingers])
-        h = frame.tips[0, self._human_idx]                        # human tips (F, 3)
-        h = np.nan_to_num(h)
-        blend = self.open_blend(h)
-        offsets = blend[:, None] * self.tip_offsets
-        target = self.targets(h) + offsets
-        # Residual rows: tips of valid fingers; thumb -> finger vectors where both are valid.
-        tip_rows = np.nonzero(ok)[0]
-        w_tip = np.full(len(tip_rows), w['tip_weight'])
-        vec_rows, vec_t, w_vec = [], [], []
-        th = self._thumb
-        if th is not None and ok[th]:
-            for i in self._others:
-                if not ok[i]:
-                    continue
-                hv = h[i] - h[th]
-                d = math.sqrt(float(hv @ hv))
-                b = float(smoothstep((w['release_distance'] - d)
-                                     / (w['release_distance'] - w['pinch_distance'])))
-                v = self.scale * self.rotation @ hv
-                nv = math.sqrt(float(v @ v))
-                v = v + offsets[i] - offsets[th]
-                unit = v / nv if nv > 1e-9 else np.zeros(3)
-                vec_rows.append(i)
-                vec_t.append((1.0 - b) * v + b * w['pinch_target'] * unit)
-                w_vec.append((1.0 - b) * w['thumb_vector_weight'] + b * w['pinch_weight'])
-        vec_rows = np.array(vec_rows, dtype=np.int64)
-        vec_t = np.array(vec_t).reshape(-1, 3)
-        sw = np.sqrt(np.concatenate([w_tip, np.array(w_vec)]))[:, None]
-        q_prev = self.q
+        free, target = problem.free, problem.target
+        tip_rows, vec_rows, vec_t = problem.tip_rows, problem.vec_rows, problem.vec_t
+        th = problem.thumb
+        sw = problem.sw[:, None]
+        q_prev = problem.q_prev
         q = q_prev.copy()
         lam = 1e-6
         ws = w['smooth_weight']
@@ -249,7 +284,7 @@ class TaskSpaceRetargeter(Retargeter):
             pos, jac = robot.points.evaluate(qq)
             p, J = pos[:nf], jac[:nf]
             r = np.concatenate([p[tip_rows] - target[tip_rows],
-                                p[vec_rows] - p[th if th is not None else 0] - vec_t]) * sw
+                                p[vec_rows] - p[max(th, 0)] - vec_t]) * sw
             if len(vec_rows):
                 Jv = J[vec_rows] - J[th][None]
             else:
@@ -293,10 +328,65 @@ class TaskSpaceRetargeter(Retargeter):
                 lam *= 10.0
                 if lam > 1e3:
                     break
+        return q, it
+
+    def _solve(self, problem):
+        """Solve ``problem`` (FrameProblem) compiled or by the reference; ``(q, iterations)``."""
+        if self.kernel != 'numba':
+            return self.solve_reference(problem)
+        robot, w = self.robot, self._w
+        return fk_kernel.solve_frame(
+            problem.q_prev, problem.free, problem.target, problem.tip_rows, problem.vec_rows,
+            problem.vec_t, problem.sw, problem.thumb, float(w['smooth_weight']),
+            w['rest_weight'] * self.posture_scale, robot.rest, robot.model.lower,
+            robot.model.upper, int(w['max_iterations']), float(w['tolerance']), MAX_STEP,
+            *robot.points._kernel_args)
+
+    def _step(self, frame):
+        robot, w = self.robot, self._w
+        model = robot.model
+        valid_f = self.valid_fingers(frame.valid[0])
+        held = robot.held_joints(valid_f)
+        if held.all():
+            return self.q.copy()
+        free = ~held
+        ok = np.array([valid_f[f.name] for f in robot.fingers])
+        h = frame.tips[0, self._human_idx]                        # human tips (F, 3)
+        h = np.nan_to_num(h)
+        blend = self.open_blend(h)
+        offsets = blend[:, None] * self.tip_offsets
+        target = self.targets(h) + offsets
+        # Residual rows: tips of valid fingers; thumb -> finger vectors where both are valid.
+        tip_rows = np.nonzero(ok)[0]
+        w_tip = np.full(len(tip_rows), w['tip_weight'])
+        vec_rows, vec_t, w_vec = [], [], []
+        th = self._thumb
+        if th is not None and ok[th]:
+            for i in self._others:
+                if not ok[i]:
+                    continue
+                hv = h[i] - h[th]
+                d = math.sqrt(float(hv @ hv))
+                b = float(smoothstep((w['release_distance'] - d)
+                                     / (w['release_distance'] - w['pinch_distance'])))
+                v = self.scale * self.rotation @ hv
+                nv = math.sqrt(float(v @ v))
+                v = v + offsets[i] - offsets[th]
+                unit = v / nv if nv > 1e-9 else np.zeros(3)
+                vec_rows.append(i)
+                vec_t.append((1.0 - b) * v + b * w['pinch_target'] * unit)
+                w_vec.append((1.0 - b) * w['thumb_vector_weight'] + b * w['pinch_weight'])
+        vec_rows = np.array(vec_rows, dtype=np.int64)
+        vec_t = np.array(vec_t).reshape(-1, 3)
+        sw = np.sqrt(np.concatenate([w_tip, np.array(w_vec)]))
+        problem = FrameProblem(self.q, free, target, tip_rows, vec_rows, vec_t, sw,
+                               -1 if th is None else th)
+        q, it = self._solve(problem)
+        q_prev = self.q
         self.iterations = it
         q = np.where(np.isfinite(q), q, q_prev)
         self.q = model.clip(np.where(held, q_prev, q))
         return self.q.copy()
 
 
-__all__ = ['align_hands', 'smoothstep', 'TaskSpaceRetargeter', 'umeyama']
+__all__ = ['align_hands', 'FrameProblem', 'smoothstep', 'TaskSpaceRetargeter', 'umeyama']
