@@ -76,7 +76,8 @@ class Harness:
         trial = simulate('D3', side='right', duration=4.0, rate=RATE, seed=4)
         self.q = trial.q
         self.k = 0
-        deadline = time.monotonic() + 20.0
+        # Generous: on an empty numba cache the node compiles its solve kernel at start.
+        deadline = time.monotonic() + 120.0
         while not self.enable_client.service_is_ready():
             assert self.proc.poll() is None, self.proc.stdout.read()
             assert time.monotonic() < deadline, 'the node did not come up'
