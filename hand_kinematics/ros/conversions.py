@@ -41,9 +41,12 @@ from typing import List, Optional, Sequence, Tuple, Union
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, TransformStamped
 from hand_kinematics.labels import LabelResolver, parse_label_map  # noqa: F401
-from hand_kinematics.model.names import (
-    CORS, DIGIT_CHAINS, DIGITS, JOINTS, LANDMARKS, prefixed_joint_names)
+from hand_kinematics.model.names import CORS, LANDMARKS, prefixed_joint_names
 from hand_kinematics.pipeline import HandResult
+# The message-free half (also the offline bag writer's): re-exported here.
+from hand_kinematics.published import (  # noqa: F401
+    COLOURS, DIGIT_COR_INDICES, DIGIT_JOINT_SLICES, quaternions_from_matrices, SIZES,
+    transform_poses_from_result, valid_joint_mask)
 from hand_kinematics.ros.marker_reader import ParsedMarkers
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -52,27 +55,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 #: A stamp: a ``builtin_interfaces/Time``, a ``(sec, nanosec)`` pair, or seconds.
 Stamp = Union[Time, Tuple[int, int], float]
-
-#: Colours (r, g, b, a) of the three ``~/markers_estimated`` namespaces.
-COLOURS = {
-    'measured': (0.1, 0.5, 1.0, 1.0),    # blue: the markers as measured
-    'estimated': (1.0, 0.55, 0.0, 1.0),  # orange: X-hat reconstructed from q by the model
-    'cors': (0.9, 0.1, 0.1, 1.0),        # red: centres of rotation
-}
-#: Sphere diameters (m) of the three namespaces.
-SIZES = {'measured': 0.008, 'estimated': 0.006, 'cors': 0.006}
-
-#: Joint slice of each digit in ``JOINTS`` order.
-DIGIT_JOINT_SLICES = {}
-_start = 0
-for _digit in DIGITS:
-    _n = len(DIGIT_CHAINS[_digit].joint_names)
-    DIGIT_JOINT_SLICES[_digit] = slice(_start, _start + _n)
-    _start += _n
-assert _start == len(JOINTS)
-#: CoR indices (``CORS`` order) of each digit.
-DIGIT_COR_INDICES = {d: tuple(CORS.index(c) for c in DIGIT_CHAINS[d].cor_names if c)
-                     for d in DIGITS}
 
 
 # ------------------------------------------------------------------------------- labels
@@ -353,56 +335,6 @@ def markers_from_parsed(parsed: ParsedMarkers, label_source: str = 'ns', label_m
 
 # ------------------------------------------------------------------------------- rotations
 
-def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
-    """
-    Return unit quaternions (x, y, z, w), w >= 0, of rotation matrices.
-
-    Parameters
-    ----------
-    R : ndarray, shape (..., 3, 3)
-        Proper rotation matrices.
-
-    Returns
-    -------
-    ndarray, shape (..., 4)
-        ROS order (x, y, z, w).
-
-    """
-    R = np.asarray(R, dtype=float)
-    shape = R.shape[:-2]
-    # Shepperd: the symmetric 4x4 matrix whose rows are the four candidate (scaled)
-    # quaternions, its diagonal the four candidate squares; per matrix, the row of the
-    # largest square is used (numerically safe). Its entries are linear in R: one product.
-    K = (R.reshape(-1, 9) @ _SHEPPERD_W + _SHEPPERD_C).reshape(-1, 4, 4)
-    n = np.arange(len(K))
-    k = np.argmax(K[:, _DIAG, _DIAG], axis=-1)
-    q = K[n, k]
-    q /= np.sqrt(np.einsum('ij,ij->i', q, q))[:, None]
-    q[q[:, 3] < 0] *= -1.0
-    return q.reshape(shape + (4,))
-
-
-def _shepperd_matrices():
-    """Return (W (9, 16), c (16,)): K.ravel() = R.ravel() @ W + c (quaternions_from_matrices)."""
-    # Entries of K as (constant, {flat index of R: sign}); x, y, z, w order.
-    d = {(0, 0): (1, {0: 1, 4: -1, 8: -1}), (1, 1): (1, {0: -1, 4: 1, 8: -1}),
-         (2, 2): (1, {0: -1, 4: -1, 8: 1}), (3, 3): (1, {0: 1, 4: 1, 8: 1}),
-         (0, 1): (0, {1: 1, 3: 1}), (0, 2): (0, {2: 1, 6: 1}), (0, 3): (0, {7: 1, 5: -1}),
-         (1, 2): (0, {5: 1, 7: 1}), (1, 3): (0, {2: 1, 6: -1}), (2, 3): (0, {3: 1, 1: -1})}
-    W = np.zeros((9, 16))
-    c = np.zeros(16)
-    for (i, j), (const, terms) in d.items():
-        for a, b in ((i, j), (j, i)):
-            c[4 * a + b] = const
-            for r, sign in terms.items():
-                W[r, 4 * a + b] = sign
-    return W, c
-
-
-_SHEPPERD_W, _SHEPPERD_C = _shepperd_matrices()
-_DIAG = np.arange(4)
-
-
 def quaternion_from_matrix(R: np.ndarray) -> Tuple[float, float, float, float]:
     """Return the unit quaternion ``(x, y, z, w)`` (ROS order, w >= 0) of a 3x3 rotation."""
     return tuple(float(v) for v in quaternions_from_matrices(np.asarray(R)[:3, :3]))
@@ -434,15 +366,6 @@ def transform_from_matrix(T: np.ndarray, stamp: Stamp, parent: str, child: str,
     rot = msg.transform.rotation
     rot.x, rot.y, rot.z, rot.w = float(x), float(y), float(z), float(w)
     return msg
-
-
-def valid_joint_mask(result: HandResult, index: int = 0) -> np.ndarray:
-    """Return the (26,) bool mask of joints to publish: valid digit and finite angle."""
-    mask = np.zeros(len(JOINTS), dtype=bool)
-    for j, digit in enumerate(DIGITS):
-        if result.digit_valid[index, j]:
-            mask[DIGIT_JOINT_SLICES[digit]] = True
-    return mask & np.isfinite(result.q[index])
 
 
 def joint_state_from_result(result: HandResult, stamp: Stamp, prefix: str, index: int = 0,
@@ -491,55 +414,6 @@ def joint_state_from_result(result: HandResult, stamp: Stamp, prefix: str, index
 def bh_transform(bh2w: np.ndarray, stamp: Stamp, frame_id: str, prefix: str) -> TransformStamped:
     """Return the ``{marker frame} -> {prefix}bh`` transform of a 4x4 {BH} pose."""
     return transform_from_matrix(bh2w, stamp, frame_id, prefix + 'bh')
-
-
-def transform_poses_from_result(
-        result: HandResult, index: int = 0,
-        cor2bh: Optional[np.ndarray] = None) -> Tuple[Tuple[int, ...], Optional[np.ndarray]]:
-    """
-    Return the TF transforms of one frame as numbers: CoR slots and pose rows.
-
-    The same transforms as :func:`transforms_from_result` (which builds its messages from
-    these numbers): ``{marker frame} -> {prefix}bh`` first, then ``{prefix}bh ->
-    {prefix}cor_<cor>`` for the finite CoR frames of every valid digit.
-
-    Parameters
-    ----------
-    result : HandResult
-        From ``HandPipeline.process``.
-    index : int
-        Frame of ``result``.
-    cor2bh : ndarray, shape (N, 15, 4, 4), optional
-        The CoR frames in {BH} to publish; default ``result.cor2bh`` (the measured ones).
-        The node passes the calibrated model's forward kinematics at the published angles
-        (``pipeline.model_forward(cal, q, constant_offsets=True)``), i.e. the URDF's.
-
-    Returns
-    -------
-    slots : tuple of int
-        ``CORS`` index of every CoR transform, in message order (after the bh one).
-    poses : ndarray, shape (1 + len(slots), 7)
-        Translation x, y, z and rotation x, y, z, w (ROS order) of every transform.
-        None (and ``slots`` empty) if the BH cluster is invalid.
-
-    """
-    if not result.bh_valid[index]:
-        return (), None
-    valid = result.digit_valid[index]
-    slots = [c for j, d in enumerate(DIGITS) if valid[j] for c in DIGIT_COR_INDICES[d]]
-    # One (1 + n, 4, 4) stack: {BH} in {marker frame}, then the CoR frames in {BH}.
-    frames = np.empty((1 + len(slots), 4, 4))
-    frames[0] = result.bh2w[index]
-    if slots:
-        frames[1:] = (result.cor2bh if cor2bh is None else cor2bh)[index, slots]
-        finite = np.isfinite(frames[1:]).all(axis=(1, 2))
-        if not finite.all():
-            slots = [c for c, ok in zip(slots, finite) if ok]
-            frames = frames[np.concatenate(([True], finite))]
-    poses = np.empty((len(frames), 7))
-    poses[:, :3] = frames[:, :3, 3]
-    poses[:, 3:] = quaternions_from_matrices(frames[:, :3, :3])
-    return tuple(slots), poses
 
 
 def _transform_from_pose(stamp, parent, child, pose):

@@ -28,6 +28,7 @@ from typing import Mapping, Optional
 
 from hand_kinematics.calibration import Calibration
 from hand_kinematics.pipeline import HandPipeline
+from hand_kinematics.published import active_prefix, marker_error_kind
 import numpy as np
 
 __all__ = ['active_prefix', 'HandModel', 'PipelineSettings']
@@ -60,11 +61,6 @@ class PipelineSettings:
         """Return the pipeline of ``cal`` with these settings."""
         return HandPipeline(cal, refine_steps=self.refine_steps,
                             plausibility_limit=self.plausibility_limit)
-
-
-def active_prefix(prefix: str, side: str) -> str:
-    """Return the joint/TF prefix: ``prefix``, or ``rh_`` / ``lh_`` by ``side``."""
-    return prefix or ('rh_' if side == 'right' else 'lh_')
 
 
 class HandModel:
@@ -126,8 +122,4 @@ class HandModel:
 
     def marker_error_kind(self) -> str:
         """Return what the marker error X - X-hat is (diagnostics, ~/markers_estimated)."""
-        steps = self.settings.refine_steps
-        if steps:
-            return (f'fitted residual (refine_steps {steps}: q, CoRs and X-hat fitted to the '
-                    'markers)')
-        return 'independent validation (closed form: X-hat from q and the model only)'
+        return marker_error_kind(self.settings.refine_steps)

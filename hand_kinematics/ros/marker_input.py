@@ -45,6 +45,8 @@ import time
 from typing import Callable, Dict, Tuple, Union
 
 from hand_kinematics.pipeline import MAX_PLAUSIBLE_CLUSTER_EDGE
+# The frame used when the markers have no header.frame_id.
+from hand_kinematics.published import DEFAULT_FRAME
 from hand_kinematics.ros import conversions
 from hand_kinematics.ros.diagnostics import HandDiagnostics
 from hand_kinematics.ros.frame_buffer import FrameBuffer
@@ -60,8 +62,6 @@ __all__ = ['MarkerInput', 'TIME_JUMP']
 
 #: A marker time that goes back more than this (s) empties the frame buffer.
 TIME_JUMP = 1.0
-#: The frame used when the markers have no ``header.frame_id``.
-DEFAULT_FRAME = 'world'
 
 #: on_frame(markers (25, 3), stamp (sec, nanosec), time (s), marker frame).
 FrameCallback = Callable[[np.ndarray, Tuple[int, int], float, str], None]

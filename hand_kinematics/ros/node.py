@@ -47,6 +47,7 @@ from typing import Any, List, Optional, Tuple
 from hand_kinematics.calibration import Calibration
 from hand_kinematics.kinematics.frames import bh_from_markers
 from hand_kinematics.pipeline import HandPipeline
+from hand_kinematics.published import NODE_NAME
 from hand_kinematics.ros.calibration_services import CalibrationServices
 from hand_kinematics.ros.calibration_store import CalibrationStore
 from hand_kinematics.ros.diagnostics import HandDiagnostics, NodeState
@@ -64,8 +65,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 __all__ = ['HandKinematicsNode', 'main', 'NODE_NAME', 'PARAMETERS']
-
-NODE_NAME = 'hand_kinematics_node'
 
 
 class HandKinematicsNode(Node):
