@@ -42,6 +42,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- GIF output of `hand_kinematics_tool retarget` (matplotlib's PillowWriter) -->
   <exec_depend>python3-pil</exec_depend>
+  <!-- progress bars of hand_kinematics_tool (process, identify, folders of trials) -->
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- Optional, imported only when used, no rosdep keys (pip install ezc3d rosbags
        yourdfpy): ezc3d (C3D files), rosbags (rosbag2 files), yourdfpy (render with URDF). -->
 

@@ -44,7 +44,7 @@ setup(
          share_files('config/label_maps/*.yaml')),
         ('share/' + package_name + '/urdf', share_files('urdf/*')),
     ],
-    install_requires=['setuptools'],
+    install_requires=['setuptools', 'tqdm'],
     zip_safe=True,
     maintainer='hand_kinematics maintainers',
     maintainer_email='hand-kinematics@example.com',

@@ -52,6 +52,7 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'mpl_toolkits': 'python3-matplotlib',
     'PIL': 'python3-pil',
+    'tqdm': 'python3-tqdm',
     'tf2_ros': 'tf2_ros_py',  # the Python module tf2_ros is the package tf2_ros_py
 }
 
