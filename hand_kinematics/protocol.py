@@ -34,7 +34,7 @@ number of frames in which some joints are past a flexion while others stay still
 """
 
 from dataclasses import dataclass
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from hand_kinematics.model.names import DIGITS, JOINTS, landmark_index
 import numpy as np
@@ -255,6 +255,82 @@ def mirrored_fingers(X: np.ndarray) -> np.ndarray:
     return count
 
 
+class HandProblem(NamedTuple):
+    """
+    Why a trial is not of the reference's hand (:func:`hand_problem`).
+
+    Attributes
+    ----------
+    kind : str
+        ``'other hand'`` (the trial is of the other hand) or ``'palm'`` (its palm markers do
+        not match the reference's: another subject, moved markers or swapped palm labels).
+    message : str
+        The one-line explanation, naming the trial.
+
+    """
+
+    kind: str
+    message: str
+
+
+def hand_problem(name: str, markers: np.ndarray, result, template: np.ndarray,
+                 side: str) -> Optional[HandProblem]:
+    """
+    Check that a trial is of the reference's hand: the same side and the same palm.
+
+    Parameters
+    ----------
+    name : str
+        The trial's name, for messages.
+    markers : ndarray, shape (N, 25, 3)
+        The trial (m) in {W}.
+    result : HandResult
+        Its result with the reference calibration (``bh_valid``, ``bh2w`` are used).
+    template : ndarray, shape (5, 3)
+        The reference's palm template (``Calibration.palm_template``).
+    side : str
+        The reference's side.
+
+    Returns
+    -------
+    HandProblem or None
+        None when the trial is of that hand (or has no valid {BH} to judge by).
+
+    """
+    from hand_kinematics.kinematics.frames import SIDE_REFLECTION
+    from hand_kinematics.pipeline import to_bh
+    ok = result.bh_valid
+    if not ok.any():
+        return None
+    other = 'left' if side == 'right' else 'right'
+    with np.errstate(invalid='ignore'):
+        mirrored = mirrored_fingers(to_bh(markers[ok], result.bh2w[ok], side))
+    if np.median(mirrored) >= 3:
+        return HandProblem('other hand', (
+            f'{name}: this trial is of a {other} hand (its fingertips lie on the back of the '
+            f'fingers for a {side} hand); record it with the same hand as the reference'))
+    # The palm markers in {BH}: the same hand matches the template; the other hand (whose
+    # {BH} is mirrored through the palm plane) matches the template mirrored.
+    palm = [landmark_index(n) for n in ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')]
+    bh2w = result.bh2w[ok]
+    local = np.einsum('nji,nkj->nki', bh2w[:, :3, :3], markers[ok][:, palm] - bh2w[:, None, :3, 3])
+    with np.errstate(invalid='ignore'):
+        misfit = quiet_nanmedian(np.linalg.norm(local - template, axis=-1), axis=0)
+        mirrored = template @ SIDE_REFLECTION['left']
+        misfit_mirror = quiet_nanmedian(np.linalg.norm(local - mirrored, axis=-1), axis=0)
+    if np.nanmax(misfit[3:]) > MAX_PALM_MISFIT:
+        if np.nanmax(misfit_mirror[3:]) < MAX_PALM_MISFIT:
+            return HandProblem('other hand', (
+                f'{name}: this trial is of a {other} hand (its palm is the mirror image of the '
+                f'{side} reference); record it with the same hand'))
+        worst = ('MCP2', 'MCP3')[int(np.nanargmax(misfit[3:]))]
+        return HandProblem('palm', (
+            f'{name}: the palm markers do not match the reference (marker {worst} is '
+            f'{np.nanmax(misfit[3:]) * 1e3:.1f} mm from its reference place in {{BH}}): '
+            'another subject, moved markers or swapped palm labels'))
+    return None
+
+
 def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
                    side: str, pipeline=None) -> Tuple[List[str], List[str]]:
     """
@@ -284,7 +360,6 @@ def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
         Problems identification works around (occluded stretches, dropped frames).
 
     """
-    from hand_kinematics.kinematics.frames import SIDE_REFLECTION
     errors, warnings = [], []
     ok = result.bh_valid
     if not ok.any():
@@ -293,34 +368,9 @@ def trial_problems(name: str, markers: np.ndarray, result, template: np.ndarray,
     if ok.mean() < MIN_VALID_FRACTION:
         warnings.append(f'{name}: the BH cluster is missing or degenerate in '
                         f'{(~ok).sum()} of {len(ok)} frames; those frames are not used')
-    from hand_kinematics.pipeline import to_bh
-    with np.errstate(invalid='ignore'):
-        mirrored = mirrored_fingers(to_bh(markers[ok], result.bh2w[ok], side))
-    if np.median(mirrored) >= 3:
-        other = 'left' if side == 'right' else 'right'
-        errors.append(f'{name}: this trial is of a {other} hand (its fingertips lie on the '
-                      f'back of the fingers for a {side} hand); record it with the same hand '
-                      'as the reference')
-        return errors, warnings
-    # The palm markers in {BH}: the same hand matches the template; the other hand (whose
-    # {BH} is mirrored through the palm plane) matches the template mirrored.
-    palm = [landmark_index(n) for n in ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')]
-    bh2w = result.bh2w[ok]
-    local = np.einsum('nji,nkj->nki', bh2w[:, :3, :3], markers[ok][:, palm] - bh2w[:, None, :3, 3])
-    with np.errstate(invalid='ignore'):
-        misfit = quiet_nanmedian(np.linalg.norm(local - template, axis=-1), axis=0)
-        mirrored = template @ SIDE_REFLECTION['left']
-        misfit_mirror = quiet_nanmedian(np.linalg.norm(local - mirrored, axis=-1), axis=0)
-    if np.nanmax(misfit[3:]) > MAX_PALM_MISFIT:
-        if np.nanmax(misfit_mirror[3:]) < MAX_PALM_MISFIT:
-            other = 'left' if side == 'right' else 'right'
-            errors.append(f'{name}: this trial is of a {other} hand (its palm is the mirror '
-                          f'image of the {side} reference); record it with the same hand')
-            return errors, warnings
-        worst = ('MCP2', 'MCP3')[int(np.nanargmax(misfit[3:]))]
-        errors.append(f'{name}: the palm markers do not match the reference (marker {worst} '
-                      f'is {np.nanmax(misfit[3:]) * 1e3:.1f} mm from its reference place in '
-                      '{BH}): another subject, moved markers or swapped palm labels')
+    problem = hand_problem(name, markers, result, template, side)
+    if problem is not None:
+        errors.append(problem.message)
         return errors, warnings
     for c, digit in enumerate(DIGITS):
         valid = result.digit_valid[:, c]
