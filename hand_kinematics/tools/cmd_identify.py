@@ -27,6 +27,9 @@ Two methods (``--method``):
 
 Nothing is written when identification fails: a file already at ``--output`` stays as it was.
 
+On a terminal a progress bar on stderr follows the reading of the trials and the
+identification (nothing is printed when stderr is not a terminal).
+
 Labels resolve by the package's one rule (``--label-map``, ``--label-prefix``: see
 ``process``). A reference trial must hold every marker: one whose file lacks a label (which
 the readers otherwise allow, that digit NaN) is refused, naming the labels and their digit.
@@ -34,6 +37,7 @@ the readers otherwise allow, that digit NaN) is refused, naming the labels and t
 
 import argparse
 import math
+import os
 from typing import List, Optional, Sequence
 
 from hand_kinematics import subject
@@ -46,6 +50,7 @@ from hand_kinematics.model.names import DIGITS, JOINTS, LANDMARKS
 from hand_kinematics.model.offsets import load_offsets
 from hand_kinematics.tools import text_table
 from hand_kinematics.tools.cmd_process import add_label_arguments
+from hand_kinematics.tools.progress import progress_bar, ticking
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -373,13 +378,23 @@ def run(args: argparse.Namespace) -> int:
     label_map = labels.label_map
     # --label-prefix wins; else the file's own (a ROS 2 parameter file may set one).
     prefix = args.label_prefix or labels.label_prefix or ''
-    _, reference = read_markers(args.reference, label_map, args.topic, prefix)
-    check_reference_complete(reference, str(args.reference))
-    check_reference_still(reference, str(args.reference), threshold)
-    dynamic = [read_markers(path, label_map, args.topic, prefix)[1] for path in args.dynamic]
     offsets = load_offsets(args.offsets) if args.offsets else None
     run_method = _identify_motion if method == 'motion' else _identify_table
-    cal, extra, warnings = run_method(args, reference, dynamic, offsets)
+    # Steps: the reference, each dynamic trial, the identification (a terminal only).
+    with progress_bar(2 + len(args.dynamic), 'read reference', 'step') as bar:
+        _, reference = read_markers(args.reference, label_map, args.topic, prefix)
+        check_reference_complete(reference, str(args.reference))
+        check_reference_still(reference, str(args.reference), threshold)
+        bar.update(1)
+        dynamic = []
+        for path in args.dynamic:
+            bar.set_description(f'read {os.path.basename(str(path))}')
+            dynamic.append(read_markers(path, label_map, args.topic, prefix)[1])
+            bar.update(1)
+        bar.set_description(f'identify ({method})')
+        with ticking(bar):
+            cal, extra, warnings = run_method(args, reference, dynamic, offsets)
+        bar.update(1)
     cal.info['reference_file'] = str(args.reference)
     if args.dynamic:
         cal.info['dynamic_files'] = [str(p) for p in args.dynamic]

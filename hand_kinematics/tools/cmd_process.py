@@ -35,22 +35,52 @@ Labels resolve by the package's one rule (``hand_kinematics.labels``, the live n
 ``--label-map`` and ``--label-prefix`` mean what the node's ``label_map`` and
 ``label_prefix`` mean. A digit whose labels the file lacks is NaN throughout, with a warning
 naming the labels; only a missing palm cluster (BH0, BHx, BHy) is an error.
+
+``--bag OUT`` also writes the rosbag2 bag of what the live node would have published for the
+trial (``joint_states``, ``/tf``, ``/tf_static``, ``~/markers_estimated``, with its names,
+frames and the incoming marker stamps; ``hand_kinematics.io.bag_writer``): ``ros2 bag play
+OUT`` then drives rviz and robot_state_publisher as the node does. ``--bag-storage`` sqlite3
+(default) or mcap (the default for a name ending in ``.mcap``). An existing bag is refused.
+
+A folder of trials (``--input`` a folder that is not itself a rosbag2: its CSV, C3D, ``.db3``
+and ``.mcap`` files and rosbag2 sub-folders) is processed in ``--jobs`` worker processes,
+each trial to ``<--output folder>/<trial>.csv`` (and ``<--bag folder>/<trial>``), and ends
+with a summary table (frames, valid fraction per digit, marker error median and 95th
+percentile), printed and written to ``<--output folder>/summary.csv``. Every trial must be
+of the calibration's hand: a trial of the other hand, with another palm, or whose markers
+mostly do not fit (``--plausibility-limit``) stops the run with one line naming them, and
+nothing is written (the outputs wait in a hidden staging folder until every trial passed).
 """
 
 import argparse
+from concurrent.futures import as_completed, ProcessPoolExecutor
+import contextlib
+import dataclasses
+from dataclasses import dataclass
 import math
+import os
+from pathlib import Path
+import secrets
+import shutil
 import sys
-from typing import Dict, List, NamedTuple, Optional
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from hand_kinematics.calibration import load_calibration
-from hand_kinematics.io import LabelFile, load_label_file, read_markers
+from hand_kinematics.io import LabelFile, load_label_file, MARKER_FORMATS, read_markers
+from hand_kinematics.io.atomic import atomic_write_text
+from hand_kinematics.io.bag_writer import (
+    BagSettings, check_new_bag, DEFAULT_ESTIMATED_RATE, marker_stamps, storage_for, STORAGES,
+    write_result_bag)
 from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
-from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, PLAUSIBILITY_LIMIT
+from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, HandResult, PLAUSIBILITY_LIMIT
+from hand_kinematics.protocol import hand_problem
+from hand_kinematics.published import active_prefix, DEFAULT_FRAME, marker_error_kind
 from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.subject import GAP_TOLERANCE
-from hand_kinematics.tools import error_stats
+from hand_kinematics.tools import error_stats, text_table
 from hand_kinematics.tools.cli import PROG, USER_ERROR
+from hand_kinematics.tools.progress import progress_bar
 import numpy as np
 
 HELP = 'process a marker trial with a calibration and write the result CSV'
@@ -66,6 +96,14 @@ DEFAULT_PLAUSIBILITY_LIMIT = PLAUSIBILITY_LIMIT
 MAX_IMPLAUSIBLE_FRACTION = 0.5
 #: What to check when the markers do not fit the hand.
 LABEL_HINT = 'these markers do not fit this hand: check the label map (--label-map)'
+#: Output formats of ``--format`` (the result CSV; more to come).
+FORMATS = ('csv',)
+#: A trial is processed in chunks of this many frames (the progress bar's steps).
+PROCESS_CHUNK = 8192
+#: Default of ``--jobs``: worker processes for a folder of trials.
+DEFAULT_JOBS = min(2, os.cpu_count() or 1)
+#: The summary table of a folder of trials, in its ``--output`` folder.
+SUMMARY_NAME = 'summary.csv'
 
 
 def _refine_steps(text):
@@ -132,18 +170,70 @@ def pipeline_limit(limit: Optional[float]) -> Optional[float]:
     return None if not limit else float(limit)
 
 
+def _jobs(text):
+    """``argparse`` type of ``--jobs``: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
+    return value
+
+
+def _rate(text):
+    """``argparse`` type of ``--markers-estimated-rate``: a finite rate >= 0 (Hz)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f'expected a rate in Hz >= 0 (0: none), got {text!r}')
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``process`` options to ``parser``."""
     parser.add_argument('--calibration', required=True, metavar='YAML',
                         help='calibration file from `identify`')
     parser.add_argument('--input', required=True, metavar='FILE',
-                        help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap)')
-    parser.add_argument('--output', required=True, metavar='CSV', help='result CSV to write')
+                        help='marker trial: CSV, C3D or rosbag2 (folder, .db3 or .mcap); or a '
+                             'folder of trials, processed in parallel (--jobs)')
+    parser.add_argument('--output', required=True, metavar='CSV',
+                        help='result CSV to write; for a folder of trials, the folder of the '
+                             f'result CSVs (<trial>.csv) and of {SUMMARY_NAME}')
+    parser.add_argument('--format', choices=FORMATS, default=FORMATS[0],
+                        help='format of the result (default %(default)s)')
     parser.add_argument('--topic', metavar='NAME',
                         help='rosbag2 input: the MarkerArray topic (default: the only one)')
     add_label_arguments(parser)
     add_refine_argument(parser)
     add_plausibility_argument(parser)
+    bag = parser.add_argument_group(
+        'rosbag2 output', 'what the live node would publish, for `ros2 bag play`')
+    bag.add_argument('--bag', metavar='OUT',
+                     help='also write a rosbag2 bag (a new folder; an existing one is refused) '
+                          'of joint_states, /tf, /tf_static and ~/markers_estimated, stamped '
+                          'with the marker stamps; for a folder of trials, the folder of the '
+                          'bags (<trial>)')
+    bag.add_argument('--bag-storage', choices=STORAGES, default=None,
+                     help=f'storage of --bag (default {STORAGES[0]}, or mcap for a name '
+                          'ending in .mcap)')
+    bag.add_argument('--prefix', default='', metavar='TEXT',
+                     help="joint/TF prefix, as the node's prefix (default rh_ / lh_ by the "
+                          "calibration's side)")
+    bag.add_argument('--frame-id', default=DEFAULT_FRAME, metavar='FRAME',
+                     help='marker frame (TF parent) of inputs that name none, CSV and C3D '
+                          '(default %(default)s, as the node); a rosbag2 input has its own')
+    bag.add_argument('--namespace', default='/', metavar='NS',
+                     help="the node's namespace the topics are resolved in (default /)")
+    bag.add_argument('--markers-estimated-rate', type=_rate, default=DEFAULT_ESTIMATED_RATE,
+                     metavar='HZ',
+                     help='largest rate of ~/markers_estimated in marker time (default '
+                          f'{DEFAULT_ESTIMATED_RATE:g} Hz, as the node; 0: not written)')
+    parser.add_argument('--jobs', type=_jobs, default=DEFAULT_JOBS, metavar='N',
+                        help='worker processes for a folder of trials (default '
+                             f'{DEFAULT_JOBS}: min(2, cores))')
 
 
 def load_and_process(calibration_path, input_path, label_map_path: Optional[str] = None,
@@ -186,7 +276,47 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
     time, markers = read_markers(input_path, labels.label_map, topic, prefix)
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
-    return time, markers, pipeline.process(markers)
+    return time, markers, process_frames(pipeline, markers)
+
+
+def process_frames(pipeline: HandPipeline, markers: np.ndarray,
+                   show_progress: Optional[bool] = None) -> HandResult:
+    """
+    Process a trial in chunks of ``PROCESS_CHUNK`` frames, with a progress bar on a terminal.
+
+    Frames are processed independently, so the result is ``pipeline.process(markers)``.
+
+    Parameters
+    ----------
+    pipeline : HandPipeline
+        The calibration's pipeline.
+    markers : ndarray, shape (N, 25, 3)
+        m.
+    show_progress : bool, optional
+        False: no bar; None: a bar when stderr is a terminal and N > ``PROCESS_CHUNK``.
+
+    """
+    n = len(markers)
+    if n <= PROCESS_CHUNK:
+        return pipeline.process(markers)
+    parts = []
+    with progress_bar(n, 'process', 'frame', show_progress) as bar:
+        for start in range(0, n, PROCESS_CHUNK):
+            parts.append(pipeline.process(markers[start:start + PROCESS_CHUNK]))
+            bar.update(len(parts[-1].q))
+    return concatenate_results(parts)
+
+
+def concatenate_results(parts: Sequence[HandResult]) -> HandResult:
+    """Return one ``HandResult`` of consecutive results (their frames in order)."""
+    fields = {}
+    for f in dataclasses.fields(HandResult):
+        values = [getattr(p, f.name) for p in parts]
+        if isinstance(values[0], np.ndarray):
+            fields[f.name] = np.concatenate(values)
+        else:
+            fields[f.name] = values[0]
+    return HandResult(**fields)
 
 
 def estimate_line(fitted: bool, refine_steps: int) -> str:
@@ -409,16 +539,416 @@ def fail_if_implausible(result, command: str, limit: Optional[float]) -> int:
     return USER_ERROR
 
 
+# ------------------------------------------------------------------------------- one trial
+
+@dataclass(frozen=True)
+class TrialOptions:
+    """
+    The ``process`` options of a trial (picklable: sent to the worker processes).
+
+    Attributes
+    ----------
+    calibration : str
+        The calibration file.
+    label_map, label_prefix, topic : str or None
+        As ``--label-map``, ``--label-prefix``, ``--topic``.
+    refine_steps : int
+    plausibility_limit : float
+        m; 0: no gate.
+    bag_storage : str or None
+        ``--bag-storage`` (None: by the bag's name).
+    prefix, frame_id, namespace : str
+        ``--prefix``, ``--frame-id``, ``--namespace`` of the bag.
+    markers_estimated_rate : float
+        Hz; 0: none.
+
+    """
+
+    calibration: str
+    label_map: Optional[str] = None
+    label_prefix: str = ''
+    topic: Optional[str] = None
+    refine_steps: int = DEFAULT_REFINE_STEPS
+    plausibility_limit: float = DEFAULT_PLAUSIBILITY_LIMIT
+    bag_storage: Optional[str] = None
+    prefix: str = ''
+    frame_id: str = DEFAULT_FRAME
+    namespace: str = '/'
+    markers_estimated_rate: float = DEFAULT_ESTIMATED_RATE
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> 'TrialOptions':
+        """Return the options of the parsed ``process`` arguments."""
+        return cls(str(args.calibration), args.label_map, args.label_prefix, args.topic,
+                   args.refine_steps, args.plausibility_limit, args.bag_storage, args.prefix,
+                   args.frame_id, args.namespace, args.markers_estimated_rate)
+
+
+class TrialJob(NamedTuple):
+    """
+    One trial to process: where it is and where its outputs go.
+
+    Attributes
+    ----------
+    name : str
+        The trial's name (its file name without the extension).
+    path : str
+        The trial.
+    output : str
+        The result CSV to write.
+    bag : str or None
+        The bag to write (None: none).
+    options : TrialOptions
+    show_progress : bool or None
+        None: bars on a terminal; False: none (worker processes).
+    check_hand : bool
+        Refuse, before writing anything, a trial that is not of the calibration's hand.
+
+    """
+
+    name: str
+    path: str
+    output: str
+    bag: Optional[str]
+    options: TrialOptions
+    show_progress: Optional[bool] = None
+    check_hand: bool = False
+
+
+class TrialSummary(NamedTuple):
+    """
+    What one processed trial was (a row of the summary table).
+
+    Attributes
+    ----------
+    name : str
+    frames : int
+    valid : tuple of float
+        Fraction of the frames in which each digit (``DIGITS`` order) is valid.
+    error_median, error_p95 : float
+        Median and 95th percentile of the marker error of the valid digits (m; NaN: none).
+    problem : str or None
+        Why the trial does not fit the calibration (the other hand, another palm, most
+        frames implausible); None when it fits. Nothing is written for such a trial.
+    output, bag : str or None
+        What was written.
+
+    """
+
+    name: str
+    frames: int
+    valid: Tuple[float, ...]
+    error_median: float
+    error_p95: float
+    problem: Optional[str]
+    output: Optional[str]
+    bag: Optional[str]
+
+
+def trial_summary(name: str, result: HandResult, problem: Optional[str] = None,
+                  output: Optional[str] = None, bag: Optional[str] = None) -> TrialSummary:
+    """Return the summary row of a processed trial."""
+    errors = digit_errors(result)
+    finite = errors[np.isfinite(errors)]
+    median, p95 = ((float(np.median(finite)), float(np.percentile(finite, 95)))
+                   if len(finite) else (math.nan, math.nan))
+    valid = tuple(float(v) for v in np.asarray(result.digit_valid, dtype=float).mean(axis=0))
+    return TrialSummary(name, int(result.q.shape[0]), valid, median, p95, problem, output, bag)
+
+
+class TrialOutcome(NamedTuple):
+    """
+    What :func:`process_trial` returns.
+
+    Attributes
+    ----------
+    summary : TrialSummary
+    report : str
+        The processing report (``summary``; empty when nothing was written).
+    verdict : Plausibility
+        How many frames do not fit the hand.
+
+    """
+
+    summary: TrialSummary
+    report: str
+    verdict: Plausibility
+
+
+def process_trial(job: TrialJob) -> TrialOutcome:
+    """
+    Process one trial and write its result CSV (and bag); the work of one worker.
+
+    With ``job.check_hand`` a trial that does not fit the calibration (the other hand, another
+    palm, most frames implausible) is not written: its summary's ``problem`` says why.
+    """
+    opt = job.options
+    cal = load_calibration(opt.calibration)
+    pipeline = HandPipeline(cal, refine_steps=opt.refine_steps,
+                            plausibility_limit=pipeline_limit(opt.plausibility_limit))
+    labels = load_label_file(opt.label_map) if opt.label_map else LabelFile(None)
+    prefix = opt.label_prefix or labels.label_prefix or ''
+    time, markers = read_markers(job.path, labels.label_map, opt.topic, prefix)
+    if not len(time):
+        raise ValueError(f'{job.path}: no frames')
+    result = process_frames(pipeline, markers, job.show_progress)
+    verdict = plausibility(result, opt.plausibility_limit)
+    if job.check_hand:
+        problem = hand_problem(job.name, markers, result, cal.palm_template, cal.side)
+        text = (problem.message if problem is not None
+                else f'{job.name}: {verdict.message()}' if verdict.fails else None)
+        if text is not None:
+            return TrialOutcome(trial_summary(job.name, result, text), '', verdict)
+    write_result_csv(job.output, time, result)
+    if job.bag:
+        stamps, frame_id = marker_stamps(job.path, time, opt.topic)
+        settings = BagSettings(
+            prefix=active_prefix(opt.prefix, cal.side), frame_id=frame_id or opt.frame_id,
+            error_kind=marker_error_kind(opt.refine_steps),
+            storage=storage_for(job.bag, opt.bag_storage),
+            markers_estimated_rate=opt.markers_estimated_rate, namespace=opt.namespace)
+        with progress_bar(len(time), 'bag', 'frame', job.show_progress) as bar:
+            write_result_bag(job.bag, stamps, markers, result, cal, settings, bar.update)
+    return TrialOutcome(trial_summary(job.name, result, None, job.output, job.bag),
+                        summary(result, opt.refine_steps, opt.plausibility_limit), verdict)
+
+
+# ------------------------------------------------------------------------------- a folder
+
+def is_trial_folder(path) -> bool:
+    """Return True if ``path`` is a folder of trials (a folder that is not a rosbag2)."""
+    return os.path.isdir(path) and not os.path.isfile(os.path.join(path, 'metadata.yaml'))
+
+
+def trial_files(folder) -> List[Path]:
+    """
+    Return the trials of a folder, sorted by name.
+
+    A trial is a CSV, C3D, ``.db3`` or ``.mcap`` file, or a rosbag2 sub-folder (with a
+    ``metadata.yaml``); hidden names (``.``) and anything else are skipped.
+
+    Raises
+    ------
+    ValueError
+        If the folder has no trial, or two trials have one name (``a.csv`` and ``a.c3d``:
+        both would write ``a.csv``).
+
+    """
+    folder = Path(folder)
+    trials = []
+    for entry in sorted(folder.iterdir()):
+        if entry.name.startswith('.'):
+            continue
+        if entry.is_dir() and (entry / 'metadata.yaml').is_file():
+            trials.append(entry)
+        elif entry.is_file() and entry.suffix.lower() in MARKER_FORMATS:
+            trials.append(entry)
+    if not trials:
+        raise ValueError(f'{folder}: no trials in the folder (CSV, C3D, .db3, .mcap files or '
+                         'rosbag2 folders)')
+    names: Dict[str, List[str]] = {}
+    for t in trials:
+        names.setdefault(trial_name(t), []).append(t.name)
+    clash = {k: v for k, v in names.items() if len(v) > 1}
+    if clash:
+        raise ValueError(f'{folder}: trials with the same name would write the same outputs: '
+                         + '; '.join(', '.join(v) for v in clash.values()))
+    return trials
+
+
+def trial_name(path: Path) -> str:
+    """Return a trial's name: its file name without the extension (a bag: its folder)."""
+    return path.name if path.is_dir() else path.stem
+
+
+SUMMARY_COLUMNS = (['trial', 'frames'] + [f'valid_{d}' for d in DIGITS]
+                   + ['error_median_mm', 'error_p95_mm', 'result', 'bag'])
+
+
+def summary_table(rows: Sequence[TrialSummary]) -> str:
+    """Return the summary table of a folder of trials (valid %, marker error in mm)."""
+    def fixed(value, digits):
+        return f'{value:.{digits}f}' if math.isfinite(value) else '-'
+
+    return text_table(
+        ['trial', 'frames'] + [f'{d} %' for d in DIGITS]
+        + ['error median (mm)', 'error p95 (mm)'],
+        [[r.name, r.frames] + [fixed(100.0 * v, 1) for v in r.valid]
+         + [fixed(1000.0 * r.error_median, 2), fixed(1000.0 * r.error_p95, 2)] for r in rows])
+
+
+def summary_csv(rows: Sequence[TrialSummary]) -> str:
+    """Return ``summary.csv``: one row per trial (valid fractions 0-1, errors in mm)."""
+    def number(v):
+        return '' if not math.isfinite(v) else f'{v:.6g}'
+
+    lines = [','.join(SUMMARY_COLUMNS)]
+    for r in rows:
+        cells = [r.name, str(r.frames)] + [number(v) for v in r.valid] + [
+            number(1000.0 * r.error_median), number(1000.0 * r.error_p95),
+            os.path.basename(r.output or ''), os.path.basename(r.bag or '')]
+        lines.append(','.join(cells))
+    return '\n'.join(lines) + '\n'
+
+
+def _staging(folder: Path) -> Path:
+    """Create and return a hidden staging folder in ``folder``."""
+    path = folder / f'.process.{os.getpid()}.{secrets.token_hex(4)}.tmp'
+    os.mkdir(path)
+    return path
+
+
+def _worker_context():
+    """
+    Return the multiprocessing context of the workers: forkserver (else spawn), never fork.
+
+    The tool's own process has run the compiled kernel, whose OpenMP threads make a plain
+    fork unsafe (GNU OpenMP terminates the child). The fork server is a fresh process that
+    has imported this module, and forks the workers from there.
+    """
+    import multiprocessing
+    methods = multiprocessing.get_all_start_methods()
+    if 'forkserver' in methods:
+        context = multiprocessing.get_context('forkserver')
+        context.set_forkserver_preload([__name__])
+        return context
+    return multiprocessing.get_context('spawn')
+
+
+def _worker_init() -> None:
+    """Give each worker one kernel thread (the workers share the cores)."""
+    try:
+        import numba
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):  # pragma: no cover - numba absent or limited
+        pass
+
+
+def _run_jobs(jobs: Sequence[TrialJob], workers: int) -> List[TrialSummary]:
+    """Run ``process_trial`` on every job (in ``workers`` processes); return the summaries."""
+    done: Dict[str, TrialSummary] = {}
+    with progress_bar(len(jobs), 'trials', 'trial') as bar:
+        if workers <= 1 or len(jobs) <= 1:
+            for job in jobs:
+                done[job.name] = process_trial(job).summary
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                     mp_context=_worker_context(),
+                                     initializer=_worker_init) as pool:
+                futures = {pool.submit(process_trial, job): job for job in jobs}
+                try:
+                    for future in as_completed(futures):
+                        done[futures[future].name] = future.result().summary
+                        bar.update(1)
+                except BaseException:
+                    for future in futures:
+                        future.cancel()
+                    raise
+    return [done[job.name] for job in jobs]
+
+
+def run_folder(args: argparse.Namespace) -> int:
+    """
+    Process every trial of a folder in parallel; print and write the summary table.
+
+    Nothing is written unless every trial fits the calibration: the outputs are written in
+    staging folders and moved into place at the end.
+
+    Raises
+    ------
+    ValueError
+        A trial that does not fit (the other hand, another palm, most frames implausible),
+        an unreadable trial, an output folder that is the input folder, an existing bag.
+
+    """
+    folder = Path(args.input)
+    trials = trial_files(folder)
+    out_dir = Path(args.output)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f'{out_dir}: for a folder of trials --output is a folder, and this '
+                         'is a file')
+    if out_dir.exists() and out_dir.resolve() == folder.resolve():
+        raise ValueError(f'{out_dir}: --output is the input folder; the results would replace '
+                         'the trials')
+    bag_dir = Path(args.bag) if args.bag else None
+    names = [trial_name(t) for t in trials]
+    if bag_dir is not None:
+        if bag_dir.exists() and not bag_dir.is_dir():
+            raise ValueError(f'{bag_dir}: for a folder of trials --bag is a folder, and this '
+                             'is a file')
+        storage_for(bag_dir, args.bag_storage)
+        if bag_dir.exists():
+            for name in names:
+                check_new_bag(bag_dir / name)
+    load_calibration(args.calibration)  # a bad calibration fails here, not in each worker
+    made = [p for p in (out_dir, bag_dir) if p is not None and not p.exists()]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stage = _staging(out_dir)
+    bag_stage = None
+    final = None
+    try:
+        if bag_dir is not None:
+            bag_dir.mkdir(parents=True, exist_ok=True)
+            bag_stage = _staging(bag_dir)
+        options = TrialOptions.from_args(args)
+        jobs = [TrialJob(name, str(t), str(stage / f'{name}.csv'),
+                         str(bag_stage / name) if bag_stage is not None else None, options,
+                         False, True) for name, t in zip(names, trials)]
+        rows = _run_jobs(jobs, args.jobs)
+        bad = [r for r in rows if r.problem]
+        if bad:
+            cal = load_calibration(args.calibration)
+            raise ValueError(
+                f'{folder}: {len(bad)} of {len(rows)} trials do not fit the calibration '
+                f'({cal.side} hand, {args.calibration}), nothing was written: '
+                + '; '.join(r.problem for r in bad)
+                + '; process each hand (subject) with its own calibration')
+        final = []
+        for r in rows:
+            output = str(out_dir / f'{r.name}.csv')
+            os.replace(r.output, output)
+            bag = None
+            if r.bag:
+                bag = str(bag_dir / r.name)
+                check_new_bag(bag)
+                os.rename(r.bag, bag)
+            final.append(r._replace(output=output, bag=bag))
+        atomic_write_text(out_dir / SUMMARY_NAME, summary_csv(final))
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+        if bag_stage is not None:
+            shutil.rmtree(bag_stage, ignore_errors=True)
+        if final is None:  # failed: the folders this run made go too
+            for folder_made in reversed(made):
+                with contextlib.suppress(OSError):
+                    folder_made.rmdir()
+    print(summary_table(final))
+    print(f'results: {out_dir} ({len(final)} trials); summary: {out_dir / SUMMARY_NAME}'
+          + (f'; bags: {bag_dir}' if bag_dir is not None else ''))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """
-    Process, write the result CSV and print the summary.
+    Process, write the result CSV (and the bag) and print the summary.
 
-    Returns 0, or 2 when most frames do not fit the hand (the CSV is written first).
+    A folder of trials: :func:`run_folder`. Returns 0, or 2 when most frames do not fit the
+    hand (the CSV and bag are written first).
     """
-    time, _, result = load_and_process(args.calibration, args.input, args.label_map,
-                                       args.topic, args.refine_steps, args.plausibility_limit,
-                                       args.label_prefix)
-    write_result_csv(args.output, time, result)
-    print(summary(result, args.refine_steps, args.plausibility_limit))
+    if is_trial_folder(args.input):
+        return run_folder(args)
+    if args.bag:
+        storage_for(args.bag, args.bag_storage)
+        check_new_bag(args.bag)  # refused before any work
+    job = TrialJob(Path(args.input).stem, str(args.input), str(args.output), args.bag,
+                   TrialOptions.from_args(args))
+    outcome = process_trial(job)
+    print(outcome.report)
     print(f'result: {args.output}')
-    return fail_if_implausible(result, 'process', args.plausibility_limit)
+    if args.bag:
+        print(f'bag: {args.bag}')
+    if outcome.verdict.fails:
+        print(f'{PROG} process: error: {outcome.verdict.message()}', file=sys.stderr)
+        return USER_ERROR
+    return 0
