@@ -310,3 +310,42 @@ def test_message_templates_are_the_serialised_messages():
         assert build.tf_message_fast(ns, links, poses) == build.tf_message(ns, links, poses)
         assert build.tf_message_fast(ns, links[:1], poses[:1]) == build.tf_message(
             ns, links[:1], poses[:1])
+
+
+def test_rclpy_reads_the_bag_with_the_installed_messages(processed, tmp_path_factory, work):
+    """Check the bag's types against the installed ROS messages (type hashes, rclpy).
+
+    The same type hashes, and rclpy deserialises every message with its own classes (the
+    bytes ros2 bag play hands to DDS).
+    """
+    import json
+
+    from ament_index_python.packages import get_package_share_directory
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from tf2_msgs.msg import TFMessage
+    from visualization_msgs.msg import MarkerArray
+    import yaml
+    classes = {'sensor_msgs/msg/JointState': JointState, 'tf2_msgs/msg/TFMessage': TFMessage,
+               'visualization_msgs/msg/MarkerArray': MarkerArray}
+    d = work[0]
+    out = tmp_path_factory.mktemp('rclpy')
+    assert main(['process', '--calibration', str(d / 'cal.yaml'), '--input', str(d / 's1.csv'),
+                 '--output', str(out / 'r.csv'), '--bag', str(out / 'b')]) == 0
+    info = yaml.safe_load((out / 'b' / 'metadata.yaml').read_text())
+    for topic in info['rosbag2_bagfile_information']['topics_with_message_count']:
+        meta = topic['topic_metadata']
+        package, _, name = meta['type'].split('/')
+        with open(Path(get_package_share_directory(package)) / 'msg' / f'{name}.json') as f:
+            hashes = [h['hash_string'] for h in json.load(f)['type_hashes']
+                      if h['type_name'] == meta['type']]
+        assert meta['type_description_hash'] == hashes[0], meta['name']
+    with Reader(out / 'b') as reader:
+        for connection, t, raw in reader.messages():
+            msg = deserialize_message(bytes(raw), classes[connection.msgtype])
+            if connection.topic == TOPICS.joint_states:
+                assert list(msg.name) == list(prefixed_joint_names('rh_'))
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
+            elif connection.topic == TOPICS.tf:
+                assert msg.transforms[0].header.frame_id == 'world'
+                assert msg.transforms[0].child_frame_id == 'rh_bh'
