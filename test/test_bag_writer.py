@@ -313,7 +313,8 @@ def test_message_templates_are_the_serialised_messages():
 
 
 def test_rclpy_reads_the_bag_with_the_installed_messages(processed, tmp_path_factory, work):
-    """Check the bag's types against the installed ROS messages (type hashes, rclpy).
+    """
+    Check the bag's types against the installed ROS messages (type hashes, rclpy).
 
     The same type hashes, and rclpy deserialises every message with its own classes (the
     bytes ros2 bag play hands to DDS).

@@ -65,7 +65,7 @@ import shutil
 import sys
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-from hand_kinematics.calibration import load_calibration
+from hand_kinematics.calibration import Calibration, load_calibration
 from hand_kinematics.io import LabelFile, load_label_file, MARKER_FORMATS, read_markers
 from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.io.bag_writer import (
@@ -267,6 +267,41 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
     result : HandResult
 
     """
+    trial = load_trial(calibration_path, input_path, label_map_path, topic, refine_steps,
+                       plausibility_limit, label_prefix)
+    return trial.time, trial.markers, trial.result
+
+
+class LoadedTrial(NamedTuple):
+    """
+    A processed trial (:func:`load_trial`).
+
+    Attributes
+    ----------
+    calibration : Calibration
+    time : ndarray, shape (N,)
+        s.
+    markers : ndarray, shape (N, 25, 3)
+        m, as read.
+    result : HandResult
+
+    """
+
+    calibration: Calibration
+    time: np.ndarray
+    markers: np.ndarray
+    result: HandResult
+
+
+def load_trial(calibration_path, input_path, label_map_path: Optional[str] = None,
+               topic: Optional[str] = None, refine_steps: int = DEFAULT_REFINE_STEPS,
+               plausibility_limit: Optional[float] = DEFAULT_PLAUSIBILITY_LIMIT,
+               label_prefix: str = '', show_progress: Optional[bool] = None) -> LoadedTrial:
+    """
+    Load a calibration and a trial and process it (:func:`load_and_process`, with the model).
+
+    ``show_progress``: as :func:`process_frames`.
+    """
     cal = load_calibration(calibration_path)
     pipeline = HandPipeline(cal, refine_steps=refine_steps,
                             plausibility_limit=pipeline_limit(plausibility_limit))
@@ -276,7 +311,7 @@ def load_and_process(calibration_path, input_path, label_map_path: Optional[str]
     time, markers = read_markers(input_path, labels.label_map, topic, prefix)
     if not len(time):
         raise ValueError(f'{input_path}: no frames')
-    return time, markers, process_frames(pipeline, markers)
+    return LoadedTrial(cal, time, markers, process_frames(pipeline, markers, show_progress))
 
 
 def process_frames(pipeline: HandPipeline, markers: np.ndarray,
@@ -683,15 +718,9 @@ def process_trial(job: TrialJob) -> TrialOutcome:
     palm, most frames implausible) is not written: its summary's ``problem`` says why.
     """
     opt = job.options
-    cal = load_calibration(opt.calibration)
-    pipeline = HandPipeline(cal, refine_steps=opt.refine_steps,
-                            plausibility_limit=pipeline_limit(opt.plausibility_limit))
-    labels = load_label_file(opt.label_map) if opt.label_map else LabelFile(None)
-    prefix = opt.label_prefix or labels.label_prefix or ''
-    time, markers = read_markers(job.path, labels.label_map, opt.topic, prefix)
-    if not len(time):
-        raise ValueError(f'{job.path}: no frames')
-    result = process_frames(pipeline, markers, job.show_progress)
+    cal, time, markers, result = load_trial(
+        opt.calibration, job.path, opt.label_map, opt.topic, opt.refine_steps,
+        opt.plausibility_limit, opt.label_prefix, job.show_progress)
     verdict = plausibility(result, opt.plausibility_limit)
     if job.check_hand:
         problem = hand_problem(job.name, markers, result, cal.palm_template, cal.side)
