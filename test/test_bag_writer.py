@@ -350,3 +350,30 @@ def test_rclpy_reads_the_bag_with_the_installed_messages(processed, tmp_path_fac
             elif connection.topic == TOPICS.tf:
                 assert msg.transforms[0].header.frame_id == 'world'
                 assert msg.transforms[0].child_frame_id == 'rh_bh'
+
+
+@pytest.mark.parametrize('option, value, words', [
+    ('--namespace', 'lab', 'must start with /'), ('--prefix', 'r h', 'letters, digits')])
+def test_bad_bag_options_are_refused_before_any_work(work, tmp_path, capsys, option, value,
+                                                     words):
+    d = work[0]
+    status, out, err = run_tool(capsys, 'process', '--calibration', d / 'cal.yaml', '--input',
+                                d / 's1.csv', '--output', tmp_path / 'r.csv', '--bag',
+                                tmp_path / 'b', option, value)
+    assert status == 2 and option in err and words in err and len(err.splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_namespace_and_prefix_name_the_topics_and_frames(work, tmp_path, capsys):
+    d = work[0]
+    status, out, err = run_tool(capsys, 'process', '--calibration', d / 'cal.yaml', '--input',
+                                d / 's1.csv', '--output', tmp_path / 'r.csv', '--bag',
+                                tmp_path / 'b', '--namespace', '/lab', '--prefix', 'p_',
+                                '--frame-id', 'vicon', '--markers-estimated-rate', '0')
+    assert status == 0, err
+    messages, _, types = read_bag(tmp_path / 'b')
+    assert sorted(types) == ['/lab/joint_states', '/tf', '/tf_static']
+    assert list(messages['/lab/joint_states'][0][1].name) == list(prefixed_joint_names('p_'))
+    first = messages['/tf'][0][1].transforms
+    assert (first[0].header.frame_id, first[0].child_frame_id) == ('vicon', 'p_bh')
+    assert messages['/tf_static'][0][1].transforms[0].child_frame_id == 'p_bt'

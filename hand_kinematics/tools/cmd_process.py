@@ -75,7 +75,8 @@ from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
 from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, HandResult, PLAUSIBILITY_LIMIT
 from hand_kinematics.protocol import hand_problem
-from hand_kinematics.published import active_prefix, DEFAULT_FRAME, marker_error_kind
+from hand_kinematics.published import (
+    active_prefix, DEFAULT_FRAME, marker_error_kind, node_topics)
 from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.subject import GAP_TOLERANCE
 from hand_kinematics.tools import error_stats, text_table
@@ -744,6 +745,26 @@ def process_trial(job: TrialJob) -> TrialOutcome:
 
 # ------------------------------------------------------------------------------- a folder
 
+def check_bag_options(args: argparse.Namespace) -> None:
+    """
+    Refuse bad ``--bag-storage``, ``--namespace`` and ``--prefix`` before any work.
+
+    Raises
+    ------
+    ValueError
+        Naming the option.
+
+    """
+    storage_for(args.bag or '', args.bag_storage)
+    try:
+        node_topics(args.namespace)
+    except ValueError as exc:
+        raise ValueError(f'--namespace: {exc}') from None
+    if args.prefix and not all(c.isalnum() or c in '_/' for c in args.prefix):
+        raise ValueError("--prefix: letters, digits, _ and / only (as the node's prefix), "
+                         f'got {args.prefix!r}')
+
+
 def is_trial_folder(path) -> bool:
     """Return True if ``path`` is a folder of trials (a folder that is not a rosbag2)."""
     return os.path.isdir(path) and not os.path.isfile(os.path.join(path, 'metadata.yaml'))
@@ -902,6 +923,7 @@ def run_folder(args: argparse.Namespace) -> int:
                          'the trials')
     bag_dir = Path(args.bag) if args.bag else None
     names = [trial_name(t) for t in trials]
+    check_bag_options(args)
     if bag_dir is not None:
         if bag_dir.exists() and not bag_dir.is_dir():
             raise ValueError(f'{bag_dir}: for a folder of trials --bag is a folder, and this '
@@ -968,7 +990,7 @@ def run(args: argparse.Namespace) -> int:
     if is_trial_folder(args.input):
         return run_folder(args)
     if args.bag:
-        storage_for(args.bag, args.bag_storage)
+        check_bag_options(args)
         check_new_bag(args.bag)  # refused before any work
     job = TrialJob(Path(args.input).stem, str(args.input), str(args.output), args.bag,
                    TrialOptions.from_args(args))
