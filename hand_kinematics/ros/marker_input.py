@@ -57,6 +57,8 @@ from typing import Any, Callable, Dict, Tuple, Union
 
 from hand_kinematics.mocap_labels import parse_index_map
 from hand_kinematics.pipeline import MAX_PLAUSIBLE_CLUSTER_EDGE
+# The frame used when the markers have no header.frame_id.
+from hand_kinematics.published import DEFAULT_FRAME
 from hand_kinematics.ros import conversions
 from hand_kinematics.ros.diagnostics import HandDiagnostics
 from hand_kinematics.ros.frame_buffer import FrameBuffer
@@ -72,8 +74,6 @@ __all__ = ['markers_type', 'MarkerInput', 'TIME_JUMP', 'UNKNOWN_INDEX']
 
 #: A marker time that goes back more than this (s) empties the frame buffer.
 TIME_JUMP = 1.0
-#: The frame used when the markers have no ``header.frame_id``.
-DEFAULT_FRAME = 'world'
 #: An unknown mocap4r2 marker index as named among the unknown labels (log, diagnostics).
 UNKNOWN_INDEX = 'index {} not in marker_index_map'
 
