@@ -227,8 +227,9 @@ def marker_stamps(path: PathLike, time: np.ndarray,
     if not os.path.isdir(path) and MARKER_FORMATS.get(ext) != 'rosbag2':
         return fallback
     try:
-        stamps, frame_id = _bag_marker_stamps(path, topic)
-    except (ValueError, OSError, AttributeError) as exc:
+        from hand_kinematics.io.rosbag import read_marker_stamps
+        stamps, frame_id = read_marker_stamps(path, topic)
+    except (ValueError, OSError) as exc:
         _LOG.debug('%s: stamps from the frame times (%s)', path, exc)
         return fallback
     if len(stamps) != len(time) or (len(time) and np.abs(
@@ -236,37 +237,6 @@ def marker_stamps(path: PathLike, time: np.ndarray,
         _LOG.debug('%s: the bag stamps are not the frame times; stamps from the times', path)
         return fallback
     return stamps, frame_id
-
-
-def _bag_marker_stamps(path, topic):
-    """Return the sorted header stamps (ns) and the first marker frame of a marker bag."""
-    from hand_kinematics.io.rosbag import _choose_topic, _open_reader, _rosbags, _typestore
-    rosbag2, typesys = _rosbags()
-    reader = _open_reader(rosbag2, path)
-    try:
-        _, connections = _choose_topic(path, reader, topic)
-        distro = getattr(reader, 'ros_distro', None) or ''
-        stores = {c.id: _typestore(typesys, c, distro) for c in connections}
-        stamps: List[int] = []
-        frame_id = None
-        for connection, receive_ns, raw in reader.messages(connections=connections):
-            msg = stores[connection.id].deserialize_cdr(raw, connection.msgtype)
-            header = getattr(msg, 'header', None)
-            if header is None:  # a MarkerArray: its first live marker's header
-                live = [m for m in msg.markers if m.action not in (2, 3)]
-                if not live:
-                    continue
-                header = live[0].header
-            elif not getattr(msg, 'markers', True):
-                continue
-            if frame_id is None:
-                frame_id = str(header.frame_id)
-            ns = int(header.stamp.sec) * _NS + int(header.stamp.nanosec)
-            stamps.append(ns if ns else int(receive_ns))
-    finally:
-        reader.close()
-    order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
-    return np.asarray(stamps, dtype=np.int64)[order], frame_id
 
 
 # ------------------------------------------------------------------------------- messages

@@ -50,7 +50,7 @@ definitions (:data:`MOCAP4R2_DEFINITIONS`, upstream's files, equal to
 import logging
 import os
 from pathlib import Path
-from typing import Mapping, Optional, Tuple, Union
+from typing import List, Mapping, Optional, Tuple, Union
 
 from hand_kinematics.labels import check_absent, LabelResolver, match_labels
 from hand_kinematics.mocap_labels import IndexMapEntries, marker_label, parse_index_map
@@ -384,5 +384,50 @@ def read_rosbag(path: PathLike, topic: Optional[str] = None,
     return time, np.ascontiguousarray(markers)
 
 
+def read_marker_stamps(path: PathLike, topic: Optional[str] = None
+                       ) -> Tuple[np.ndarray, Optional[str]]:
+    """
+    Return the exact header stamps of a marker bag's frames, and its first marker frame.
+
+    ``read_rosbag`` gives times as float seconds (about 100 ns lost at today's epoch); a
+    bag written from a bag (``bag_writer``) keeps the integer stamps instead.
+
+    Returns
+    -------
+    stamps : ndarray of int64, shape (N,)
+        Header stamps (ns), sorted; the receive time where a header stamp is zero.
+    frame_id : str or None
+        ``header.frame_id`` of the first frame.
+
+    """
+    rosbag2, typesys = _rosbags()
+    reader = _open_reader(rosbag2, path)
+    try:
+        _, connections, _ = _choose_topic(path, reader, topic)
+        distro = getattr(reader, 'ros_distro', None) or ''
+        stores = {c.id: _typestore(typesys, c, distro) for c in connections}
+        stamps: List[int] = []
+        frame_id = None
+        for connection, receive_ns, raw in reader.messages(connections=connections):
+            msg = stores[connection.id].deserialize_cdr(raw, connection.msgtype)
+            header = getattr(msg, 'header', None)
+            if header is None:  # a MarkerArray: its first live marker's header
+                live = [m for m in msg.markers if m.action not in _DELETE_ACTIONS]
+                if not live:
+                    continue
+                header = live[0].header
+            elif not getattr(msg, 'markers', True):
+                continue
+            if frame_id is None:
+                frame_id = str(header.frame_id)
+            ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+            stamps.append(ns if ns else int(receive_ns))
+    finally:
+        reader.close()
+    order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
+    return np.asarray(stamps, dtype=np.int64)[order], frame_id
+
+
 __all__ = ['LABEL_SOURCES', 'MARKER_ARRAY', 'MARKER_TYPES', 'MOCAP4R2_DEFINITIONS',
-           'MOCAP4R2_MARKERS', 'read_rosbag', 'register_mocap4r2', 'STORAGE_EXTENSIONS']
+           'MOCAP4R2_MARKERS', 'read_marker_stamps', 'read_rosbag', 'register_mocap4r2',
+           'STORAGE_EXTENSIONS']
