@@ -71,6 +71,8 @@ from hand_kinematics.io.atomic import atomic_write_text
 from hand_kinematics.io.bag_writer import (
     BagSettings, check_new_bag, DEFAULT_ESTIMATED_RATE, marker_stamps, storage_for, STORAGES,
     write_result_bag)
+from hand_kinematics.io.opensim_files import JointMotion, MarkerTrajectories, mot_text
+from hand_kinematics.io.opensim_files import trc_text
 from hand_kinematics.io.results_csv import write_result_csv
 from hand_kinematics.model.names import CORS, DIGITS
 from hand_kinematics.pipeline import DIGIT_INDEX, HandPipeline, HandResult, PLAUSIBILITY_LIMIT
@@ -97,8 +99,9 @@ DEFAULT_PLAUSIBILITY_LIMIT = PLAUSIBILITY_LIMIT
 MAX_IMPLAUSIBLE_FRACTION = 0.5
 #: What to check when the markers do not fit the hand.
 LABEL_HINT = 'these markers do not fit this hand: check the label map (--label-map)'
-#: Output formats of ``--format`` (the result CSV; more to come).
-FORMATS = ('csv',)
+#: Output formats of ``--format``: the result CSV, and OpenSim's marker (``.trc``) and motion
+#: (``.mot``) files (docs/opensim.md). Each is written beside ``--output``, with its extension.
+FORMATS = ('csv', 'trc', 'mot')
 #: A trial is processed in chunks of this many frames (the progress bar's steps).
 PROCESS_CHUNK = 8192
 #: Default of ``--jobs``: worker processes for a folder of trials.
@@ -204,8 +207,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--output', required=True, metavar='CSV',
                         help='result CSV to write; for a folder of trials, the folder of the '
                              f'result CSVs (<trial>.csv) and of {SUMMARY_NAME}')
-    parser.add_argument('--format', choices=FORMATS, default=FORMATS[0],
-                        help='format of the result (default %(default)s)')
+    parser.add_argument('--format', choices=FORMATS, nargs='+', default=[FORMATS[0]],
+                        metavar='FORMAT',
+                        help='one or more of: csv (the result), trc (the input markers, for '
+                             'OpenSim, mm), mot (the joint angles and the free base, for '
+                             'OpenSim, deg); each is written beside --output with its own '
+                             'extension (trial.csv, trial.trc, trial.mot; default csv)')
     parser.add_argument('--topic', metavar='NAME',
                         help='rosbag2 input: the MarkerArray topic (default: the only one)')
     add_label_arguments(parser)
@@ -598,6 +605,8 @@ class TrialOptions:
         ``--prefix``, ``--frame-id``, ``--namespace`` of the bag.
     markers_estimated_rate : float
         Hz; 0: none.
+    formats : tuple of str
+        ``--format``: which of ``FORMATS`` to write.
 
     """
 
@@ -612,13 +621,15 @@ class TrialOptions:
     frame_id: str = DEFAULT_FRAME
     namespace: str = '/'
     markers_estimated_rate: float = DEFAULT_ESTIMATED_RATE
+    formats: Tuple[str, ...] = ('csv',)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> 'TrialOptions':
         """Return the options of the parsed ``process`` arguments."""
         return cls(str(args.calibration), args.label_map, args.label_prefix, args.topic,
                    args.refine_steps, args.plausibility_limit, args.bag_storage, args.prefix,
-                   args.frame_id, args.namespace, args.markers_estimated_rate)
+                   args.frame_id, args.namespace, args.markers_estimated_rate,
+                   tuple(dict.fromkeys(args.format)))
 
 
 class TrialJob(NamedTuple):
@@ -632,7 +643,8 @@ class TrialJob(NamedTuple):
     path : str
         The trial.
     output : str
-        The result CSV to write.
+        The result to write: the CSV, and the other ``options.formats`` beside it
+        (:func:`format_paths`).
     bag : str or None
         The bag to write (None: none).
     options : TrialOptions
@@ -730,7 +742,8 @@ def process_trial(job: TrialJob) -> TrialOutcome:
                 else f'{job.name}: {verdict.message()}' if verdict.fails else None)
         if text is not None:
             return TrialOutcome(trial_summary(job.name, result, text), '', verdict)
-    write_result_csv(job.output, time, result)
+    write_formats(format_paths(job.output, opt.formats), time, markers, result, cal,
+                  opt.prefix)
     if job.bag:
         stamps, frame_id = marker_stamps(job.path, time, opt.topic)
         settings = BagSettings(
@@ -742,6 +755,46 @@ def process_trial(job: TrialJob) -> TrialOutcome:
             write_result_bag(job.bag, stamps, markers, result, cal, settings, bar.update)
     return TrialOutcome(trial_summary(job.name, result, None, job.output, job.bag),
                         summary(result, opt.refine_steps, opt.plausibility_limit), verdict)
+
+
+def format_paths(output: str, formats: Sequence[str]) -> Dict[str, str]:
+    """
+    Return ``{format: file}``: ``output`` with each format's extension (``FORMATS``).
+
+    ``trial.csv`` with ``('csv', 'mot')`` gives ``trial.csv`` and ``trial.mot``; an output
+    without one of the extensions keeps its name and gets each extension added.
+    """
+    stem, ext = os.path.splitext(os.fspath(output))
+    if ext.lower().lstrip('.') not in FORMATS:
+        stem = os.fspath(output)
+    return {f: f'{stem}.{f}' for f in formats}
+
+
+def write_formats(paths: Dict[str, str], time: np.ndarray, markers: np.ndarray,
+                  result: HandResult, cal, prefix: str = '') -> None:
+    """
+    Write a processed trial in each format of ``paths`` (``format_paths``), atomically.
+
+    ``csv``: the result CSV; ``trc``: the input markers (mm) as OpenSim reads them; ``mot``:
+    the joint angles (deg) and the free base's six coordinates, named as the ``.osim`` of
+    ``hand_kinematics_tool opensim`` with the same ``prefix`` (frames with an unknown angle
+    left out: OpenSim cannot read NaN). The OpenSim documents are made before anything is
+    written, so that one that cannot be made leaves every file as it was.
+    """
+    texts = {}
+    if 'trc' in paths:
+        texts['trc'] = trc_text(MarkerTrajectories(time, markers), 'mm',
+                                os.path.basename(paths['trc']))
+    if 'mot' in paths:
+        texts['mot'], dropped = mot_text(JointMotion(time, result.q, bh2w=result.bh2w,
+                                                     side=cal.side, prefix=prefix or None))
+        if dropped:
+            print(f'{PROG} process: warning: {paths["mot"]}: {dropped} of {len(time)} frames '
+                  'left out (an angle unknown there; OpenSim cannot read NaN)', file=sys.stderr)
+    if 'csv' in paths:
+        write_result_csv(paths['csv'], time, result)
+    for fmt, text in texts.items():
+        atomic_write_text(paths[fmt], text)
 
 
 # ------------------------------------------------------------------------------- a folder
@@ -957,9 +1010,13 @@ def run_folder(args: argparse.Namespace) -> int:
                 + '; '.join(r.problem for r in bad)
                 + '; process each hand (subject) with its own calibration')
         final = []
+        formats = options.formats
         for r in rows:
-            output = str(out_dir / f'{r.name}.csv')
-            os.replace(r.output, output)
+            staged = format_paths(r.output, formats)
+            placed = format_paths(str(out_dir / f'{r.name}.csv'), formats)
+            for fmt in formats:
+                os.replace(staged[fmt], placed[fmt])
+            output = placed[formats[0]]
             bag = None
             if r.bag:
                 bag = str(bag_dir / r.name)
@@ -997,7 +1054,8 @@ def run(args: argparse.Namespace) -> int:
                    TrialOptions.from_args(args))
     outcome = process_trial(job)
     print(outcome.report)
-    print(f'result: {args.output}')
+    for fmt, path in format_paths(args.output, job.options.formats).items():
+        print(f'{"result" if fmt == "csv" else fmt}: {path}')
     if args.bag:
         print(f'bag: {args.bag}')
     if outcome.verdict.fails:
