@@ -27,6 +27,7 @@ pass's intermediate values.
 
 import dataclasses
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from hand_kinematics.calibration import COR_ORDERS
 from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
@@ -54,7 +55,6 @@ PLAUSIBILITY_LIMIT = 0.05
 #: (the kernel, or a ValueError) or ``'numpy'`` (the reference).
 KERNELS = ('auto', 'numba', 'numpy')
 _BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
-_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 @dataclass
@@ -360,12 +360,43 @@ class HandResult:
     implausible: np.ndarray = None
 
 
-def _as_slice(rows):
-    """Return sorted row indices (1-D int array) as an equivalent slice if contiguous."""
-    rows = np.asarray(rows, dtype=int)
-    if len(rows) and (np.diff(rows) == 1).all():
-        return slice(int(rows[0]), int(rows[-1]) + 1)
-    return rows
+class CorStep(NamedTuple):
+    """One CoR step of the all-digit pass, over the digits ``rows``."""
+
+    group: int                  # padded group whose chain point becomes a CoR
+    rows: np.ndarray            # (R,) int: the digits (chains) it runs on
+    radii: CorRadii             # ||h|| of the group's marker and the bone to the neighbour
+
+
+class SurfacePass(NamedTuple):
+    """The surface inverse and CoRs of all digits (``_StackedHand.surface``)."""
+
+    points: np.ndarray          # (N, C, G + 1, 3) surface chain points in {BH} (m)
+    cors: np.ndarray            # (N, C, G + 1, 3) skeletal chain (CoRs) in {BH} (m)
+    a: np.ndarray               # (N, C, G) raw surface angles (rad)
+    b: np.ndarray               # (N, C, G)
+    gap: np.ndarray             # (K, N, C) circle gap of each CoR step (m)
+
+
+class CorPass(NamedTuple):
+    """A CoR chain and its circle gaps (``_StackedHand.refine`` / ``proximal``)."""
+
+    cors: np.ndarray            # (N, C, G + 1, 3) in {BH} (m)
+    gap: np.ndarray             # (K, N, C) (m), one row per step
+
+
+class ClosedForm(NamedTuple):
+    """The closed form of N frames in right-hand-normalised {BH} (``HandPipeline._solve``)."""
+
+    q: np.ndarray               # (N, 26) skeletal angles (rad)
+    Q: np.ndarray               # (N, 26) surface angles (rad)
+    skeletal_d: np.ndarray      # (N, 26) measured d of one-DoF rows (m), 0 elsewhere
+    cors: np.ndarray            # (N, 15, 3) CoRs (m)
+    cor_frames: np.ndarray      # (N, 15, 4, 4) joint frames in the real {BH}
+    markers_hat: np.ndarray     # (N, 25, 3) model markers X-hat (m), NaN where none
+    digit_valid: np.ndarray     # (N, 5) bool
+    gap: np.ndarray             # (N, 5) largest circle gap per digit (m)
+    cor_gap: np.ndarray         # (N, 15) circle gap of each CoR's last pass (m)
 
 
 class _StackedHand:
@@ -375,7 +406,8 @@ class _StackedHand:
     Chains are padded at the start (``StackedChains``), so padded point P of digit c is
     chain point ``P - pads[c]``; pad points repeat the base point. With the pads in front,
     point 0 is a chain's marker-less base or a pad, points 1 ... G - 1 carry the markers with
-    CoRs, and point G is the tip, for every digit.
+    CoRs, and point G is the tip, for every digit. The compiled kernel takes its constants
+    from here (``kernel.kernel_constants``).
     """
 
     def __init__(self, cal):
@@ -409,13 +441,7 @@ class _StackedHand:
         self.o_skeletal = np.array([dc.skeletal_base[:3, 3] for dc in dcs])
         # Skeletal chains start at their first CoR, ring/little at the identified CMC.
         self.skeletal_from_cor = np.array([d not in ('ring', 'little') for d in DIGITS])
-        self.o_fixed_first = self.o_skeletal[self.skeletal_from_cor]
         self.found_first = np.flatnonzero(~self.skeletal_from_cor)
-        self.o_found_first = self.o_skeletal[self.found_first]
-        # The same row sets as slices where they are contiguous (views, not copies).
-        self.rows_fixed = _as_slice(np.flatnonzero(self.skeletal_from_cor))
-        self.rows_found = _as_slice(self.found_first)
-        self.rows_marker_less = _as_slice(self.marker_less)
         self.base_point = pads
         self.surface_rules = chains.angle_rules([dc.surface_theta_offset for dc in dcs])
         self.skeletal_rules = chains.angle_rules([dc.skeletal_theta_offset for dc in dcs],
@@ -435,23 +461,22 @@ class _StackedHand:
                 if dof == 1:
                     coeffs = dcs[c].d_poly[k]
                     self.d_poly[degree - len(coeffs):, c, pads[c] + k] = coeffs
-        self.d_constant = not self.d_poly[:-1].any()     # d_k(q_k) constant: no Horner
         self.bones = bones
-        self.R_surface_t = np.ascontiguousarray(self.R_surface.swapaxes(-1, -2))
-        self.R_skeletal_t = np.ascontiguousarray(self.R_skeletal.swapaxes(-1, -2))
-        # Per CoR step: the group and its constant radii (||h||, bone), sliced once here.
-        self.cor_steps = [(int(g), CorRadii(offsets[:, g], bones[:, g]))
+        # The CoR steps distal to proximal (neighbour: the next point distally, bone l_g),
+        # and proximal to distal (neighbour: the CoR just found, bone l_(g-1); the first step
+        # runs on the digits whose first CoR is found, the others have it fixed).
+        every = self.digit_rows
+        self.cor_steps = [CorStep(int(g), every, CorRadii(offsets[:, g], bones[:, g]))
                           for g in self.cor_groups]
         self.proximal_steps = []
         for g in self.cor_groups_up:
-            rows = slice(None) if g != self.cor_groups_up[0] else self.rows_found
-            # rows must be a slice: the results are written into views of the chain.
-            if not isinstance(rows, slice):
-                raise RuntimeError('the digits whose first CoR is found must be adjacent')
-            self.proximal_steps.append((g, rows, CorRadii(offsets[rows, g], bones[rows, g - 1])))
+            rows = self.found_first if g == self.cor_groups_up[0] else every
+            self.proximal_steps.append(
+                CorStep(g, rows, CorRadii(offsets[rows, g], bones[rows, g - 1])))
         # Marker offset vectors h of points 1 ... G - 1, and the group whose joint frame
         # each rides (segment_rotations): point P rides joint P - 1, the thumb's base point
-        # (BT0) rides its own first joint; a pad's joint frame is the identity.
+        # (BT0) rides its own first joint; a pad's joint frame is the identity. NaN rows (no
+        # marker) make the model marker NaN by themselves.
         self.h_local = np.full((n_c, n_g - 1, 3), np.nan)
         self.seg_group = np.zeros((n_c, n_g - 1), dtype=int)
         for c, digit in enumerate(DIGITS):
@@ -460,8 +485,6 @@ class _StackedHand:
                 if k >= 0:
                     self.h_local[c, P - 1] = dcs[c].marker_offsets[k]
                 self.seg_group[c, P - 1] = pads[c] if (digit == 'thumb' and k == 0) else P - 1
-        # NaN rows (no marker) make the model marker NaN by themselves.
-        self.h_column = self.h_local[..., None]
         # Output scatter: joints, CoRs and reconstructed landmarks.
         slots = chains.row_slots()
         self.joint_slot = np.concatenate(slots)
@@ -469,8 +492,8 @@ class _StackedHand:
         flex_slot = [np.where(s >= size, s - size, s) for s in slots]
         self.joint_d_slot = np.concatenate(flex_slot)               # d of the row's group
         self.joint_digit = np.concatenate([[c] * len(s) for c, s in enumerate(slots)])
-        self.joint_skel_off = np.concatenate([dc.skeletal_theta_offset for dc in dcs])
-        self.joint_surf_off = np.concatenate([dc.surface_theta_offset for dc in dcs])
+        joint_skel_off = np.concatenate([dc.skeletal_theta_offset for dc in dcs])
+        joint_surf_off = np.concatenate([dc.surface_theta_offset for dc in dcs])
         self.joint_one_dof = np.concatenate(
             [[chains.one_dof[c, g] and not f for g, f in
               zip(chains.row_group[c], chains.row_is_first[c])] for c in range(n_c)])
@@ -494,7 +517,8 @@ class _StackedHand:
         self.cor_group = np.array([i - i // (n_g + 1) for i in cor_src])   # into (5 * G)
         self.cor_digit = np.array(cor_digit)
         #: CoR frame rotations in the real {BH}: refl . R_skeletal . R_joint (. refl).
-        self.cor_rotation = SIDE_REFLECTION[cal.side] @ self.R_skeletal[self.cor_digit]
+        self.refl = SIDE_REFLECTION[cal.side]
+        self.cor_rotation = self.refl @ self.R_skeletal[self.cor_digit]
         lm_dst, lm_src, lm_digit = [], [], []
         for c, digit in enumerate(DIGITS):
             for p, i in enumerate(DIGIT_INDEX[digit].marker_idx):
@@ -503,57 +527,81 @@ class _StackedHand:
                     lm_src.append(c * n_g + pads[c] + p - 1)        # into (5 * G) hats
                     lm_digit.append(c)
         self.lm_dst, self.lm_src = np.array(lm_dst), np.array(lm_src)
-        self.lm_digit = np.array(lm_digit)
         self.needed = np.array([DIGIT_INDEX[d].needed for d in DIGITS])
-        self.refl = SIDE_REFLECTION[cal.side]
-        self.reflected = cal.side != 'right'
         # q and Q in one gather from concatenate([a, b, Q_a, Q_b]) (N, 4 C G): q first.
         self.qQ_slot = np.concatenate([self.joint_slot, self.joint_slot + 2 * size])
-        self.qQ_offset = np.concatenate([self.joint_skel_off, self.joint_surf_off])
+        self.qQ_offset = np.concatenate([joint_skel_off, joint_surf_off])
         self.qQ_digit = np.concatenate([self.joint_digit, self.joint_digit])
         # Reconstructed-landmark mask (25,) per digit, for masking invalid digits.
         self.lm_of_digit = np.zeros((n_c, len(LANDMARKS)), dtype=bool)
-        self.lm_of_digit[self.lm_digit, self.lm_dst] = True
+        self.lm_of_digit[lm_digit, self.lm_dst] = True
 
     def surface(self, X):
         """
-        Surface inverse and CoRs of all digits from {BH} markers (N, 25, 3).
+        Run the surface inverse and the paper's CoR pass of all digits.
 
-        Returns the surface points and CoRs in {BH} (N, 5, G + 1, 3), raw surface angles a, b
-        (N, 5, G) and the gap (K, N, 5) of the K CoR-carrying groups.
+        Parameters
+        ----------
+        X : ndarray, shape (N, 25, 3)
+            Markers (m) in right-hand-normalised {BH}.
+
+        Returns
+        -------
+        SurfacePass
+            The CoRs are found distal to proximal, each in its joint's surface flexion
+            plane (Appendix 3).
+
         """
         pts = X[:, self.point_landmark]
-        pts[:, self.rows_marker_less, 0] = self.surface_origin
+        pts[:, self.marker_less, 0] = self.surface_origin
         origin = pts[:, :, :1]                      # base point (repeated in the pads)
-        local = (pts - origin) @ self.R_surface
-        inv = self.chains.inverse(local, self.surface_rules, ('a', 'b', 'flex_R'))
-        planes = inv['flex_R'].swapaxes(-1, -2)[..., :2, :]         # rows x, y
-        # Free angles: each group's origin is its chain point.
-        cors, gap = self._cors(local, planes, local)
-        cors = cors @ self.R_surface_t
-        cors += origin
-        return pts, cors, inv['a'], inv['b'], gap
+        local = (pts - origin) @ self.R_surface     # in each surface base frame
+        inv = self.chains.inverse(local, self.surface_rules)
+        cors, gap = self._distal_cors(local, _plane_rows(inv.flex_R))
+        cors = cors @ self.R_surface.swapaxes(-1, -2) + origin
+        return SurfacePass(pts, cors, inv.a, inv.b, gap)
 
-    def _cors(self, points, planes, origins):
-        """Run the CoR recursion, distal to proximal, in the planes of the CoR-carrying groups."""
+    def _distal_cors(self, points, planes):
+        """
+        Run the CoR recursion distal to proximal (``cor_steps``).
+
+        Each CoR is the volar intersection of the circle of radius ||h|| about its marker
+        (the chain point) with the circle of radius l about the next point distally, in the
+        plane of its group (rows x, y of ``planes``, (N, C, G, 2, 3)); ``points``
+        (N, C, G + 1, 3) and the planes in one frame. Returns a ``CorPass``.
+        """
         cors = points.copy()
         gap = np.empty((len(self.cor_steps),) + points.shape[:2])
-        for k, (g, radii) in enumerate(self.cor_steps):
-            cor_in_plane(cors[:, :, g + 1], planes[:, :, g], origins[:, :, g], radii,
-                         out=(cors[:, :, g], gap[k]))
-        return cors, gap
+        for k, step in enumerate(self.cor_steps):
+            g = step.group
+            cors[:, :, g], gap[k] = cor_in_plane(cors[:, :, g + 1], planes[:, :, g],
+                                                 points[:, :, g], step.radii)
+        return CorPass(cors, gap)
 
-    def skeletal(self, cors, outputs=('a', 'b', 'd', 'joint_R')):
-        """Skeletal inverse of all digits from a CoR chain (N, 5, G + 1, 3) in {BH}."""
-        origin = cors[:, self.digit_rows, self.base_point, None]
-        origin[:, self.rows_found, 0] = self.o_found_first
+    def skeletal(self, cors):
+        """
+        Run the skeletal inverse of all digits.
+
+        Parameters
+        ----------
+        cors : ndarray, shape (N, C, G + 1, 3)
+            Skeletal chain points (m) in {BH}.
+
+        Returns
+        -------
+        ChainInverse
+            In each digit's skeletal base frame, whose origin is the first CoR, or for ring
+            and little the identified CMC point.
+
+        """
+        origin = cors[:, self.digit_rows, self.base_point, None]     # (N, C, 1, 3), a copy
+        origin[:, self.found_first, 0] = self.o_skeletal[self.found_first]
         local = (cors - origin) @ self.R_skeletal
-        return self.chains.inverse(local, self.skeletal_rules, outputs)
+        return self.chains.inverse(local, self.skeletal_rules)
 
     def _skeletal_planes(self, frames):
-        """Rows x, y (N, 5, G, 2, 3) in {BH} of skeletal frames (N, 5, G, 3, 3)."""
-        return np.ascontiguousarray((frames.swapaxes(-1, -2)[..., :2, :]
-                                     @ self.R_skeletal_t[:, None]))
+        """Return rows x, y (N, C, G, 2, 3) in {BH} of skeletal frames (N, C, G, 3, 3)."""
+        return _plane_rows(self.R_skeletal[:, None] @ frames)
 
     def refine(self, pts, cors, skel):
         """
@@ -564,8 +612,20 @@ class _StackedHand:
         parallel to the bone (the ring/little CMC-MCP link most: the MCP marker sits ||h||
         dorsal of a short lever). The plane through the marker normal to the skeletal axis
         holds the true CoR and the next CoR distally, so the same intersection is exact there.
+
+        Parameters
+        ----------
+        pts, cors : ndarray, shape (N, C, G + 1, 3)
+            Surface chain points and the current CoR chain (m) in {BH}.
+        skel : ChainInverse
+            The skeletal inverse of ``cors``.
+
+        Returns
+        -------
+        CorPass
+
         """
-        return self._cors(pts, self._skeletal_planes(skel['flex_R']), pts)
+        return self._distal_cors(pts, self._skeletal_planes(skel.flex_R))
 
     def proximal(self, pts, cors, skel):
         """
@@ -580,15 +640,29 @@ class _StackedHand:
         that bone, so the circles cross at close to a right angle at any flexion, where the
         distal-to-proximal order meets them at up to 90 deg + the distal joint's flexion and
         amplifies noise.
+
+        Parameters
+        ----------
+        pts, cors : ndarray, shape (N, C, G + 1, 3)
+            Surface chain points and the current CoR chain (m) in {BH}.
+        skel : ChainInverse
+            The skeletal inverse of ``cors``.
+
+        Returns
+        -------
+        CorPass
+
         """
-        planes = self._skeletal_planes(skel['joint_R'])
+        planes = self._skeletal_planes(skel.joint_R)
         out = cors.copy()
         gap = np.zeros((len(self.proximal_steps),) + cors.shape[:2])
-        out[:, self.rows_fixed, self.cor_groups_up[0]] = self.o_fixed_first
-        for k, (g, rows, radii) in enumerate(self.proximal_steps):
-            cor_in_plane(out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], radii,
-                         out=(out[:, rows, g], gap[k][:, rows]))
-        return out, gap
+        fixed = self.skeletal_from_cor
+        out[:, fixed, self.cor_groups_up[0]] = self.o_skeletal[fixed]
+        for k, step in enumerate(self.proximal_steps):
+            g, rows = step.group, step.rows
+            out[:, rows, g], gap[k][:, rows] = cor_in_plane(
+                out[:, rows, g - 1], planes[:, rows, g - 1], pts[:, rows, g], step.radii)
+        return CorPass(out, gap)
 
     def forward(self, raw_a, raw_b):
         """
@@ -607,19 +681,19 @@ class _StackedHand:
             itself, NaN where a point has no marker.
 
         """
-        if self.d_constant:
-            d = self.d_poly[-1]
-        else:
-            d = _poly(self.d_poly, raw_b - self.skeletal_off_b)
+        d = _poly(self.d_poly, raw_b - self.skeletal_off_b)       # d_k(q_k) (m)
         pts, joint_R = self.chains.forward(raw_a, raw_b, self.bones, d)
-        # Markers (point + its h, NaN where none; the tip is the end point) in the skeletal
-        # base frames, then into {BH} with one product.
+        # Markers: each point plus its h in the frame of the segment it rides (NaN where it
+        # has no marker); the tip marker is the end point itself.
+        ride = joint_R[:, self.digit_rows[:, None], self.seg_group]  # (N, C, G - 1, 3, 3)
         local = pts[:, :, 1:].copy()
-        local[:, :, :-1] += (joint_R[:, self.digit_rows[:, None], self.seg_group]
-                             @ self.h_column)[..., 0]
-        hats = local @ self.R_skeletal_t
-        hats += self.o_skeletal[:, None]
-        return hats
+        local[:, :, :-1] += (ride @ self.h_local[..., None])[..., 0]
+        return local @ self.R_skeletal.swapaxes(-1, -2) + self.o_skeletal[:, None]
+
+
+def _plane_rows(frames):
+    """Return the x and y axes of frames (..., 3, 3) as rows, shape (..., 2, 3)."""
+    return frames.swapaxes(-1, -2)[..., :2, :]
 
 
 class HandPipeline:
@@ -805,12 +879,13 @@ class HandPipeline:
             bh2w, bh_valid = bh_from_markers(m)
         with np.errstate(invalid='ignore', divide='ignore'):
             X = to_bh(m, bh2w, side)
-            out = self._solve(m, X, bh_valid)
-        q, Q, skel_d, cors_bh, cor_frames, hat_bh, digit_valid, gap, cor_gap = out
+            closed = self._solve(m, X, bh_valid)
+        q, cors_bh, cor_frames = closed.q, closed.cors, closed.cor_frames
+        hat_bh, skel_d, digit_valid = closed.markers_hat, closed.skeletal_d, closed.digit_valid
         # Digits that do not fit the hand even roughly (the closed form's error or gap) are
         # left out of the refinement, whose {BH} correction they would drag along.
         errors = norm3(hat_bh - X)
-        implausible = self._implausible(errors, gap, digit_valid, closed_form=True)
+        implausible = self._implausible(errors, closed.gap, digit_valid, closed_form=True)
         if self._refiner is not None:
             closed_errors = errors
             with np.errstate(invalid='ignore', divide='ignore'):
@@ -823,7 +898,7 @@ class HandPipeline:
                 if rows.any():
                     cols = list(DIGIT_INDEX[digit].needed)
                     errors[np.ix_(rows, cols)] = closed_errors[np.ix_(rows, cols)]
-            implausible |= self._implausible(errors, gap, digit_valid & ~implausible)
+            implausible |= self._implausible(errors, closed.gap, digit_valid & ~implausible)
         if implausible.any():
             q, cors_bh, cor_frames, hat_bh, skel_d = (
                 a.copy() for a in (q, cors_bh, cor_frames, hat_bh, skel_d))
@@ -832,18 +907,19 @@ class HandPipeline:
                 rows = implausible[:, c]
                 if rows.any():
                     idx = DIGIT_INDEX[digit]
-                    q[np.ix_(rows, np.arange(idx.joint_slice.start, idx.joint_slice.stop))] = \
-                        np.nan
+                    joints = np.arange(idx.joint_slice.start, idx.joint_slice.stop)
+                    q[np.ix_(rows, joints)] = np.nan
                     skel_d[rows, idx.joint_slice] = 0.0
                     slots = [s for s in idx.cor_slots if s >= 0]
                     cors_bh[np.ix_(rows, slots)] = np.nan
                     cor_frames[np.ix_(rows, slots)] = np.nan
                     hat_bh[np.ix_(rows, list(idx.needed))] = np.nan
         return HandResult(fitted=self._refiner is not None,
-                          q=q, Q=Q, cors=from_bh(cors_bh, bh2w, side), cor2bh=cor_frames,
-                          markers_hat=from_bh(hat_bh, bh2w, side), errors=errors, bh2w=bh2w,
-                          bh_valid=bh_valid, digit_valid=digit_valid, gap=gap,
-                          skeletal_d=skel_d, cor_gap=cor_gap, implausible=implausible)
+                          q=q, Q=closed.Q, cors=from_bh(cors_bh, bh2w, side),
+                          cor2bh=cor_frames, markers_hat=from_bh(hat_bh, bh2w, side),
+                          errors=errors, bh2w=bh2w, bh_valid=bh_valid, digit_valid=digit_valid,
+                          gap=closed.gap, skeletal_d=skel_d, cor_gap=closed.cor_gap,
+                          implausible=implausible)
 
     def _implausible(self, errors, gap, digit_valid, closed_form=False):
         """
@@ -863,60 +939,73 @@ class HandPipeline:
         return digit_valid & (worst > self.plausibility_limit)
 
     def _solve(self, m, X, bh_valid):
-        """All digits of all frames at once; invalid digits are computed, then masked."""
+        """
+        Run the closed form of all digits of all frames at once (paper Figure 3).
+
+        Surface inverse and CoRs, the skeletal inverse after each CoR pass
+        (``refinements``), the validation path from q, and the outputs gathered from the
+        padded groups. Invalid digits are computed, then masked (NaN).
+
+        Parameters
+        ----------
+        m : ndarray, shape (N, 25, 3)
+            Markers (m) in {W}, for their presence.
+        X : ndarray, shape (N, 25, 3)
+            The same markers in right-hand-normalised {BH}.
+        bh_valid : ndarray of bool, shape (N,)
+
+        Returns
+        -------
+        ClosedForm
+
+        """
         hand = self._hand
         n_frames = m.shape[0]
         digit_valid = np.isfinite(m[:, hand.needed]).all(axis=(2, 3))
         digit_valid &= bh_valid[:, None]
-        pts, cors, Q_a, Q_b, gap = hand.surface(X)
-        step = hand.proximal if self.cor_order == 'proximal' else hand.refine
-        final = ('a', 'b', 'd', 'joint_R')
-        skel = hand.skeletal(cors, final if self.refinements == 0 else (
-            ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
-        for i in range(self.refinements):
-            cors, gap = step(pts, cors, skel)
-            skel = hand.skeletal(cors, final if i + 1 == self.refinements else (
-                ('joint_R',) if self.cor_order == 'proximal' else ('flex_R',)))
+        surface = hand.surface(X)
+        cors, gap = surface.cors, surface.gap
+        cor_pass = hand.proximal if self.cor_order == 'proximal' else hand.refine
+        skel = hand.skeletal(cors)
+        for _ in range(self.refinements):
+            cors, gap = cor_pass(surface.points, cors, skel)
+            skel = hand.skeletal(cors)
         # Joint-space outputs, gathered from the padded groups to the 26 JOINTS columns (q
         # and Q in one gather).
-        qQ = np.concatenate((skel['a'], skel['b'], Q_a, Q_b), axis=1).reshape(n_frames, -1)
+        qQ = np.concatenate((skel.a, skel.b, surface.a, surface.b), axis=1).reshape(n_frames, -1)
         qQ = qQ[:, hand.qQ_slot]
+        # The validation path: X-hat from q and the calibrated model only.
         if self._tilted is None:
-            hats = hand.forward(skel['a'], skel['b'])
-        else:
-            tilted_hat = self._tilted.model_markers(qQ[:, :len(JOINTS)])
-        qQ -= hand.qQ_offset
-        skel_d = np.where(hand.joint_one_dof,
-                          skel['d'].reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
-        # CoRs and their joint frames in the real {BH}.
-        cors15 = cors.reshape(n_frames, -1, 3)[:, hand.cor_point]
-        rot = skel['joint_R'].reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
-        cor_frames = np.empty((n_frames, len(CORS), 4, 4))
-        if hand.reflected:
-            np.matmul(hand.cor_rotation @ rot, hand.refl, out=cor_frames[..., :3, :3])
-            cor_frames[..., :3, 3] = cors15 @ hand.refl
-        else:
-            np.matmul(hand.cor_rotation, rot, out=cor_frames[..., :3, :3])
-            cor_frames[..., :3, 3] = cors15
-        cor_frames[..., 3, :] = _BOTTOM_ROW
-        hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
-        if self._tilted is None:
+            hats = hand.forward(skel.a, skel.b)
+            hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
             hat_bh[:, hand.lm_dst] = hats.reshape(n_frames, -1, 3)[:, hand.lm_src]
         else:
+            tilted_hat = self._tilted.model_markers(qQ[:, :len(JOINTS)])
+            hat_bh = np.full((n_frames, len(LANDMARKS), 3), np.nan)
             hat_bh[:, hand.lm_dst] = tilted_hat[:, hand.lm_dst]
+        qQ -= hand.qQ_offset
+        skel_d = np.where(hand.joint_one_dof,
+                          skel.d.reshape(n_frames, -1)[:, hand.joint_d_slot], 0.0)
+        # CoRs and their joint frames in the real {BH}: refl . R_skeletal . R_joint . refl.
+        cors15 = cors.reshape(n_frames, -1, 3)[:, hand.cor_point]
+        rot = skel.joint_R.reshape(n_frames, -1, 3, 3)[:, hand.cor_group]
+        cor_frames = np.zeros((n_frames, len(CORS), 4, 4))
+        cor_frames[..., :3, :3] = hand.cor_rotation @ rot @ hand.refl
+        cor_frames[..., :3, 3] = cors15 @ hand.refl
+        cor_frames[..., 3, 3] = 1.0
         order = self.cor_order if self.refinements else 'distal'
         cor_gap = gap.swapaxes(0, 1).reshape(n_frames, -1)[:, hand.gap_slot[order]]
         gap = gap.max(axis=0)
-        if not digit_valid.all():
-            invalid = ~digit_valid
-            qQ[invalid[:, hand.qQ_digit]] = np.nan
-            skel_d[invalid[:, hand.joint_digit]] = 0.0
-            cor_bad = invalid[:, hand.cor_digit]
-            cor_frames[cor_bad] = np.nan
-            cors15[cor_bad] = np.nan
-            hat_bh[(invalid[:, :, None] & hand.lm_of_digit).any(axis=1)] = np.nan
-            gap[invalid] = np.nan
-            cor_gap[cor_bad] = np.nan
+        invalid = ~digit_valid
+        qQ[invalid[:, hand.qQ_digit]] = np.nan
+        skel_d[invalid[:, hand.joint_digit]] = 0.0
+        cor_bad = invalid[:, hand.cor_digit]
+        cor_frames[cor_bad] = np.nan
+        cors15[cor_bad] = np.nan
+        hat_bh[(invalid[:, :, None] & hand.lm_of_digit).any(axis=1)] = np.nan
+        gap[invalid] = np.nan
+        cor_gap[cor_bad] = np.nan
         n_joints = len(JOINTS)
-        return (qQ[:, :n_joints], qQ[:, n_joints:], skel_d, cors15, cor_frames, hat_bh,
-                digit_valid, gap, cor_gap)
+        return ClosedForm(q=qQ[:, :n_joints], Q=qQ[:, n_joints:], skeletal_d=skel_d,
+                          cors=cors15, cor_frames=cor_frames, markers_hat=hat_bh,
+                          digit_valid=digit_valid, gap=gap, cor_gap=cor_gap)

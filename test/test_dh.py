@@ -120,30 +120,61 @@ def test_chain_links_are_explicit_rows():
     assert links[4].d == 0.001 and links[5].theta_offset == pytest.approx(0.5)
 
 
-def test_single_frame_pass_matches_the_batch_pass():
-    from hand_kinematics.kinematics.stacked import INVERSE_OUTPUTS, StackedChains
-    chains = StackedChains([LAYOUTS[name] for name in ('thumb', 'index', 'ring')])
+def test_stacked_chains_match_the_dh_product_and_a_nan_voids_what_is_distal():
+    """
+    Padded chains: forward is the product of the tables' D-H transforms, inverse undoes it.
+
+    A NaN angle (forward) or a NaN coordinate of a point (inverse) voids the frames of its
+    group and everything distal to it, and nothing proximal.
+    """
+    from hand_kinematics.kinematics.stacked import StackedChains
+    names = ('thumb', 'index', 'ring')
+    chains = StackedChains([LAYOUTS[name] for name in names])
     rng = np.random.default_rng(5)
-    n, shape = 8, (8, chains.n_chains, chains.n_groups)
+    n, n_c, n_g = 6, chains.n_chains, chains.n_groups
     real = chains.two_dof | chains.one_dof
-    a, b = (rng.uniform(-0.6, 0.6, shape) * m for m in (chains.two_dof, real))
-    lengths = rng.uniform(0.02, 0.05, shape[1:]) * real
-    offsets = rng.uniform(-0.003, 0.003, shape[1:]) * chains.one_dof
-    a[1, 0, 2] = b[2, 1, 1] = np.nan
-    points, _ = chains.forward(a, b, lengths, offsets)
-    points[3, 2, 2] = np.nan
-    points[4, 0, 3, 2] = np.nan
-    offsets_list = [np.full(len(chains.row_group[c]), 0.1) for c in range(chains.n_chains)]
-    for rules in (chains.angle_rules(offsets_list),
-                  chains.angle_rules(offsets_list, [(0, 4), (1,), ()])):
-        for outputs in (INVERSE_OUTPUTS, ('a', 'b', 'flex_R'), ('joint_R',)):
-            batch = chains.inverse(points, rules, outputs)
-            for i in range(n):
-                one = chains.inverse(points[i:i + 1], rules, outputs)
-                assert one.keys() == batch.keys()
-                for key, value in one.items():
-                    np.testing.assert_allclose(value, batch[key][i:i + 1], rtol=0, atol=1e-12)
-    for i in range(n):
-        for one, batch in zip(chains.forward(a[i:i + 1], b[i:i + 1], lengths, offsets),
-                              chains.forward(a, b, lengths, offsets)):
-            np.testing.assert_allclose(one, batch[i:i + 1], rtol=0, atol=1e-12)
+    a = rng.uniform(-1.0, 1.0, (n, n_c, n_g)) * chains.two_dof
+    b = rng.uniform(-1.0, 1.0, (n, n_c, n_g)) * real
+    lengths = rng.uniform(0.02, 0.05, (n_c, n_g)) * real
+    offsets = rng.uniform(-0.003, 0.003, (n_c, n_g)) * chains.one_dof
+    points, joint_R = chains.forward(a, b, lengths, offsets)
+    for c, name in enumerate(names):
+        layout, pad = LAYOUTS[name], chains.pads[c]
+        np.testing.assert_array_equal(points[:, c, :pad + 1], 0.0)
+        for i in range(n):
+            T = np.eye(4)
+            row = 0
+            for k, dof in enumerate(layout.dofs):
+                g = pad + k
+                if dof == 2:
+                    T = T @ dh_transform(a[i, c, g], 0.0, 0.0, layout.alphas[row])
+                d = offsets[c, g] if dof == 1 else 0.0
+                np.testing.assert_allclose(
+                    joint_R[i, c, g], (T @ dh_transform(b[i, c, g], 0.0, 0.0, 0.0))[:3, :3],
+                    rtol=0, atol=1e-12)
+                T = T @ dh_transform(b[i, c, g], d, lengths[c, g], layout.alphas[row + dof - 1])
+                np.testing.assert_allclose(points[i, c, g + 1], T[:3, 3], rtol=0, atol=1e-12)
+                row += dof
+    inv = chains.inverse(points, chains.angle_rules(
+        [np.zeros(len(chains.row_group[c])) for c in range(n_c)]))
+    np.testing.assert_allclose(inv.a, a, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(inv.b, b, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(inv.L, np.broadcast_to(lengths, inv.L.shape), atol=1e-12)
+    np.testing.assert_allclose(inv.d, np.broadcast_to(offsets, inv.d.shape), atol=1e-12)
+    np.testing.assert_allclose(inv.joint_R, joint_R, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(inv.origin, points[:, :, :-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.isnan(inv.flex_R), False)
+    # A NaN angle of the index's second group, a NaN z of the ring's second point.
+    g_a, g_p = chains.pads[1] + 1, chains.pads[2] + 1
+    a[1, 1, g_a] = np.nan
+    nan_points, nan_R = chains.forward(a, b, lengths, offsets)
+    assert np.isnan(nan_R[1, 1, g_a:]).all() and np.isnan(nan_points[1, 1, g_a + 1:]).all()
+    assert np.isfinite(nan_R[1, 1, :g_a]).all() and np.isfinite(nan_points[1, 1, :g_a + 1]).all()
+    assert np.isfinite(np.delete(nan_R, 1, axis=1)).all()
+    points[2, 2, g_p + 1, 2] = np.nan
+    inv = chains.inverse(points, chains.angle_rules(
+        [np.zeros(len(chains.row_group[c])) for c in range(n_c)]))
+    for frames in (inv.joint_R, inv.flex_R):
+        assert np.isnan(frames[2, 2, g_p:]).all() and np.isfinite(frames[2, 2, :g_p]).all()
+    assert np.isnan(inv.b[2, 2, g_p:]).all() and np.isfinite(inv.b[2, 2, :g_p]).all()
+    assert np.isfinite(inv.joint_R[[0, 1, 3, 4, 5]]).all()

@@ -102,7 +102,8 @@ def test_palm_fit_is_the_cluster_frame_without_noise_and_steadier_with_it():
     assert ok[0] and not ok[1] and np.isnan(frames[1]).all()
 
 
-def test_palm_fit_of_one_frame_matches_the_batch():
+def test_palm_fit_is_the_kabsch_rotation_of_the_present_markers():
+    """Horn's quaternion gives Kabsch's proper rotation (SVD, reflection fixed), per frame."""
     from hand_kinematics.kinematics.frames import _PALM, bh_from_palm
     rng = np.random.default_rng(3)
     template = np.array([[0, 0, 0], [0.035, 0, 0], [0.004, 0.03, 0],
@@ -124,12 +125,18 @@ def test_palm_fit_of_one_frame_matches_the_batch():
     m[kind == 7, landmark_index('MCP3')] = (   # mirrored: a reflection fits best
         2 * m[kind == 7, landmark_index('BH0')] - m[kind == 7, landmark_index('MCP3')])
     m[kind == 8, landmark_index('MCP2')] += rng.normal(size=(n // 12, 3)) * 0.05
-    batch, ok = bh_from_palm(m, template)
+    frames, ok = bh_from_palm(m, template)
     assert ok.sum() == n - 3 * (n // 12)
-    for i in range(n):
-        one, ok1 = bh_from_palm(m[i:i + 1], template)
-        assert one.shape == (1, 4, 4) and ok1.tolist() == [ok[i]]
-        np.testing.assert_array_equal(np.isnan(one[0]), np.isnan(batch[i]))
-        if ok[i]:
-            np.testing.assert_allclose(one[0], batch[i], rtol=0, atol=1e-12)
-            assert np.linalg.det(one[0, :3, :3]) > 0.999999
+    assert np.isnan(frames[~ok]).all()
+    for i in np.flatnonzero(ok):
+        palm = m[i, _PALM]
+        present = np.isfinite(palm).all(axis=1)
+        t, p = template[present], palm[present]
+        H = (t - t.mean(axis=0)).T @ (p - p.mean(axis=0))
+        U, _, Vt = np.linalg.svd(H)
+        fix = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+        R = Vt.T @ fix @ U.T
+        np.testing.assert_allclose(frames[i, :3, :3], R, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(frames[i, :3, 3], p.mean(axis=0) - R @ t.mean(axis=0),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(frames[i, 3], [0.0, 0.0, 0.0, 1.0])

@@ -51,10 +51,10 @@ def test_circles_that_miss_report_the_gap():
     assert gap[0] > 0 and np.isfinite(p).all()
 
 
-def test_cor_in_plane_same_for_one_point_small_and_large_batches():
-    """One point, a small batch and a large (per-coordinate) batch give the same CoRs."""
+def test_cor_in_plane_same_for_one_point_a_batch_and_a_broadcast_stack():
+    """One point, part of a batch, the batch and a broadcast stack give the same CoRs."""
     rng = np.random.default_rng(11)
-    n = 600                                     # above the per-coordinate threshold
+    n = 600
     angle = rng.uniform(-1.0, 1.0, n)
     plane = np.zeros((n, 2, 3))
     plane[:, 0, 0], plane[:, 0, 1] = np.cos(angle), np.sin(angle)
@@ -80,12 +80,12 @@ def test_cor_in_plane_same_for_one_point_small_and_large_batches():
     np.testing.assert_allclose(wide[1], cor, atol=1e-15)
 
 
-def test_cor_in_plane_precomputed_radii_and_out_match_plain_radii():
-    """Precomputed radii and out= match plain radii (strided views, NaN, miss, coincident)."""
+def test_cor_in_plane_precomputed_radii_match_plain_radii():
+    """Precomputed radii match plain radii (strided views, NaN, miss, coincident points)."""
     rng = np.random.default_rng(3)
     np_err = np.errstate(invalid='ignore', divide='ignore')   # coincident points
     with np_err:
-        for n in (5, 2, 600):                       # small path twice, then per coordinate
+        for n in (5, 2, 600):
             angle = rng.uniform(-2.0, 2.0, (1, n))
             planes = np.zeros((1, n, 4, 2, 3))
             plane = planes[:, :, 1]                 # a non-contiguous view, as the pipeline's
@@ -105,12 +105,6 @@ def test_cor_in_plane_precomputed_radii_and_out_match_plain_radii():
             assert np.isnan(cor[0, 0]).all() and gap[0, 0] == 0.0
             assert gap[0, 1] > 0.05 and np.isfinite(cor[0, 1]).all()
             radii = CorRadii(r_h, r_l)
-            for _ in range(2):                      # the second call reuses the scratch arrays
-                cor2, gap2 = cor_in_plane(nxt, plane, origin, radii)
-                np.testing.assert_allclose(cor2, cor, atol=1e-15, rtol=0)
-                np.testing.assert_array_equal(gap2, gap)
-            out = np.full((1, n, 5, 3), 7.0)[:, :, 3], np.full((2, 1, n), 7.0)[1]
-            cor3, gap3 = cor_in_plane(nxt, plane, origin, radii, out=out)
-            assert cor3 is out[0] and gap3 is out[1]
-            np.testing.assert_allclose(cor3, cor, atol=1e-15, rtol=0)
-            np.testing.assert_array_equal(gap3, gap)
+            cor2, gap2 = cor_in_plane(nxt, plane, origin, radii)
+            np.testing.assert_allclose(cor2, cor, atol=1e-15, rtol=0)
+            np.testing.assert_array_equal(gap2, gap)

@@ -203,12 +203,11 @@ def chain_inverse(points, layout, theta_offset=None, locked=()):
     off = np.zeros(ndof) if theta_offset is None else np.asarray(theta_offset, dtype=float)
     out = chains.inverse(points[:, None], chains.angle_rules([off], [tuple(locked)]))
     n_frames = points.shape[0]
-    raw = np.concatenate([out['a'].reshape(n_frames, -1), out['b'].reshape(n_frames, -1)],
-                         axis=1)
+    raw = np.concatenate([out.a.reshape(n_frames, -1), out.b.reshape(n_frames, -1)], axis=1)
     q = raw[:, chains.row_slots()[0]] - off
-    origin = out['origin'][:, 0]
-    return (q, out['L'][:, 0], out['d'][:, 0], homogeneous(out['flex_R'][:, 0], origin),
-            homogeneous(out['joint_R'][:, 0], origin))
+    origin = out.origin[:, 0]
+    return (q, out.L[:, 0], out.d[:, 0], homogeneous(out.flex_R[:, 0], origin),
+            homogeneous(out.joint_R[:, 0], origin))
 
 
 def chain_forward(q, lengths, offsets, layout, theta_offset=None):

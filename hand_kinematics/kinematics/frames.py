@@ -27,11 +27,8 @@ exists once. Positions map back with the same reflection; a rotation R maps as `
 which stays a proper rotation.
 """
 
-import math
-
 from hand_kinematics.model.names import landmark_index
 import numpy as np
-from scipy.linalg import lapack
 
 #: Smallest cluster edge (m) and smallest sine of the angle between the cluster's two edges
 #: for which a frame is accepted; below them the cluster is degenerate.
@@ -45,7 +42,7 @@ _BT = tuple(landmark_index(n) for n in ('BT0', 'BTx', 'BTy'))
 
 
 def cross3(a, b):
-    """Return ``a x b`` for (..., 3) arrays (``np.cross`` without its per-call set-up cost)."""
+    """Return ``a x b`` for (..., 3) arrays (as ``np.cross``, written out)."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -120,13 +117,6 @@ def bh_from_markers(markers):
 PALM_LANDMARKS = ('BH0', 'BHx', 'BHy', 'MCP2', 'MCP3')
 _PALM = [landmark_index(n) for n in PALM_LANDMARKS]
 
-_ONE = np.ones(())
-#: The validity rules of ``frame_from_cluster`` on the Gram matrix of the two cluster edges:
-#: squared edges above ``MIN_CLUSTER_EDGE**2``, and ``sin^2 > MIN_CLUSTER_SINE**2``, i.e.
-#: ``(ex . ey)^2 < (1 - MIN_CLUSTER_SINE**2) |ex|^2 |ey|^2``.
-_MIN_EDGE2 = np.full((), MIN_CLUSTER_EDGE ** 2)
-_MAX_COS2 = np.full((), 1.0 - MIN_CLUSTER_SINE ** 2)
-
 
 def _horn_maps():
     """
@@ -186,15 +176,12 @@ def bh_from_palm(markers, template):
     A missing MCP marker drops out of the fit; the BH cluster itself must be present and not
     degenerate (the validity rules of ``bh_from_markers``).
 
-    The rotation is the least-squares proper rotation: Kabsch's ``V diag(1, 1, d) U^T`` of
-    the cross-covariance ``H = U S V^T`` with the reflection fix ``d = det(V U^T)``. It is
-    computed as Horn's unit quaternion (the eigenvector of the largest eigenvalue of a
-    symmetric 4x4 matrix linear in H), which is that rotation, a proper one by construction,
-    for one small symmetric eigensolve instead of an SVD and a determinant. A batch runs
-    vectorised (``np.linalg.eigh``); a single frame takes a lean path of few numpy calls
-    (``_bh_from_palm_one``: maps derived once per template, LAPACK's ``dsyev`` through
-    ``scipy.linalg.lapack`` without numpy.linalg's wrapper). Both give the same frames to
-    rounding and the same validity.
+    The rotation is the least-squares proper rotation R that maximises ``trace(R H)`` for
+    the cross-covariance ``H = sum (t - t_mean)(p - p_mean)^T`` of template points t and
+    markers p (Kabsch's ``V diag(1, 1, det(V U^T)) U^T`` of ``H = U S V^T``). It is computed
+    as Horn's unit quaternion: the eigenvector of the largest eigenvalue of a symmetric 4x4
+    matrix linear in H (Horn 1987), a proper rotation by construction. The translation maps
+    the template mean onto the marker mean.
 
     Parameters
     ----------
@@ -212,148 +199,43 @@ def bh_from_palm(markers, template):
     """
     m = np.asarray(markers, dtype=float)
     template = np.asarray(template, dtype=float)
-    if m.shape[0] == 1:
-        return _bh_from_palm_one(m[0], _palm_constants(template))
-    return _bh_from_palm_batch(m, template)
-
-
-def _bh_from_palm_batch(m, template):
-    """Return ``bh_from_palm`` of float markers (N, 25, 3), vectorised over the frames."""
     n = len(m)
+    bh0 = m[:, _PALM[0]]
     # Palm markers relative to BH0 (small numbers: H below loses nothing to the {W} offset).
-    rel = np.take(m, _PALM, axis=1)
-    rel -= m[:, _PALM[0]:_PALM[0] + 1]
-    edges = rel[:, 1:3]                                 # BHx - BH0, BHy - BH0
-    gram = edges @ edges.swapaxes(1, 2)
-    nx2 = gram[:, 0, 0]
-    ny2 = gram[:, 1, 1]
-    dot = gram[:, 0, 1]
-    valid = np.minimum(nx2, ny2) > _MIN_EDGE2          # False where a marker is missing
-    limit = nx2 * ny2
-    limit *= _MAX_COS2
-    valid &= dot * dot < limit
-    # Weighted sums in one product: rows [t; 1] of the template against columns [w p, w],
-    # w = 1 for a present marker (a missing one is zero); BH0 always counts, so count >= 1.
-    finite = np.isfinite(rel)
-    w = finite[..., 0] & finite[..., 1] & finite[..., 2]
-    p1 = np.zeros((n, 5, 4))
-    np.copyto(p1[..., :3], rel, where=w[..., None])
-    p1[..., 3] = w
-    p1[:, 0, 3] = _ONE
-    t1 = np.empty((4, 5))
-    t1[:3] = template.T
-    t1[3] = _ONE
-    sums = t1 @ p1                # [[sum w t p^T, sum w t], [sum w p^T, count]]
-    count = sums[:, 3:, 3:]
-    t_sum = sums[:, :3, 3:]
-    p_sum = sums[:, 3:, :3]
-    # count * H = count * sum w t p^T - (sum w t)(sum w p)^T: same rotation as H.
-    H = sums[:, :3, :3] * count
-    H -= t_sum * p_sum
-    _, vec = np.linalg.eigh((H.reshape(n, 9) @ _H2N).reshape(n, 4, 4))
-    q = vec[:, :, 3]
+    rel = m[:, _PALM] - bh0[:, None]                            # (N, 5, 3)
+    valid = _cluster_valid(rel[:, 1], rel[:, 2])
+    # Weights: 1 for a present marker, 0 for a missing one (a frame missing a BH marker is
+    # invalid; its count is kept at least 1 only so that the fit stays finite).
+    w = np.isfinite(rel).all(axis=-1)
+    p = np.where(w[..., None], rel, 0.0)
+    count = np.maximum(w.sum(axis=1), 1)[:, None]               # (N, 1)
+    t_mean = w @ template / count                               # (N, 3)
+    p_mean = p.sum(axis=1) / count
+    t_centred = (template - t_mean[:, None]) * w[..., None]     # (N, 5, 3), 0 if missing
+    H = t_centred.swapaxes(1, 2) @ (p - p_mean[:, None])        # (N, 3, 3): rows t, cols p
+    _, vectors = np.linalg.eigh((H.reshape(n, 9) @ _H2N).reshape(n, 4, 4))
+    q = vectors[:, :, 3]                                        # largest eigenvalue's
     out = ((q[:, :, None] * q[:, None, :]).reshape(n, 16) @ _QQ2T).reshape(n, 4, 4)
-    out[:, 3, 3] = _ONE
-    # Translation p_mean - R t_mean, back from BH0-relative coordinates.
-    t = p_sum - t_sum.swapaxes(1, 2) @ out[:, :3, :3].swapaxes(1, 2)
-    t /= count
-    t += m[:, _PALM[0]:_PALM[0] + 1]
-    out[:, :3, 3] = t[:, 0]
-    if np.count_nonzero(valid) < n:
-        out[~valid] = np.nan
+    out[:, 3, 3] = 1.0
+    R = out[:, :3, :3]
+    out[:, :3, 3] = bh0 + p_mean - (R @ t_mean[..., None])[..., 0]
+    out[~valid] = np.nan
     return out, valid
 
 
-#: Template-derived constants of the single-frame fit, by template bytes (see
-#: ``_palm_constants``); a calibration has one template, so this stays tiny.
-_PALM_CONSTANTS = {}
-_PALM_CONSTANTS_MAX = 8
-_NAN_FRAME = np.full((1, 4, 4), np.nan)
-_MIN_EDGE2_F = float(_MIN_EDGE2)
-_MAX_COS2_F = float(_MAX_COS2)
-_VALID_ONE = np.ones(1, dtype=bool)
-_INVALID_ONE = np.zeros(1, dtype=bool)
-
-
-def _palm_constants(template):
+def _cluster_valid(ex, ey):
     """
-    Return the linear maps of the single-frame fit for each set of present MCP markers.
+    Return the validity rules of ``frame_from_cluster`` for cluster edges (N, 3) each.
 
-    The fit's input is x, the palm markers with BH0 absolute and the others relative to BH0
-    (missing ones zeroed). With the weights w (1 for the BH cluster and each present MCP
-    marker, else 0), count = sum w and the weighted template mean ``t_mean``, the
-    cross-covariance is ``H = sum w (t - t_mean) (x - x_BH0)^T`` (the BH0 offset cancels:
-    the centred weighted template sums to zero), and the translation is
-    ``x_BH0 + sum w (x - x_BH0) / count - R t_mean``. So ``x.ravel() @ linear`` (15 -> 32)
-    gives Horn's matrix N (16) and the translation's marker part (16, in the slots of the
-    4x4 output), and ``q @ (q @ quadratic).reshape(4, 16)`` the rotation and ``-R t_mean``
-    from the quaternion q (the 4x4 output but its (3, 3) element, which is 1).
-
-    Parameters
-    ----------
-    template : ndarray of float, shape (5, 3)
-        ``PALM_LANDMARKS`` in {BH} (m).
-
-    Returns
-    -------
-    constants : dict
-        ``(linear (15, 32), quadratic (4, 64))`` keyed on ``(MCP2 present, MCP3 present)``.
-
+    Both edges longer than ``MIN_CLUSTER_EDGE`` and ``sin^2 > MIN_CLUSTER_SINE**2`` of the
+    angle between them, i.e. ``(ex . ey)^2 < (1 - MIN_CLUSTER_SINE**2) |ex|^2 |ey|^2``
+    (NaN compares False: a missing marker is invalid).
     """
-    key = template.tobytes()
-    constants = _PALM_CONSTANTS.get(key)
-    if constants is not None:
-        return constants
-    h2n = _H2N.reshape(3, 3, 16)
-    qq2r = _QQ2T.reshape(16, 4, 4)[:, :3, :3]
-    axes = np.arange(3)
-    constants = {}
-    for mcp2 in (False, True):
-        for mcp3 in (False, True):
-            w = np.array([1.0, 1.0, 1.0, mcp2, mcp3])
-            count = w.sum()
-            t_mean = w @ template / count
-            centred = (template - t_mean) * w[:, None]
-            linear = np.zeros((5, 3, 2, 4, 4))
-            linear[1:, :, 0] = np.einsum('ka,abj->kbj', centred[1:], h2n).reshape(4, 3, 4, 4)
-            linear[0, axes, 1, axes, 3] = 1.0
-            linear[1:, axes, 1, axes, 3] = (w[1:] / count)[:, None]
-            quadratic = np.zeros((16, 4, 4))
-            quadratic[:, :3, :3] = qq2r
-            quadratic[:, :3, 3] = -qq2r @ t_mean
-            constants[mcp2, mcp3] = (linear.reshape(15, 32), quadratic.reshape(4, 64))
-    if len(_PALM_CONSTANTS) >= _PALM_CONSTANTS_MAX:
-        _PALM_CONSTANTS.clear()
-    _PALM_CONSTANTS[key] = constants
-    return constants
-
-
-def _bh_from_palm_one(m, constants):
-    """Return ``bh_from_palm`` of one frame's float markers (25, 3) in few numpy calls."""
-    x = m.take(_PALM, axis=0)
-    rel = x[1:]
-    rel -= x[0]                                     # BH0 absolute, the others relative to it
-    _, (ax, ay, az), (bx, by, bz), mcp2, mcp3 = x.tolist()
-    # The validity rules of the batch code (NaN compares False: a missing marker is invalid).
-    nx2 = ax * ax + ay * ay + az * az
-    ny2 = bx * bx + by * by + bz * bz
-    dot = ax * bx + ay * by + az * bz
-    if not (nx2 > _MIN_EDGE2_F and ny2 > _MIN_EDGE2_F and dot * dot < nx2 * ny2 * _MAX_COS2_F):
-        return _NAN_FRAME.copy(), _INVALID_ONE.copy()
-    has2 = math.isfinite(mcp2[0]) and math.isfinite(mcp2[1]) and math.isfinite(mcp2[2])
-    has3 = math.isfinite(mcp3[0]) and math.isfinite(mcp3[1]) and math.isfinite(mcp3[2])
-    if not (has2 and has3):
-        x[3:][[not has2, not has3]] = 0.0          # zero coefficients, but 0 * NaN is NaN
-    linear, quadratic = constants[has2, has3]
-    v = x.reshape(15) @ linear
-    _, vec, info = lapack.dsyev(v[:16].reshape(4, 4))
-    if info:
-        raise np.linalg.LinAlgError('Eigenvalues did not converge')
-    q = vec[:, 3]
-    out = q @ (q @ quadratic).reshape(4, 16)
-    out += v[16:]
-    out[15] = 1.0
-    return out.reshape(1, 4, 4), _VALID_ONE.copy()
+    nx2 = (ex * ex).sum(axis=-1)
+    ny2 = (ey * ey).sum(axis=-1)
+    dot = (ex * ey).sum(axis=-1)
+    return ((nx2 > MIN_CLUSTER_EDGE ** 2) & (ny2 > MIN_CLUSTER_EDGE ** 2)
+            & (dot * dot < (1.0 - MIN_CLUSTER_SINE ** 2) * nx2 * ny2))
 
 
 def bt_from_markers(markers):

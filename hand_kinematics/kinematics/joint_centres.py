@@ -32,64 +32,14 @@ its mirror image about the line through the two circle centres can only have a s
 whatever the flexion.
 """
 
-import threading
-
 import numpy as np
-
-_ZERO = np.zeros(())
-_HALF = np.full((), 0.5)
-
-#: From this many rows on, ``cor_in_plane`` works per coordinate: the stacked 2x3 matrix
-#: products it uses for fewer rows (fewest numpy calls) cost per matrix, which dominates
-#: large batches.
-_BATCH_ROWS = 256
-
-#: Scratch arrays of the small-batch path of ``cor_in_plane``, by argument shapes and thread
-#: (one set per thread, so that threads do not share scratch memory).
-_WORKSPACES = {}
-_MAX_WORKSPACES = 64
-_thread_id = threading.get_ident
-_subtract, _add, _multiply, _divide = np.subtract, np.add, np.multiply, np.divide
-_absolute, _sqrt, _fmax = np.absolute, np.sqrt, np.fmax
-#: Stacked matrix-vector products (numpy >= 2.2; otherwise matmul on column/row views).
-_MATVEC, _VECMAT = getattr(np, 'matvec', None), getattr(np, 'vecmat', None)
-
-
-def _volar_intersection(dist, sign, marker_sq, difference):
-    """
-    Circle intersection in the frame of the centre line (the one implementation).
-
-    The first circle, of radius r_a, is about 0, the second, of radius r_b, about a centre at
-    distance ``dist`` (any shape) whose x coordinate has the sign of ``sign``;
-    ``marker_sq = r_a^2`` and ``difference = r_a^2 - r_b^2``. Returns ``along``, ``across``
-    and the gap (m): the volar intersection is ``(along * u + across * perp(u))`` with u the
-    unit vector to the centre and ``perp(u) = (-u_y, u_x)``; ``across`` carries the sign of
-    u_x, which makes that point the one with the larger y (the two intersections differ in y
-    by ``2 |across| u_x``). The gap is how far the circles miss (the point is then the
-    nearest tangency, ``across = 0``). The small-batch path of ``cor_in_plane`` does the same
-    arithmetic, in the same order, on its scratch arrays.
-    """
-    along = difference / dist
-    along += dist
-    along *= _HALF                      # (ra^2 - rb^2 + dist^2) / (2 dist)
-    across = marker_sq - along * along  # across^2, negative where the circles miss
-    gap = -across
-    # fmax ignores NaN, as the original where/clip pair did for the gap.
-    np.fmax(gap, _ZERO, gap)
-    np.sqrt(gap, gap)
-    np.fmax(across, _ZERO, across)
-    np.sqrt(across, across)
-    np.copysign(across, sign, across)
-    return along, across, gap
 
 
 class CorRadii:
     """
     The radius constants of one CoR step, computed once for many ``cor_in_plane`` calls.
 
-    Pass an instance as ``cor_in_plane``'s ``radius_marker`` (and no ``radius_bone``) to save
-    the per-call squaring and broadcasting of the radii. The radii are taken as they are at
-    construction: build a new instance when they change.
+    Pass an instance as ``cor_in_plane``'s ``radius_marker`` (and no ``radius_bone``).
 
     Parameters
     ----------
@@ -105,87 +55,47 @@ class CorRadii:
 
     """
 
-    __slots__ = ('marker_sq', 'difference', '_work')
+    __slots__ = ('marker_sq', 'difference')
 
     def __init__(self, radius_marker, radius_bone):
         radius_marker = np.asarray(radius_marker, dtype=float)
         radius_bone = np.asarray(radius_bone, dtype=float)
         self.marker_sq = radius_marker * radius_marker
         self.difference = self.marker_sq - radius_bone * radius_bone
-        # The last call's argument shapes and thread, its scratch arrays and the constants
-        # broadcast to its rows.
-        self._work = (None, None)
-
-    def __getstate__(self):
-        """Return the constants only: the scratch views would not survive a copy."""
-        return {'marker_sq': self.marker_sq, 'difference': self.difference}
-
-    def __setstate__(self, state):
-        """Restore the constants, with no scratch arrays (built again on first use)."""
-        self.marker_sq = state['marker_sq']
-        self.difference = state['difference']
-        self._work = (None, None)
-
-    def _work_for(self, key):
-        """Return the scratch arrays and flattened constants for argument shapes ``key``."""
-        work = _WORKSPACES.get(key)
-        if work is None:
-            work = _workspace(key)
-        if work is not None and work is not _UNBATCHED:
-            shape = work[0]
-            if np.broadcast_shapes(shape, self.difference.shape, self.marker_sq.shape) != shape:
-                work = None                 # radii with more rows: per coordinate
-            else:
-                work = work + (np.broadcast_to(self.difference, shape).flatten(),
-                               np.broadcast_to(self.marker_sq, shape).flatten())
-        self._work = (key, work)
-        return work
 
 
-_UNBATCHED = ()
-
-
-def _workspace(key):
+def _volar_intersection(dist, sign, marker_sq, difference):
     """
-    Build the scratch arrays of the small-batch path for argument shapes ``key[:3]``.
+    Intersect two circles in the frame of the line through their centres.
 
-    Returns ``_UNBATCHED`` for one point and None for the per-coordinate path (many rows, no
-    rows). All rows are flattened to one axis of n rows, where numpy's per-call cost is least;
-    the complex views pair the values that the complex steps (square root, division) take as
-    one number.
+    The first circle, of radius r_a, is about 0, the second, of radius r_b, about a centre at
+    distance ``dist`` (any shape) whose x coordinate has the sign of ``sign``.
+
+    Parameters
+    ----------
+    dist, sign : ndarray, shape (...)
+        Distance between the centres (m) and the second centre's x (its sign is used).
+    marker_sq, difference : ndarray, broadcastable to (...)
+        ``r_a^2`` and ``r_a^2 - r_b^2`` (m^2).
+
+    Returns
+    -------
+    along, across : ndarray, shape (...)
+        The volar intersection is ``along * u + across * perp(u)`` (m), with u the unit
+        vector to the second centre and ``perp(u) = (-u_y, u_x)``. ``across`` carries the
+        sign of u_x, which makes that point the one with the larger y (the two intersections
+        differ in y by ``2 |across| u_x``).
+    gap : ndarray, shape (...)
+        How far the circles miss (m), 0 where they meet (and where a value is NaN); where
+        they miss the point is the nearest tangency, ``across = 0``.
+
     """
-    next_shape, origin_shape, plane_shape = key[:3]
-    if len(plane_shape) == 2 and max(len(next_shape), len(origin_shape)) == 1:
-        return _UNBATCHED
-    d_shape = np.broadcast_shapes(next_shape, origin_shape)
-    shape = np.broadcast_shapes(plane_shape[:-2], d_shape[:-1])
-    n = int(np.prod(shape, dtype=int))
-    if np.prod(d_shape, dtype=int) >= 3 * _BATCH_ROWS or n == 0:
-        return None
-    d = np.empty(d_shape)
-    b = np.empty(shape + (2,))                  # plane coordinates (x, y) of d
-    z = b.reshape(n, 2).view(np.complex128)[:, 0]
-    dist_c = np.zeros(n, dtype=np.complex128)   # dist + 0i
-    f = np.empty((n, 3))                        # e (then gap), sign (then across), along
-    g = np.empty(n, dtype=np.complex128)
-    w = g.view(np.float64).reshape(shape + (2,))[..., ::-1]     # (wx, wy) of conj(i w) = g
-    product = np.empty(shape + (3,))
-    if _MATVEC is None:
-        project, d_arg, b_out = np.matmul, d[..., None], b[..., None]
-        combine, w_arg, product_out = np.matmul, w[..., None, :], product[..., None, :]
-    else:
-        project, d_arg, b_out = _MATVEC, d, b
-        combine, w_arg, product_out = _VECMAT, w, product
-    work = (shape, d, project, d_arg, b_out, z, z.real, dist_c.real, dist_c, np.empty(n),
-            f[:, 0], f[:, 1], f[:, 2], f[:, :2].view(np.complex128)[:, 0],
-            f[:, 1:].view(np.complex128)[:, 0], f[:, 0].reshape(shape), g, combine, w_arg,
-            product_out, product)
-    for view, base in ((z, b), (work[13], f), (work[14], f), (work[15], f), (w, g)):
-        assert np.shares_memory(view, base)
-    if len(_WORKSPACES) >= _MAX_WORKSPACES:
-        _WORKSPACES.clear()
-    _WORKSPACES[key] = work
-    return work
+    along = (difference / dist + dist) * 0.5    # (r_a^2 - r_b^2 + dist^2) / (2 dist)
+    across_sq = marker_sq - along * along       # negative where the circles miss
+    # fmax ignores NaN: a NaN row gets a zero gap (and NaN points).
+    gap = np.sqrt(np.fmax(-across_sq, 0.0))
+    across = np.copysign(np.sqrt(np.fmax(across_sq, 0.0)), sign)
+    return along, across, gap
 
 
 def circle_intersection_volar(centre_b, radius_a, radius_b):
@@ -217,12 +127,12 @@ def circle_intersection_volar(centre_b, radius_a, radius_b):
     with np.errstate(invalid='ignore', divide='ignore'):
         dist = np.hypot(bx, by)
         along, across, gap = _volar_intersection(dist, bx, radii.marker_sq, radii.difference)
-        along /= dist
-        across /= dist
+        along = along / dist
+        across = across / dist
         return np.stack([bx * along - by * across, by * along + bx * across], axis=-1), gap
 
 
-def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone=None, out=None):
+def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone=None):
     """
     Return one CoR per row: a circle intersection in a given plane.
 
@@ -232,104 +142,36 @@ def cor_in_plane(next_point, plane, origin, radius_marker, radius_bone=None, out
     Parameters
     ----------
     next_point, origin : ndarray, shape (..., 3)
-        The next CoR distally (m) and the marker (m).
+        The next CoR (m; distally or proximally, by the pass order) and the marker (m).
     plane : ndarray, shape (..., 2, 3)
         Unit in-plane axes x and y (+y volar), orthonormal.
     radius_marker, radius_bone : float or ndarray broadcastable to (...)
         ``||h||`` and the bone length l (m). Or ``radius_marker`` a ``CorRadii`` of both and
-        ``radius_bone`` None (faster for repeated calls).
-    out : tuple of (ndarray or None, ndarray or None), optional
-        Arrays of shapes (..., 3) and (...) (any strides) to write ``cor`` and ``gap`` into;
-        they are returned. They must not overlap ``next_point``, ``plane`` or ``origin``.
+        ``radius_bone`` None.
 
     Returns
     -------
     cor : ndarray, shape (..., 3)
+        The CoR (m), in the frame of the inputs.
     gap : ndarray, shape (...)
+        How far the circles miss (m; 0 where they meet).
 
     """
     radii = radius_marker if radius_bone is None else CorRadii(radius_marker, radius_bone)
-    try:
-        key = (next_point.shape, origin.shape, plane.shape, _thread_id())
-    except AttributeError:
-        next_point, origin, plane = np.asarray(next_point), np.asarray(origin), np.asarray(plane)
-        key = (next_point.shape, origin.shape, plane.shape, _thread_id())
-    work_key, work = radii._work
-    if work_key != key:
-        work = radii._work_for(key)
-    if not work:
-        cor_out, gap_out = (None, None) if out is None else out
-        if work is None:
-            cor, gap = _cor_per_coordinate(next_point, plane, origin, radii)
-        else:
-            # One point: the in-place steps below need arrays, not numpy scalars.
-            cor, gap = cor_in_plane(next_point[None], plane[None], origin[None], radii)
-            cor, gap = cor[0], gap[0]
-        return _write(cor, cor_out), _write(gap, gap_out)
-    # Few rows: the same arithmetic as _volar_intersection, in the same order, on flattened
-    # scratch arrays (fewest numpy calls, each on contiguous or 1-D operands). The plane
-    # coordinates (x, y) of next_point - origin are one complex number z; the square root of
-    # the complex e + (0 with the sign of x) i, with e = along^2 - r_a^2, is the gap where
-    # e >= 0 and i times the signed ``across`` where e < 0. The CoR in plane coordinates is
-    # w = z (along + i across) / |z|, got as conj(i w) = (across + i along) |z| / z.
-    (shape, d, project, d_arg, b, z, bx, dist, dist_c, sq, e, sign, along, e_sign,
-     across_along, gap_view, g, combine, w_arg, product_out, product, difference,
-     marker_sq) = work
-    _subtract(next_point, origin, d)
-    project(plane, d_arg, b)
-    _absolute(z, dist)
-    _divide(difference, dist, along)
-    _add(along, dist, along)
-    _multiply(along, _HALF, along)
-    _multiply(along, along, sq)
-    _subtract(sq, marker_sq, e)
-    _multiply(bx, _ZERO, sign)
-    _sqrt(e_sign, e_sign)
-    _divide(across_along, z, g)
-    _multiply(g, dist_c, g)
-    combine(w_arg, plane, product_out)
-    # fmax ignores NaN (NaN rows get a zero gap, as in _volar_intersection); it also copies
-    # the gap out of the scratch arrays.
-    if out is None:
-        return _add(product, origin), _fmax(e, _ZERO).reshape(shape)
-    return _add(product, origin, out[0]), _fmax(gap_view, _ZERO, out[1])
-
-
-def _write(value, out):
-    """Return ``value``, copied into ``out`` unless that is None."""
-    if out is None:
-        return value
-    out[...] = value
-    return out
-
-
-def _cor_per_coordinate(next_point, plane, origin, radii):
-    """``cor_in_plane`` on (...) arrays per coordinate (many rows; any broadcasting)."""
-    d = next_point - origin
-    d0, d1, d2 = d[..., 0], d[..., 1], d[..., 2]
-    px, py = plane[..., 0, :], plane[..., 1, :]
-    bx = px[..., 0] * d0
-    bx += px[..., 1] * d1
-    bx += px[..., 2] * d2
-    by = py[..., 0] * d0
-    by += py[..., 1] * d1
-    by += py[..., 2] * d2
-    dist = bx * bx
-    dist += by * by
-    np.sqrt(dist, dist)
+    plane = np.asarray(plane, dtype=float)
+    origin = np.asarray(origin, dtype=float)
+    x_axis, y_axis = plane[..., 0, :], plane[..., 1, :]
+    d = np.asarray(next_point, dtype=float) - origin
+    # The next point in plane coordinates (bx, by), relative to the marker.
+    bx = (x_axis * d).sum(axis=-1)
+    by = (y_axis * d).sum(axis=-1)
+    dist = np.sqrt(bx * bx + by * by)
     along, across, gap = _volar_intersection(dist, bx, radii.marker_sq, radii.difference)
-    along /= dist
-    across /= dist
-    wx = bx * along                     # (wx, wy) = (along u + across perp(u)), u = b / dist
-    wx -= by * across
-    wy = by * along
-    wy += bx * across
-    cor = np.empty(np.broadcast_shapes(wx.shape + (3,), np.shape(origin)))
-    for k in range(3):
-        c = cor[..., k]
-        np.multiply(wx, px[..., k], c)
-        c += wy * py[..., k]
-        c += origin[..., k]
+    along = along / dist
+    across = across / dist
+    wx = bx * along - by * across               # (wx, wy) = along u + across perp(u)
+    wy = by * along + bx * across
+    cor = origin + wx[..., None] * x_axis + wy[..., None] * y_axis
     return cor, gap
 
 
@@ -370,6 +212,6 @@ def cors_from_markers(points, flexion_frames, has_cor, offsets, bone_lengths):
         for k in range(n - 1, -1, -1):
             if has_cor[k]:
                 cors[:, k], gap[:, k] = cor_in_plane(
-                    cors[:, k + 1], np.ascontiguousarray(planes[:, k]),
+                    cors[:, k + 1], planes[:, k],
                     flexion_frames[:, k, :3, 3], offsets[k], bone_lengths[k])
     return cors, gap

@@ -141,10 +141,9 @@ def _rules(rules):
     return _floats(np.stack([rules.free_a, rules.fixed_a, rules.free_b, rules.fixed_b]))
 
 
-def _twist(turn):
-    """(G, C) complex turns exp(-i alpha) -> (C, G, 2) of their real and imaginary parts."""
-    turn = np.asarray(turn).T
-    return _floats(np.stack([turn.real, turn.imag], axis=-1))
+def _twist(alpha):
+    """Twists alpha (C, G) (rad) -> (C, G, 2): ``cos alpha, -sin alpha``."""
+    return _floats(np.stack([np.cos(alpha), -np.sin(alpha)], axis=-1))
 
 
 def kernel_constants(hand, calibration, refinements: int, cor_order: str,
@@ -184,11 +183,11 @@ def kernel_constants(hand, calibration, refinements: int, cor_order: str,
     marker_sq = np.zeros((n_c, n_g))
     difference = np.zeros((n_c, n_g))
     difference_up = np.zeros((n_c, n_g))
-    for g, radii in hand.cor_steps:
-        marker_sq[:, g] = radii.marker_sq
-        difference[:, g] = radii.difference
-    for g, rows, radii in hand.proximal_steps:
-        difference_up[rows, g] = radii.difference
+    for step in hand.cor_steps:
+        marker_sq[step.rows, step.group] = step.radii.marker_sq
+        difference[step.rows, step.group] = step.radii.difference
+    for step in hand.proximal_steps:
+        difference_up[step.rows, step.group] = step.radii.difference
     # The active pass's gap slots: the surface pass is distal to proximal.
     order = cor_order if refinements else 'distal'
     n_lm = len(hand.needed[0])
@@ -205,8 +204,8 @@ def kernel_constants(hand, calibration, refinements: int, cor_order: str,
         surface_origin=_floats(surface_origin), R_surface=_floats(hand.R_surface),
         R_skeletal=_floats(hand.R_skeletal), o_skeletal=_floats(hand.o_skeletal),
         found_first=_bools(~hand.skeletal_from_cor), base_point=_ints(hand.base_point),
-        twist_a=_twist(chains._turn_a), twist_b=_twist(chains._turn_b),
-        one=_floats(chains._one), surface_rules=_rules(hand.surface_rules),
+        twist_a=_twist(chains.alpha_first), twist_b=_twist(chains.alpha_after),
+        one=_floats(chains.one_dof), surface_rules=_rules(hand.surface_rules),
         surface_locked=_bools(hand.surface_rules.locked),
         skeletal_rules=_rules(hand.skeletal_rules),
         skeletal_locked=_bools(hand.skeletal_rules.locked),
