@@ -104,7 +104,7 @@ def check_marker_units(markers):
     if not (edge > MAX_PLAUSIBLE_CLUSTER_EDGE ** 2).any():
         return
     edge = np.sqrt(edge[np.isfinite(edge)])
-    if np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE:
+    if edge.size and np.median(edge) > MAX_PLAUSIBLE_CLUSTER_EDGE:
         raise ValueError(
             f'markers: the BH cluster edge BH0-BHx is {np.median(edge):.1f} "m"; the data '
             'look like millimetres given as metres (scale them by 0.001), or the markers '
@@ -953,6 +953,7 @@ class HandPipeline:
         X : ndarray, shape (N, 25, 3)
             The same markers in right-hand-normalised {BH}.
         bh_valid : ndarray of bool, shape (N,)
+            Whether {BH} is defined in each frame.
 
         Returns
         -------

@@ -100,7 +100,7 @@ def test_pipeline_rejects_millimetres_for_one_frame_and_a_batch(s1):
 
 
 def test_copied_pipeline_gives_the_same_results(s1):
-    """A pickled or deep-copied pipeline (scratch arrays are per object) computes the same."""
+    """A pickled or deep-copied pipeline computes the same (no call leaves state behind)."""
     pipe = HandPipeline(identify(s1.markers, s1.hand_length, offsets=s1.offsets))
     trial = simulate('D2', duration=0.2, rate=100.0, noise=0.0005, seed=3)
     frame, batch = trial.markers[5], trial.markers[:12]

@@ -19,7 +19,7 @@ The compiled per-frame kernel of the closed form: markers -> everything ``HandRe
 This is the fast path of ``pipeline.HandPipeline`` (``refine_steps=0``), compiled by numba
 through ``hand_kinematics.compiled``. The numpy code (``pipeline._StackedHand``,
 ``kinematics.stacked``, ``kinematics.frames``, ``kinematics.joint_centres``) stays the
-readable reference; this module is the same arithmetic written one frame and one chain at a
+readable reference; this module is the same maths written one frame and one chain at a
 time, on scalars, and a test holds the two equal to 1e-9 (``test/test_kernel.py``). Units:
 metres and radians.
 
@@ -40,7 +40,7 @@ The chains are the padded layout of ``kinematics.stacked`` (C chains of G groups
 pads in front), and every per-calibration number is precomputed once in a
 ``KernelConstants`` (``kernel_constants``). Rotations are held as their three rows (columns =
 frame axes), and each elementary rotation turns a pair of coordinates of a stack of row
-vectors, as in ``StackedChains.inverse``.
+vectors (``StackedChains.inverse`` multiplies the same rotations as 3x3 matrices).
 
 Calibrations with tilted joint axes give the kernel their model markers (``hats`` of
 ``solve``), computed by the numpy model (``Refiner.model_markers``) between the kernel's two

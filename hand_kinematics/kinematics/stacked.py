@@ -277,7 +277,7 @@ class StackedChains:
 
     def angle_rules(self, theta_offsets, locked=None):
         """
-        Return the ``AngleRules`` ``(free_a, fixed_a, free_b, fixed_b)`` (C, G) of ``inverse``.
+        Return the ``AngleRules`` of ``inverse`` for given theta offsets and locked rows.
 
         A raw angle is ``atan2(...) * free + fixed``: free = 1 and fixed = 0 for a solved
         row, free = 0 and fixed = theta offset for a locked row (q = 0), both 0 where the
@@ -289,6 +289,10 @@ class StackedChains:
             D-H angle offsets (rad) per chain.
         locked : sequence of iterable of int, optional
             Locked rows per chain.
+
+        Returns
+        -------
+        AngleRules
 
         """
         locked = [()] * self.n_chains if locked is None else locked
