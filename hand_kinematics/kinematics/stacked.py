@@ -171,7 +171,7 @@ def in_frame(vectors, R):
     ndarray, shape (..., 3)
 
     """
-    return np.einsum('...i,...ij->...j', vectors, R)
+    return (vectors[..., None, :] @ R)[..., 0, :]
 
 
 def _angle(u, free, fixed):
