@@ -106,14 +106,9 @@ class ChainInverse(NamedTuple):
     origin: np.ndarray
 
 
-def rx(alpha):
-    """Return the rotation Rx(alpha), shape (3, 3) (same entries as ``dh_transform``)."""
-    return rot_x(alpha)
-
-
 def rot_x(alpha):
     """
-    Return the rotations about x by ``alpha``.
+    Return the rotations about x by ``alpha`` (the entries of ``dh.dh_transform``).
 
     Parameters
     ----------
