@@ -696,6 +696,29 @@ def _plane_rows(frames):
     return frames.swapaxes(-1, -2)[..., :2, :]
 
 
+def _left_out(implausible, q, cors_bh, cor_frames, hat_bh, skel_d):
+    """
+    Return copies of the per-digit outputs without the ``implausible`` digits (N, 5).
+
+    Their joint angles, CoRs, joint frames and model markers become NaN and their skeletal
+    offsets 0, as for a digit whose markers are missing.
+    """
+    q, cors_bh, cor_frames, hat_bh, skel_d = (
+        a.copy() for a in (q, cors_bh, cor_frames, hat_bh, skel_d))
+    for c, digit in enumerate(DIGITS):
+        rows = implausible[:, c]
+        if rows.any():
+            idx = DIGIT_INDEX[digit]
+            joints = np.arange(idx.joint_slice.start, idx.joint_slice.stop)
+            q[np.ix_(rows, joints)] = np.nan
+            skel_d[rows, idx.joint_slice] = 0.0
+            slots = [s for s in idx.cor_slots if s >= 0]
+            cors_bh[np.ix_(rows, slots)] = np.nan
+            cor_frames[np.ix_(rows, slots)] = np.nan
+            hat_bh[np.ix_(rows, list(idx.needed))] = np.nan
+    return q, cors_bh, cor_frames, hat_bh, skel_d
+
+
 class HandPipeline:
     """
     Map marker frames to joint angles, CoRs and the validation error with a calibration.
@@ -724,13 +747,13 @@ class HandPipeline:
         made invalid (``HandResult.implausible``): markers of another body, a wrong label
         map. Default ``PLAUSIBILITY_LIMIT``; None keeps every digit (no gate).
     kernel : {'auto', 'numba', 'numpy'}
-        Which implementation runs the closed form (``refine_steps=0``; the refinement and
-        the tilted-axes model use the refinement's own kernel unless ``'numpy'``, see
-        ``refinement.Refiner``): the compiled kernel
-        (``kinematics.kernel``, equal to the reference to 1e-9, much faster) or the numpy
-        reference. ``'auto'`` (default) takes the kernel when ``compiled.kernel_available()``
-        and ``refine_steps`` is 0; ``'numba'`` insists on it (ValueError where it cannot
-        run). The kernel is compiled, or loaded from numba's cache, here at construction
+        Which implementation runs the closed form and the refinement: the compiled kernels
+        (``kinematics.kernel``, ``kinematics.refine_kernel``; equal to the reference to 1e-9,
+        much faster) or the numpy reference. With ``refine_steps`` the kernel's closed form
+        (gated) starts the refinement kernel; the tilted-axes model is the refinement's
+        (``refinement.Refiner``). ``'auto'`` (default) takes the kernels when
+        ``compiled.kernel_available()``; ``'numba'`` insists on them (ValueError where they
+        cannot run). They are compiled, or loaded from numba's cache, here at construction
         (``warm_up``), not on the first frame. The one that runs is ``self.kernel``.
 
     """
@@ -774,14 +797,10 @@ class HandPipeline:
         self._hand = _StackedHand(calibration)
         self._palm_template = np.asarray(calibration.palm_template, dtype=float)
         self._constants = None
-        if kernel == 'numba':
-            if self.refine_steps:
-                raise ValueError("kernel='numba' runs the closed form only (refine_steps=0), "
-                                 f'got refine_steps={self.refine_steps}')
-            if not kernel_available():
-                raise ValueError("kernel='numba' but the compiled kernel is unavailable: "
-                                 f'{kernel_unavailable_reason()}')
-        use_kernel = kernel != 'numpy' and not self.refine_steps and kernel_available()
+        if kernel == 'numba' and not kernel_available():
+            raise ValueError("kernel='numba' but the compiled kernel is unavailable: "
+                             f'{kernel_unavailable_reason()}')
+        use_kernel = kernel != 'numpy' and kernel_available()
         #: The implementation that runs: ``'numba'`` (the kernel) or ``'numpy'``.
         self.kernel = 'numba' if use_kernel else 'numpy'
         if use_kernel:
@@ -831,7 +850,8 @@ class HandPipeline:
             raise ValueError(f'markers: expected shape (N, {len(LANDMARKS)}, 3), '
                              f'got {np.shape(markers)}')
         if self._constants is not None:
-            return self._process_kernel(m)
+            closed = self._process_kernel(m)
+            return closed if self._refiner is None else self._refined(m, closed)
         check_marker_units(m)
         if len(m) <= self.CHUNK:
             return self._process(m)
@@ -900,26 +920,46 @@ class HandPipeline:
                     errors[np.ix_(rows, cols)] = closed_errors[np.ix_(rows, cols)]
             implausible |= self._implausible(errors, closed.gap, digit_valid & ~implausible)
         if implausible.any():
-            q, cors_bh, cor_frames, hat_bh, skel_d = (
-                a.copy() for a in (q, cors_bh, cor_frames, hat_bh, skel_d))
             digit_valid = digit_valid & ~implausible
-            for c, digit in enumerate(DIGITS):
-                rows = implausible[:, c]
-                if rows.any():
-                    idx = DIGIT_INDEX[digit]
-                    joints = np.arange(idx.joint_slice.start, idx.joint_slice.stop)
-                    q[np.ix_(rows, joints)] = np.nan
-                    skel_d[rows, idx.joint_slice] = 0.0
-                    slots = [s for s in idx.cor_slots if s >= 0]
-                    cors_bh[np.ix_(rows, slots)] = np.nan
-                    cor_frames[np.ix_(rows, slots)] = np.nan
-                    hat_bh[np.ix_(rows, list(idx.needed))] = np.nan
+            q, cors_bh, cor_frames, hat_bh, skel_d = _left_out(
+                implausible, q, cors_bh, cor_frames, hat_bh, skel_d)
         return HandResult(fitted=self._refiner is not None,
                           q=q, Q=closed.Q, cors=from_bh(cors_bh, bh2w, side),
                           cor2bh=cor_frames, markers_hat=from_bh(hat_bh, bh2w, side),
                           errors=errors, bh2w=bh2w, bh_valid=bh_valid, digit_valid=digit_valid,
                           gap=closed.gap, skeletal_d=skel_d, cor_gap=closed.cor_gap,
                           implausible=implausible)
+
+    def _refined(self, m, closed):
+        """
+        Refine the kernel's closed form (a gated ``HandResult``) of frames ``m`` (N, 25, 3).
+
+        The same steps as the numpy path of ``_process``: the digits the closed form's gate
+        left out stay out and keep its errors; the refined errors are gated again.
+        """
+        side = self.calibration.side
+        valid = closed.digit_valid                  # already without the implausible digits
+        with np.errstate(invalid='ignore', divide='ignore'):
+            X = to_bh(m, closed.bh2w, side)
+            q, cors_bh, cor_frames, hat_bh, skel_d, bh2w, X = self._refiner.refine(
+                X, closed.q, valid, closed.bh2w, self.refine_steps)
+        errors = norm3(hat_bh - X)
+        implausible = closed.implausible.copy()
+        for c, digit in enumerate(DIGITS):
+            rows = implausible[:, c]
+            if rows.any():
+                cols = list(DIGIT_INDEX[digit].needed)
+                errors[np.ix_(rows, cols)] = closed.errors[np.ix_(rows, cols)]
+        implausible |= self._implausible(errors, closed.gap, valid)
+        if implausible.any():
+            valid = valid & ~implausible
+            q, cors_bh, cor_frames, hat_bh, skel_d = _left_out(
+                implausible, q, cors_bh, cor_frames, hat_bh, skel_d)
+        return HandResult(fitted=True, q=q, Q=closed.Q, cors=from_bh(cors_bh, bh2w, side),
+                          cor2bh=cor_frames, markers_hat=from_bh(hat_bh, bh2w, side),
+                          errors=errors, bh2w=bh2w, bh_valid=closed.bh_valid,
+                          digit_valid=valid, gap=closed.gap, skeletal_d=skel_d,
+                          cor_gap=closed.cor_gap, implausible=implausible)
 
     def _implausible(self, errors, gap, digit_valid, closed_form=False):
         """

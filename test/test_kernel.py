@@ -19,7 +19,9 @@ The compiled kernel (``kinematics.kernel``) equals the numpy reference to 1e-9.
 Every ``HandResult`` field is compared (NaN at the same places, booleans equal) on seeded
 simulator trials of both sides with noise, frames with missing markers, invalid digits,
 degenerate BH clusters and implausible digits, for every model variant: thumb DoF, palm arc,
-{BH} fit, CoR order, 0-3 refinements, the plausibility gate, calibrations from
+{BH} fit, CoR order, 0-3 refinements, the plausibility gate, the Gauss-Newton refinement
+(``refine_steps``: the kernel's closed form then the refinement kernel, against the numpy
+closed form and refinement), calibrations from
 ``identify_reference`` (with and without a dynamic ``d(q)`` fit) and from
 ``subject.identify_subject`` (with its tilted joint axes, whose model markers the numpy
 model supplies between the kernel's two halves, and with the tilts removed). Single frames
@@ -149,6 +151,16 @@ def test_refinements_orders_and_gate(side):
                         plausibility_limit=limit)
 
 
+@pytest.mark.parametrize('index', [0, 1, 2, 4, 7])
+def test_refined_model_variants(index):
+    """The refinement on the kernel's closed form == the numpy closed form and refinement."""
+    side, kw = VARIANTS[index]
+    cal = calibrate(side, SEED + 10 * index, **dict(kw))
+    markers = trial_markers(side, SEED + 10 * index + 7, frames=24)
+    for steps in (1, 3):
+        compare(cal, markers, f'{side} {kw} refined {steps}', single=2, refine_steps=steps)
+
+
 def test_random_poses_many_seeds():
     """Random poses (ROM, protocol tasks) of several seeds, in one long parallel batch."""
     cal = calibrate('right', SEED + 200)
@@ -213,6 +225,8 @@ def test_motion_calibration_tilted(motion_calibration):
     trial = simulate('D2', duration=2.0, rate=20.0, noise=0.0004, seed=SEED + 310,
                      subject=subject)
     compare(cal, damaged(trial.markers, np.random.default_rng(0)), 'tilted')
+    compare(cal, damaged(trial.markers[:16], np.random.default_rng(2)), 'tilted, refined',
+            single=2, refine_steps=3)
 
 
 def test_motion_calibration_without_tilts(motion_calibration):
@@ -242,10 +256,9 @@ def test_kernel_option():
     for bad in ('fast', 'NUMBA', None, 1):
         with pytest.raises(ValueError, match='kernel'):
             HandPipeline(cal, kernel=bad)
-    with pytest.raises(ValueError, match='refine_steps'):
-        HandPipeline(cal, kernel='numba', refine_steps=2)
-    # The refinement is not in the kernel: 'auto' runs the reference then.
-    assert HandPipeline(cal, refine_steps=1).kernel == 'numpy'
+    # The refinement runs on the kernel's closed form ('auto' takes it too).
+    assert HandPipeline(cal, refine_steps=1).kernel == 'numba'
+    assert HandPipeline(cal, kernel='numba', refine_steps=2).kernel == 'numba'
     assert HandPipeline(cal).kernel == 'numba'
     HandPipeline(cal, kernel='numpy').warm_up()          # a no-op
 
