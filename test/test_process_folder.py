@@ -18,7 +18,8 @@
 
 Seeded simulated trials of one right hand (CSV and a rosbag2 folder) are processed with
 ``--jobs 2``; each result is checked against the simulator's truth. A folder that also holds
-a left-hand trial, or another subject's, is refused before anything is written.
+a left-hand trial, or another subject's, is refused before anything is written; so is one
+trial (``process`` and ``report``) of the other hand than its calibration's.
 """
 
 import csv
@@ -164,6 +165,53 @@ def test_mixed_hands_are_refused_before_anything_is_written(work, tmp_path, caps
     assert tree(tmp_path) == before
     assert sorted(os.listdir(out)) == ['a.csv']
     assert not bags.exists()      # the bag folder this run would have made is gone too
+
+
+@pytest.fixture(scope='module')
+def left(tmp_path_factory):
+    """Return a left-hand calibration and a left-hand trial (and its truth)."""
+    d = tmp_path_factory.mktemp('left')
+    assert main(['simulate', '--task', 'S1', '--side', 'left', '--duration', '0.5', '--rate',
+                 '50', '--seed', '4', '--output', str(d / 's1.csv')]) == 0
+    assert main(['identify', '--reference', str(d / 's1.csv'), '--side', 'left',
+                 '--hand-length', '0.1838', '--output', str(d / 'cal.yaml')]) == 0
+    trial = simulate('D2', side='left', duration=1.0, rate=RATE, seed=8)
+    write_marker_csv(d / 'l.csv', trial.time, trial.markers)
+    return d, trial
+
+
+def test_one_trial_of_the_other_hand_is_refused(work, left, tmp_path, capsys):
+    _, trials, _ = work
+    d, trial = left
+    right = trials / 'a.csv'
+    out = tmp_path / 'a_result.csv'
+    out.write_text('an earlier result\n')
+    bag = tmp_path / 'bag'
+    before = tree(tmp_path)
+    status, stdout, err = run_tool(capsys, 'process', '--calibration', d / 'cal.yaml',
+                                   '--input', right, '--output', out, '--bag', bag,
+                                   '--format', 'csv', 'trc')
+    assert status == 2
+    assert len(err.strip().splitlines()) == 1, err
+    assert f'{right}: this trial is of a right hand' in err
+    assert f'the calibration {d / "cal.yaml"} is of a left hand' in err
+    assert 'nothing was written' in err and 'Traceback' not in err
+    assert stdout == ''
+    assert tree(tmp_path) == before and not bag.exists()
+    # `report` of that trial with that calibration: the same refusal, no page.
+    pages = tmp_path / 'pages'
+    status, _, err = run_tool(capsys, 'report', '--calibration', d / 'cal.yaml', '--trial',
+                              right, '--output', pages)
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert 'this trial is of a right hand' in err and 'is of a left hand' in err
+    assert not pages.exists()
+    # The left trial with the left calibration is processed (against the simulator's truth).
+    status, _, err = run_tool(capsys, 'process', '--calibration', d / 'cal.yaml',
+                              '--input', d / 'l.csv', '--output', out)
+    assert status == 0, err
+    result = read_result_csv(out)
+    idx = [JOINTS.index(j) for j in FINGER_FLEX]
+    assert np.degrees(np.abs(result['q'][:, idx] - trial.q[:, idx])).max() < 0.5
 
 
 def test_folder_errors_are_one_line(work, tmp_path, capsys):

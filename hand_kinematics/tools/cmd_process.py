@@ -651,7 +651,11 @@ class TrialJob(NamedTuple):
     show_progress : bool or None
         None: bars on a terminal; False: none (worker processes).
     check_hand : bool
-        Refuse, before writing anything, a trial that is not of the calibration's hand.
+        Refuse, before writing anything, a trial that does not fit the calibration: the
+        other hand, another palm, most frames implausible (a folder of trials).
+    check_side : bool
+        Refuse, before writing anything, a trial of the other hand (one trial: another palm
+        or implausible frames are reported, not refused).
 
     """
 
@@ -662,6 +666,7 @@ class TrialJob(NamedTuple):
     options: TrialOptions
     show_progress: Optional[bool] = None
     check_hand: bool = False
+    check_side: bool = False
 
 
 class TrialSummary(NamedTuple):
@@ -729,17 +734,22 @@ def process_trial(job: TrialJob) -> TrialOutcome:
     Process one trial and write its result CSV (and bag); the work of one worker.
 
     With ``job.check_hand`` a trial that does not fit the calibration (the other hand, another
-    palm, most frames implausible) is not written: its summary's ``problem`` says why.
+    palm, most frames implausible), with ``job.check_side`` a trial of the other hand, is not
+    written: its summary's ``problem`` says why.
     """
     opt = job.options
     cal, time, markers, result = load_trial(
         opt.calibration, job.path, opt.label_map, opt.topic, opt.refine_steps,
         opt.plausibility_limit, opt.label_prefix, job.show_progress)
     verdict = plausibility(result, opt.plausibility_limit)
-    if job.check_hand:
+    if job.check_hand or job.check_side:
         problem = hand_problem(job.name, markers, result, cal.palm_template, cal.side)
-        text = (problem.message if problem is not None
-                else f'{job.name}: {verdict.message()}' if verdict.fails else None)
+        if job.check_hand:
+            text = (problem.message if problem is not None
+                    else f'{job.name}: {verdict.message()}' if verdict.fails else None)
+        else:
+            text = (problem.message if problem is not None and problem.kind == 'other hand'
+                    else None)
         if text is not None:
             return TrialOutcome(trial_summary(job.name, result, text), '', verdict)
     write_formats(format_paths(job.output, opt.formats), time, markers, result, cal,
@@ -1038,21 +1048,36 @@ def run_folder(args: argparse.Namespace) -> int:
     return 0
 
 
+def other_hand_error(problem: str, calibration, side: str) -> str:
+    """Return the one-line error for a trial (``problem`` names it) of the other hand."""
+    return (f'{problem}; the calibration {calibration} is of a {side} hand, nothing was '
+            'written: process each hand with its own calibration')
+
+
 def run(args: argparse.Namespace) -> int:
     """
     Process, write the result CSV (and the bag) and print the summary.
 
     A folder of trials: :func:`run_folder`. Returns 0, or 2 when most frames do not fit the
     hand (the CSV and bag are written first).
+
+    Raises
+    ------
+    ValueError
+        A trial of the other hand than the calibration's (nothing is written).
+
     """
     if is_trial_folder(args.input):
         return run_folder(args)
     if args.bag:
         check_bag_options(args)
         check_new_bag(args.bag)  # refused before any work
-    job = TrialJob(Path(args.input).stem, str(args.input), str(args.output), args.bag,
-                   TrialOptions.from_args(args))
+    job = TrialJob(str(args.input), str(args.input), str(args.output), args.bag,
+                   TrialOptions.from_args(args), check_side=True)
     outcome = process_trial(job)
+    if outcome.summary.problem:
+        cal = load_calibration(args.calibration)
+        raise ValueError(other_hand_error(outcome.summary.problem, args.calibration, cal.side))
     print(outcome.report)
     for fmt, path in format_paths(args.output, job.options.formats).items():
         print(f'{"result" if fmt == "csv" else fmt}: {path}')

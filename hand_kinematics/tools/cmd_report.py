@@ -34,9 +34,9 @@ Pages (``docs/report.md``), in ``--output`` (created if needed):
   surface angles, so its page has no q-Q plot).
 
 Every input is read and every page built before anything is written; each page is then
-written atomically. A bad input (a corrupt calibration, an unreadable trial, markers that do
-not fit the hand, two inputs with the same page name) is a one-line error with status 2, and
-no page, old or new, is touched.
+written atomically. A bad input (a corrupt calibration, an unreadable trial, a trial of the
+other hand, markers that do not fit the hand, two inputs with the same page name) is a
+one-line error with status 2, and no page, old or new, is touched.
 """
 
 import argparse
@@ -105,14 +105,19 @@ def _check_names(inputs) -> None:
 def _process(pipeline, path, args, limit):
     """Read and process one marker trial; return its ``TrialData``."""
     from hand_kinematics.io import LabelFile, load_label_file, read_markers
+    from hand_kinematics.protocol import hand_problem
     from hand_kinematics.report import trial_from_result
-    from hand_kinematics.tools.cmd_process import plausibility
+    from hand_kinematics.tools.cmd_process import other_hand_error, plausibility
     labels = load_label_file(args.label_map) if args.label_map else LabelFile(None)
     prefix = args.label_prefix or labels.label_prefix or ''
     time, markers = read_markers(path, labels.label_map, args.topic, prefix)
     if not len(time):
         raise ValueError(f'{path}: no frames')
     result = pipeline.process(markers)
+    cal = pipeline.calibration
+    problem = hand_problem(str(path), markers, result, cal.palm_template, cal.side)
+    if problem is not None and problem.kind == 'other hand':
+        raise ValueError(other_hand_error(problem.message, args.calibration, cal.side))
     verdict = plausibility(result, limit)
     if verdict.fails:
         raise ValueError(f'{path}: {verdict.message()}')
