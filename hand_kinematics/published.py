@@ -228,14 +228,35 @@ def transform_poses_from_result(
         if not finite.all():
             slots = [c for c, ok in zip(slots, finite) if ok]
             frames = frames[np.concatenate(([True], finite))]
+    if _POSE_ROWS is not None:
+        return tuple(slots), _POSE_ROWS(frames)
     poses = np.empty((len(frames), 7))
     poses[:, :3] = frames[:, :3, 3]
     poses[:, 3:] = quaternions_from_matrices(frames[:, :3, :3])
     return tuple(slots), poses
 
 
+def _compiled_pose_rows():
+    """Return ``kinematics.tf_kernel.pose_rows`` where the kernel loads, else None."""
+    from hand_kinematics.compiled import kernel_available
+    if not kernel_available():
+        return None
+    from hand_kinematics.kinematics.tf_kernel import pose_rows
+    return pose_rows
+
+
+#: The compiled pose rows of ``transform_poses_from_result`` (None: the numpy reference).
+_POSE_ROWS = _compiled_pose_rows()
+
+
+def warm_up_poses() -> None:
+    """Compile (or load from numba's cache) the pose rows now, not on the first frame."""
+    if _POSE_ROWS is not None:
+        _POSE_ROWS(np.eye(4)[None])
+
+
 __all__ = [
     'active_prefix', 'COLOURS', 'DEFAULT_FRAME', 'DIGIT_COR_INDICES', 'DIGIT_JOINT_SLICES',
     'marker_error_kind', 'NODE_NAME', 'node_topics', 'NodeTopics', 'quaternions_from_matrices',
-    'SIZES', 'transform_poses_from_result', 'valid_joint_mask',
+    'SIZES', 'transform_poses_from_result', 'valid_joint_mask', 'warm_up_poses',
 ]

@@ -27,8 +27,8 @@ callback's next ``publish`` then raises ``RCLError`` (publisher's context is inv
 the Python SIGINT handler raises ``KeyboardInterrupt`` anywhere, also inside ``finally``.
 Under a marker stream the node is nearly always in a callback, so that happened in most
 stops (issue 11). Here rclpy is initialised without its signal handlers; SIGINT and SIGTERM
-only set a flag (:class:`StopRequest`) that the spin loop checks between callbacks (its
-wait is at most :data:`STOP_POLL` s), so the node is destroyed and the context shut down
+only set a flag (:class:`StopRequest`) that the spin loop checks every :data:`STOP_POLL` s,
+between callbacks, so the node is destroyed and the context shut down
 after the last callback has returned: no traceback, exit code 0. Further signals, while
 stopping and until the process ends, are ignored (after the node is destroyed, with
 ``SIG_IGN``: Python's finalisation would put back the default action, termination). A
@@ -46,6 +46,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 __all__ = ['events_executor', 'FATAL_ERRORS', 'STOP_POLL', 'StopRequest', 'run_node']
 
@@ -147,8 +148,12 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
             return 1
         executor = make_executor()
         executor.add_node(node)
+        # The executor runs callbacks in its own loop for STOP_POLL s at a time: Python's
+        # loop is re-entered ten times a second, not after every callback (at 1 kHz of
+        # markers that lowered the p99 latency, docs/node.md "Rates and latency").
+        never = Future()
         while not stop.requested and rclpy.ok():
-            executor.spin_once(timeout_sec=STOP_POLL)
+            executor.spin_until_future_complete(never, timeout_sec=STOP_POLL)
         if stop.requested:
             node.get_logger().info(f'{stop.signal_name}: stopping')
     except (KeyboardInterrupt, ExternalShutdownException):

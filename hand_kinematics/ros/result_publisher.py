@@ -45,6 +45,7 @@ from typing import Callable, Optional, Tuple
 from hand_kinematics.calibration import Calibration
 from hand_kinematics.model.names import CORS, prefixed_joint_names
 from hand_kinematics.pipeline import HandResult, model_forward
+from hand_kinematics.published import warm_up_poses
 from hand_kinematics.ros import conversions
 from hand_kinematics.ros.templates import JointStateTemplate, TemplateCache, TFMessageTemplate
 from hand_kinematics.ros.tf import (
@@ -85,6 +86,7 @@ class ResultPublisher:
         self._fk: Optional[UrdfForwardKinematics] = None
         self._last_estimated = -np.inf
         self.set_prefix(prefix)
+        warm_up_poses()
 
     @property
     def prefix(self) -> str:

@@ -31,6 +31,8 @@ origins are ``xyz`` and ``rpy`` (``R = Rz(yaw) Ry(pitch) Rx(roll)``), axes unit 
 from typing import Dict, List, Sequence
 import xml.etree.ElementTree as ET
 
+from hand_kinematics.compiled import kernel_available
+from hand_kinematics.kinematics import tf_kernel
 import numpy as np
 
 __all__ = ['UrdfForwardKinematics']
@@ -136,6 +138,16 @@ class UrdfForwardKinematics:
                         for d in range(1, int(depths.max(initial=0)) + 1)]
         self._rows = np.array([frame_of[link] for link in links], dtype=int)
         self._n = len(order)
+        # The compiled path (kinematics.tf_kernel), compiled or loaded from the cache now.
+        self._compiled = None
+        if kernel_available():
+            moving = np.full(self._n, -1, dtype=np.int64)
+            moving[self._moving] = np.arange(len(self._moving))
+            self._compiled = (self._columns.astype(np.int64), moving,
+                              np.ascontiguousarray(self._origins),
+                              np.ascontiguousarray(self._terms), parents.astype(np.int64),
+                              self._rows.astype(np.int64))
+            self(np.zeros(len(joints)))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """
@@ -151,6 +163,13 @@ class UrdfForwardKinematics:
         ndarray, shape (len(links), 4, 4)
 
         """
+        if self._compiled is not None:
+            return tf_kernel.urdf_frames(np.ascontiguousarray(q, dtype=np.float64),
+                                         *self._compiled)
+        return self.reference(q)
+
+    def reference(self, q: np.ndarray) -> np.ndarray:
+        """Return the same poses as calling the object, by the numpy reference."""
         angles = np.asarray(q, dtype=float)[self._columns]
         weights = self._weights
         np.sin(angles, out=weights[:, 1])
