@@ -81,6 +81,12 @@ def _digit_index(digit):
 
 DIGIT_INDEX = {d: _digit_index(d) for d in DIGITS}
 
+#: (5, R) landmark indices each digit needs (``DigitIndex.needed``, ``DIGITS`` order), a
+#: shorter row padded with its own first index (a max over a row is unchanged).
+_NEEDED_ROWS = np.array([DIGIT_INDEX[d].needed + DIGIT_INDEX[d].needed[:1] * (
+    max(len(DIGIT_INDEX[e].needed) for e in DIGITS) - len(DIGIT_INDEX[d].needed))
+    for d in DIGITS])
+
 #: Landmarks the model reconstructs (X-hat): every chain marker (BT0 included).
 RECONSTRUCTED = tuple(LANDMARKS[i] for d in DIGITS for i in DIGIT_INDEX[d].marker_idx
                       if i >= 0)
@@ -972,8 +978,8 @@ class HandPipeline:
         if self.plausibility_limit is None:
             return out
         with np.errstate(invalid='ignore'):
-            worst = np.stack([np.nanmax(np.nan_to_num(errors[:, list(DIGIT_INDEX[d].needed)]),
-                                        axis=1) for d in DIGITS], axis=1)
+            # The largest error of each digit's markers, a missing (NaN) one counting 0.
+            worst = np.nan_to_num(errors)[:, _NEEDED_ROWS].max(axis=2)
             if closed_form:
                 worst = np.fmax(worst, np.nan_to_num(gap))
         return digit_valid & (worst > self.plausibility_limit)
