@@ -30,9 +30,14 @@ Usage in a kernel module::
         ...
 
 ``jit`` compiles with ``nopython=True, cache=True, fastmath=False`` (results must equal the
-reference to 1e-9), ``jit(parallel=True)`` for a ``prange`` batch. Where numba is unavailable
-``jit`` returns the function unchanged; callers check :func:`kernel_available` and use the
-numpy reference instead of calling an uncompiled kernel.
+reference to 1e-9) and ``error_model='numpy'`` (a division by zero gives inf or NaN as in
+the numpy reference, instead of raising: no zero test before every division, about 6 % of
+the closed form's time, bit-identical results), ``jit(parallel=True)`` for a ``prange``
+batch. numba's cache is keyed on a kernel module's source, not on these options: after
+changing them in a source tree, delete the kernels' ``__pycache__/*.nbi`` and ``*.nbc``.
+Where numba is unavailable ``jit`` returns the function unchanged; callers check
+:func:`kernel_available` and use the numpy reference instead of calling an uncompiled
+kernel.
 """
 
 import logging
@@ -100,5 +105,6 @@ def jit(function: Optional[Callable] = None, *, parallel: bool = False):
     def wrap(f):
         if _NUMBA is None:
             return f
-        return _NUMBA.njit(cache=True, fastmath=False, parallel=parallel, nogil=True)(f)
+        return _NUMBA.njit(cache=True, fastmath=False, error_model='numpy',
+                           parallel=parallel, nogil=True)(f)
     return wrap if function is None else wrap(function)
