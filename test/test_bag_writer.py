@@ -45,6 +45,7 @@ import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer  # noqa: I100
 from rosbags.typesys import get_typestore, Stores
 from test_rosbag import _marker  # noqa: I100 - the MarkerArray builder of the reader's tests
+from tool_helpers import run_tool
 
 STORE = get_typestore(Stores.ROS2_KILTED)
 RATE = 50.0
@@ -84,12 +85,6 @@ def read_bag(path):
 
 def ns_of(stamp):
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def run_tool(capsys, *argv):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 @pytest.fixture(scope='module')

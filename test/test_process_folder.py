@@ -35,15 +35,10 @@ import numpy as np
 import pytest
 
 from test_bag_writer import read_bag, write_marker_bag  # noqa: I100
+from tool_helpers import run_tool
 
 RATE = 50.0
 FINGER_FLEX = [j for j in JOINTS if j.endswith(('_pip_flex', '_dip_flex'))]
-
-
-def run_tool(capsys, *argv):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 def tree(folder):

@@ -34,6 +34,7 @@ from hand_kinematics.report import SECTIONS
 from hand_kinematics.tools.cli import _COMMANDS, main
 import numpy as np
 import pytest
+from tool_helpers import run_tool
 import yaml
 
 HL = '0.1838'
@@ -87,12 +88,6 @@ class Page(HTMLParser):
 
 def read_page(path):
     return Page(Path(path).read_text(encoding='utf-8'))
-
-
-def run_tool(capsys, *argv):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 @pytest.fixture(scope='module')

@@ -33,18 +33,12 @@ from hand_kinematics.refinement import DEFAULT_ITERATIONS
 from hand_kinematics.tools.cli import _COMMANDS, main
 import numpy as np
 import pytest
+from tool_helpers import run_tool
 
 EZC3D_REASON = 'ezc3d is not installed (the project venv has it: scripts/setup_venv.sh)'
 
 HL = '0.1838'
 FINGER_FLEX = [j for j in JOINTS if j.endswith(('_pip_flex', '_dip_flex'))]
-
-
-def run_tool(capsys, *argv):
-    """Run the tool in-process; return (status, stdout, stderr)."""
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 @pytest.fixture(scope='module')

@@ -36,6 +36,7 @@ from hand_kinematics.tools.cli import build_parser, main
 from hand_kinematics.tools.cmd_identify import resolve_method
 import numpy as np
 import pytest
+from tool_helpers import run_tool
 
 #: The simulated person: bones 8 % off the table (per bone), offsets 2 mm off the defaults.
 SUBJECT = random_subject(5, bone_sd=0.08, offset_sd=0.002)
@@ -46,13 +47,6 @@ NOISE = 0.0003
 PROTOCOL = (('MCP', 7.0), ('CURL', 9.0), ('SPREAD', 4.0), ('THUMB', 5.0))
 #: Dynamic frames that enter the bundle adjustment (of 1254 recorded): exercises --max-frames.
 MAX_FRAMES = 900
-
-
-def run_tool(capsys, *argv):
-    """Run the tool in-process; return (status, stdout, stderr)."""
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 def dynamic_args(d):

@@ -31,6 +31,7 @@ from hand_kinematics.tools.cli import main, USER_ERROR
 from hand_kinematics.tools.cmd_retarget import CHECK_FAILED
 import numpy as np
 import pytest
+from tool_helpers import run_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / 'test/data/robot_hands/allegro_hand/allegro_hand_right.urdf'
@@ -38,13 +39,6 @@ ROBOT = ['--robot', 'allegro_right', '--robot-urdf', URDF]
 #: The joint the synthetic trajectory moves (Allegro index proximal flexion).
 MOVING = 'joint_1.0'
 SECTIONS = ('limit margins (rad', 'joint velocity (rad/s', 'fingertip spheres (radius')
-
-
-def run_tool(capsys, *argv):
-    """Run the tool in-process; return (status, stdout, stderr)."""
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 def verdict(out):
