@@ -135,6 +135,7 @@ class CalibrationStore:
         self._clients: Dict[str, Client] = {}
         # The push waiting for its target: (target, urdf, monotonic deadline).
         self._pending: Optional[Tuple[str, str, float]] = None
+        self._seen_ready = False
         self._retry_timer = None
         #: Outcome of the last save for the diagnostics ('' before the first).
         self.save_status = ''
@@ -249,6 +250,7 @@ class CalibrationStore:
             self._send(client, target, urdf)
             return f'; robot_description of {target} being updated'
         self._pending = (target, urdf, time.monotonic() + PUSH_PATIENCE)
+        self._seen_ready = False
         if self._retry_timer is None:
             self._retry_timer = self._node.create_timer(PUSH_RETRY_PERIOD, self.on_retry)
         else:
@@ -263,7 +265,11 @@ class CalibrationStore:
             return
         target, urdf, deadline = self._pending
         client = self._client(target)
-        if client.service_is_ready():
+        if client.service_is_ready() and not self._seen_ready:
+            # Just discovered: its request reader is matched, its reply writer to this
+            # node's client may not be yet (the reply would be lost); send one period later.
+            self._seen_ready = True
+        elif client.service_is_ready():
             self._pending = None
             self._retry_timer.cancel()
             self._send(client, target, urdf)
