@@ -42,10 +42,14 @@ kernel.
 
 import logging
 import os
-from typing import Callable, Optional
+from typing import Callable, Optional, Type
 
-__all__ = ['ENVIRONMENT_VARIABLE', 'jit', 'kernel_available', 'kernel_unavailable_reason',
-           'prange']
+__all__ = ['choose_kernel', 'ENVIRONMENT_VARIABLE', 'jit', 'kernel_available',
+           'kernel_unavailable_reason', 'KERNELS', 'prange']
+
+#: The ``kernel=`` choices of the classes with a compiled path: the kernel where it loads, the
+#: kernel (or an error), or the numpy reference.
+KERNELS = ('auto', 'numba', 'numpy')
 
 #: Set to ``numpy`` to force the reference (e.g. to compare, or where numba misbehaves).
 ENVIRONMENT_VARIABLE = 'HAND_KINEMATICS_KERNEL'
@@ -108,3 +112,28 @@ def jit(function: Optional[Callable] = None, *, parallel: bool = False):
         return _NUMBA.njit(cache=True, fastmath=False, error_model='numpy',
                            parallel=parallel, nogil=True)(f)
     return wrap if function is None else wrap(function)
+
+
+def choose_kernel(kernel: str, unavailable: Type[Exception] = RuntimeError) -> str:
+    """
+    Return the implementation a ``kernel=`` choice runs: ``'numba'`` or ``'numpy'``.
+
+    Parameters
+    ----------
+    kernel : {'auto', 'numba', 'numpy'}
+        ``'auto'``: the kernel where :func:`kernel_available`, else numpy.
+    unavailable : type of Exception
+        Raised (with the reason) for ``'numba'`` where the kernel cannot be used.
+
+    Raises
+    ------
+    ValueError
+        If ``kernel`` is not one of ``KERNELS``.
+
+    """
+    if not isinstance(kernel, str) or kernel not in KERNELS:
+        raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
+    if kernel == 'numba' and not kernel_available():
+        raise unavailable("kernel='numba': the compiled kernel cannot be used: "
+                          f'{kernel_unavailable_reason()}')
+    return 'numba' if kernel != 'numpy' and kernel_available() else 'numpy'

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from hand_kinematics.calibration import COR_ORDERS
-from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.compiled import choose_kernel
 from hand_kinematics.kinematics import kernel as _kernel
 from hand_kinematics.kinematics.dh import chain_forward, chain_inverse, LAYOUTS
 from hand_kinematics.kinematics.digit_model import digit_forward, DigitStructure
@@ -51,9 +51,6 @@ MAX_PLAUSIBLE_CLUSTER_EDGE = 0.5
 #: flexed finger under noise: up to about 45 mm, measured), far below markers of another
 #: body mapped onto hand labels (hundreds of mm, measured on vendor C3D files).
 PLAUSIBILITY_LIMIT = 0.05
-#: ``HandPipeline(kernel=...)``: ``'auto'`` (the compiled kernel where it can run), ``'numba'``
-#: (the kernel, or a ValueError) or ``'numpy'`` (the reference).
-KERNELS = ('auto', 'numba', 'numpy')
 _BH0, _BHX = landmark_index('BH0'), landmark_index('BHx')
 
 
@@ -769,8 +766,7 @@ class HandPipeline:
 
     def __init__(self, calibration, refinements=1, cor_order=None, refine_steps=0,
                  plausibility_limit=PLAUSIBILITY_LIMIT, kernel='auto'):
-        if not isinstance(kernel, str) or kernel not in KERNELS:
-            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
+        use_kernel = choose_kernel(kernel, unavailable=ValueError) == 'numba'
         cor_order = calibration.cor_order if cor_order is None else cor_order
         if plausibility_limit is not None:
             try:
@@ -803,10 +799,6 @@ class HandPipeline:
         self._hand = _StackedHand(calibration)
         self._palm_template = np.asarray(calibration.palm_template, dtype=float)
         self._constants = None
-        if kernel == 'numba' and not kernel_available():
-            raise ValueError("kernel='numba' but the compiled kernel is unavailable: "
-                             f'{kernel_unavailable_reason()}')
-        use_kernel = kernel != 'numpy' and kernel_available()
         #: The implementation that runs: ``'numba'`` (the kernel) or ``'numpy'``.
         self.kernel = 'numba' if use_kernel else 'numpy'
         if use_kernel:

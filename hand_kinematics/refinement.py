@@ -42,7 +42,7 @@ where ``compiled.kernel_available()``), and the numpy code here (``fit_frames`` 
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
-from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.compiled import choose_kernel
 from hand_kinematics.kinematics import refine_kernel
 from hand_kinematics.kinematics.dh import LAYOUTS
 from hand_kinematics.kinematics.frames import SIDE_REFLECTION
@@ -53,8 +53,6 @@ import numpy as np
 
 #: Most Gauss-Newton steps per frame (frames stop earlier once converged; docs/method.md).
 DEFAULT_ITERATIONS = 10
-#: ``Refiner(kernel=...)``: the compiled kernel where available, the kernel, or numpy.
-KERNELS = ('auto', 'numba', 'numpy')
 
 
 def _poly(coeffs, x):
@@ -243,7 +241,7 @@ class Refiner:
     Raises
     ------
     ValueError
-        If ``kernel`` is not one of ``KERNELS``.
+        If ``kernel`` is not one of ``compiled.KERNELS``.
     RuntimeError
         If ``kernel='numba'`` and the compiled kernel cannot be used (the reason is named).
 
@@ -251,13 +249,7 @@ class Refiner:
 
     def __init__(self, calibration, kernel: str = 'auto'):
         from hand_kinematics.pipeline import DIGIT_INDEX
-        if not isinstance(kernel, str) or kernel not in KERNELS:
-            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
-        if kernel == 'numba' and not kernel_available():
-            raise RuntimeError("kernel='numba': the compiled kernel cannot be used: "
-                               f'{kernel_unavailable_reason()}')
-        self.kernel = 'numba' if kernel == 'numba' or (
-            kernel == 'auto' and kernel_available()) else 'numpy'
+        self.kernel = choose_kernel(kernel)
         self.calibration = calibration
         self.side = calibration.side
         self.refl = SIDE_REFLECTION[calibration.side]

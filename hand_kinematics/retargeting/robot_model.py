@@ -47,14 +47,11 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from hand_kinematics.compiled import kernel_available, kernel_unavailable_reason
+from hand_kinematics.compiled import choose_kernel
 from hand_kinematics.retargeting import fk_kernel
 from lxml import etree
 import numpy as np
 
-#: ``PointSet(kernel=...)`` choices: the compiled kernel, the numpy reference, or the kernel
-#: where it is available.
-KERNELS = ('auto', 'numba', 'numpy')
 
 MOVABLE_TYPES = ('revolute', 'continuous', 'prismatic')
 SUPPORTED_TYPES = MOVABLE_TYPES + ('fixed',)
@@ -508,20 +505,14 @@ class PointSet:
     Raises
     ------
     ValueError
-        If ``kernel`` is not one of ``KERNELS``.
+        If ``kernel`` is not one of ``compiled.KERNELS``.
     RuntimeError
         If ``kernel`` is ``'numba'`` and the compiled kernel cannot be used.
 
     """
 
     def __init__(self, model, links, base=None, kernel='auto'):
-        if not isinstance(kernel, str) or kernel not in KERNELS:
-            raise ValueError(f'kernel must be one of {KERNELS}, got {kernel!r}')
-        if kernel == 'numba' and not kernel_available():
-            raise RuntimeError("kernel='numba': the compiled kernel cannot be used: "
-                               f'{kernel_unavailable_reason()}')
-        self.kernel = 'numba' if kernel == 'numba' or (
-            kernel == 'auto' and kernel_available()) else 'numpy'
+        self.kernel = choose_kernel(kernel)
         self.model = model
         self.links = tuple(links)
         self._idx = model.link_index(self.links)
@@ -618,4 +609,4 @@ class PointSet:
         return (pts - pb) @ Rb, jac
 
 
-__all__ = ['KERNELS', 'parse_urdf', 'PointSet', 'RobotModel', 'rpy_matrix', 'UrdfJoint']
+__all__ = ['parse_urdf', 'PointSet', 'RobotModel', 'rpy_matrix', 'UrdfJoint']
