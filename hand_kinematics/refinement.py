@@ -40,7 +40,7 @@ where ``compiled.kernel_available()``), and the numpy code here (``fit_frames`` 
 """
 
 from dataclasses import dataclass
-from typing import Dict, Tuple
+from typing import Dict, NamedTuple
 
 from hand_kinematics.compiled import choose_kernel
 from hand_kinematics.kinematics import refine_kernel
@@ -104,6 +104,38 @@ def cluster_template(calibration) -> np.ndarray:
     """Return BH0, BHx, BHy of the calibration's palm template in normalised {BH}, (3, 3)."""
     real = np.asarray(calibration.palm_template, dtype=float)[:3]
     return real @ SIDE_REFLECTION[calibration.side]
+
+
+class Refined(NamedTuple):
+    """
+    What :meth:`Refiner.refine` returns: refined frames, relative to the corrected {BH}.
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, 26)
+        Joint angles (rad), ``JOINTS`` order; NaN for the digits left out.
+    cors : ndarray, shape (N, 15, 3)
+        CoRs (m) in the normalised corrected {BH}.
+    cor2bh : ndarray, shape (N, 15, 4, 4)
+        Joint frames in the real corrected {BH}.
+    markers_hat : ndarray, shape (N, 25, 3)
+        Model markers (m) in the normalised corrected {BH}.
+    skeletal_d : ndarray, shape (N, 26)
+        Skeletal D-H offsets d (m) of the one-DoF joints (0 elsewhere).
+    bh2w : ndarray, shape (N, 4, 4)
+        The corrected {BH} in {W}.
+    X : ndarray, shape (N, 25, 3)
+        The measured markers (m) in the normalised corrected {BH}.
+
+    """
+
+    q: np.ndarray
+    cors: np.ndarray
+    cor2bh: np.ndarray
+    markers_hat: np.ndarray
+    skeletal_d: np.ndarray
+    bh2w: np.ndarray
+    X: np.ndarray
 
 
 @dataclass
@@ -298,7 +330,7 @@ class Refiner:
         eye = np.broadcast_to(np.eye(3), (n, 3, 3))
         return self.model.evaluate(theta, eye, np.zeros((n, 3))).local
 
-    def refine(self, X, q, digit_valid, bh2w, steps):
+    def refine(self, X, q, digit_valid, bh2w, steps) -> Refined:
         """
         Refine closed-form frames.
 
@@ -317,18 +349,17 @@ class Refiner:
 
         Returns
         -------
-        q, cors (N, 15, 3), cor2bh (N, 15, 4, 4), markers_hat (N, 25, 3), skeletal_d
-        (N, 26), bh2w (N, 4, 4), X (N, 25, 3)
-            As ``pipeline._solve`` returns them, every one relative to the corrected {BH}
-            (markers and CoRs in normalised {BH}, cor2bh in the real corrected {BH}).
+        Refined
+            Every output relative to the corrected {BH} (markers and CoRs in normalised
+            {BH}, cor2bh in the real corrected {BH}).
 
         """
         if self._constants is not None:
             out = refine_kernel.refine_frames(self._constants, X, q, digit_valid, bh2w, steps)
-            return out[:7]
+            return Refined(*out[:7])
         return self.refine_reference(X, q, digit_valid, bh2w, steps)
 
-    def refine_reference(self, X, q, digit_valid, bh2w, steps) -> Tuple[np.ndarray, ...]:
+    def refine_reference(self, X, q, digit_valid, bh2w, steps) -> Refined:
         """``refine`` by the numpy reference (``fit_frames``), whatever ``kernel`` is."""
         from hand_kinematics.model.names import CORS, JOINTS, LANDMARKS
         n = len(q)
@@ -386,4 +417,4 @@ class Refiner:
         bh2w_new = bh2w @ E
         # The measured markers in the corrected {BH}: E^-1 (X).
         X_new = (X - ev.E_t[:, None]) @ ev.E_R
-        return q_out, cors, cor_frames, hat, skel_d, bh2w_new, X_new
+        return Refined(q_out, cors, cor_frames, hat, skel_d, bh2w_new, X_new)
