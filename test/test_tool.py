@@ -247,6 +247,7 @@ def test_user_error_corrupt_calibration_names_field(work, capsys):
     status, out, err = run_tool(capsys, 'evaluate', '--calibration', bad,
                                 '--input', work / 'd2.csv')
     _assert_user_error(status, err, 'YAML')
+    assert len(err.strip().splitlines()) == 1, err       # PyYAML's message spans lines
 
 
 def test_user_error_millimetres(work, capsys):

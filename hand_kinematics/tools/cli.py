@@ -64,12 +64,13 @@ def build_parser():
 
 
 def _error_text(exc):
+    """Return the one-line message of a user error (a multi-line one, e.g. PyYAML's, joined)."""
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         return f'{exc.strerror}: {exc.filename}'
     text = str(exc)
     if isinstance(exc, KeyError):
         text = text.strip("'")
-    return text or type(exc).__name__
+    return ' '.join(text.split()) or type(exc).__name__
 
 
 def main(argv=None):

@@ -135,7 +135,7 @@ def build_pages(args: argparse.Namespace) -> List[Page]:
         For a bad input, naming it.
 
     """
-    from hand_kinematics.calibration import CalibrationError, load_calibration
+    from hand_kinematics.calibration import load_calibration
     from hand_kinematics.io.results_csv import read_result_csv
     from hand_kinematics.pipeline import HandPipeline
     from hand_kinematics.report import (calibration_report, trial_from_result_table,
@@ -144,11 +144,7 @@ def build_pages(args: argparse.Namespace) -> List[Page]:
     inputs = ([('calibration', args.calibration)] + [('trial', p) for p in args.trial]
               + [('result', p) for p in args.result])
     _check_names(inputs)
-    try:
-        cal = load_calibration(args.calibration)
-    except CalibrationError as exc:
-        # PyYAML's parse errors span lines; the tool's error is one line.
-        raise CalibrationError(' '.join(str(exc).split())) from None
+    cal = load_calibration(args.calibration)
     source = str(args.calibration)
     limit = pipeline_limit(args.plausibility_limit)
     pipeline = HandPipeline(cal, refine_steps=args.refine_steps, plausibility_limit=limit)
