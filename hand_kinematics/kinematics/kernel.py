@@ -941,24 +941,54 @@ def _solve_parallel(markers, k):
             f[3])
 
 
+@jit
+def _closed_form_frames(markers, k, start, stop, s):
+    """Run steps 1-4 on frames ``start`` ... ``stop`` - 1 into the state ``s``."""
+    for i in range(start, stop):
+        _closed_form(markers[i], k, i, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
+                     s[8], s[9], s[10], s[11], s[12])
+
+
+@jit
+def _finish_frames(s, hats, k, start, stop, r):
+    """Run steps 5-6 on frames ``start`` ... ``stop`` - 1 into the results ``r``."""
+    for i in range(start, stop):
+        _finish_frame(k, i, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
+                      r[8], r[9])
+
+
+@jit
+def _closed_form_serial(markers, k):
+    s = _closed_form_arrays(markers.shape[0], markers.shape[1], k)
+    _closed_form_frames(markers, k, 0, markers.shape[0], s)
+    return s
+
+
 @jit(parallel=True)
 def _closed_form_parallel(markers, k):
     n = markers.shape[0]
     s = _closed_form_arrays(n, markers.shape[1], k)
-    for i in prange(n):
-        _closed_form(markers[i], k, i, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
-                     s[8], s[9], s[10], s[11], s[12])
+    for chunk in prange((n + _CHUNK - 1) // _CHUNK):
+        _closed_form_frames(markers, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), s)
     return s
+
+
+@jit
+def _finish_serial(s, hats, k):
+    n = s[0].shape[0]
+    r = _result_arrays(n, hats.shape[1], k)
+    _finish_frames(s, hats, k, 0, n, r)
+    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
+            s[12])
 
 
 @jit(parallel=True)
 def _finish_parallel(s, hats, k):
     n = s[0].shape[0]
     r = _result_arrays(n, hats.shape[1], k)
-    for i in prange(n):
-        _finish_frame(k, i, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
-                      r[8], r[9])
+    for chunk in prange((n + _CHUNK - 1) // _CHUNK):
+        _finish_frames(s, hats, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), r)
     return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
             s[12])
 
@@ -992,6 +1022,8 @@ def solve(markers: np.ndarray, constants: KernelConstants) -> tuple:
 
 def solve_closed_form(markers: np.ndarray, constants: KernelConstants) -> ClosedForm:
     """Run steps 1-4 (to the final skeletal angles) on (N, 25, 3) markers."""
+    if len(markers) < PARALLEL_FRAMES:
+        return ClosedForm(*_closed_form_serial(markers, constants))
     return ClosedForm(*_closed_form_parallel(markers, constants))
 
 
@@ -1001,5 +1033,7 @@ def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> t
 
     The validation path of tilted axes (``Refiner.model_markers``); returns as ``solve``.
     """
-    return _finish_parallel(tuple(state), np.ascontiguousarray(hats, dtype=np.float64),
-                            constants)
+    hats = np.ascontiguousarray(hats, dtype=np.float64)
+    if len(hats) < PARALLEL_FRAMES:
+        return _finish_serial(tuple(state), hats, constants)
+    return _finish_parallel(tuple(state), hats, constants)
