@@ -699,6 +699,21 @@ def _plane_rows(frames):
     return frames.swapaxes(-1, -2)[..., :2, :]
 
 
+def _with_closed_errors(errors, closed_errors, left_out):
+    """
+    Return the refined ``errors`` (N, 25) with the closed form's for the ``left_out`` digits.
+
+    The digits (N, 5) the refinement left out keep their closed-form errors, the evidence
+    that they do not fit; ``errors`` is changed in place.
+    """
+    for c, digit in enumerate(DIGITS):
+        rows = left_out[:, c]
+        if rows.any():
+            cols = list(DIGIT_INDEX[digit].needed)
+            errors[np.ix_(rows, cols)] = closed_errors[np.ix_(rows, cols)]
+    return errors
+
+
 def _left_out(implausible, q, cors_bh, cor_frames, hat_bh, skel_d):
     """
     Return copies of the per-digit outputs without the ``implausible`` digits (N, 5).
@@ -909,13 +924,7 @@ class HandPipeline:
             with np.errstate(invalid='ignore', divide='ignore'):
                 q, cors_bh, cor_frames, hat_bh, skel_d, bh2w, X = self._refiner.refine(
                     X, q, digit_valid & ~implausible, bh2w, self.refine_steps)
-            errors = norm3(hat_bh - X)
-            # The digits left out keep the closed form's errors: the evidence.
-            for c, digit in enumerate(DIGITS):
-                rows = implausible[:, c]
-                if rows.any():
-                    cols = list(DIGIT_INDEX[digit].needed)
-                    errors[np.ix_(rows, cols)] = closed_errors[np.ix_(rows, cols)]
+            errors = _with_closed_errors(norm3(hat_bh - X), closed_errors, implausible)
             implausible |= self._implausible(errors, closed.gap, digit_valid & ~implausible)
         if implausible.any():
             digit_valid = digit_valid & ~implausible
@@ -941,13 +950,8 @@ class HandPipeline:
             X = to_bh(m, closed.bh2w, side)
             q, cors_bh, cor_frames, hat_bh, skel_d, bh2w, X = self._refiner.refine(
                 X, closed.q, valid, closed.bh2w, self.refine_steps)
-        errors = norm3(hat_bh - X)
         implausible = closed.implausible.copy()
-        for c, digit in enumerate(DIGITS):
-            rows = implausible[:, c]
-            if rows.any():
-                cols = list(DIGIT_INDEX[digit].needed)
-                errors[np.ix_(rows, cols)] = closed.errors[np.ix_(rows, cols)]
+        errors = _with_closed_errors(norm3(hat_bh - X), closed.errors, implausible)
         implausible |= self._implausible(errors, closed.gap, valid)
         if implausible.any():
             valid = valid & ~implausible
