@@ -931,14 +931,10 @@ def _solve_serial(markers, k):
 
 
 @jit(parallel=True)
-def _solve_parallel(markers, k):
+def _solve_parallel(markers, k, f, r):
     n = markers.shape[0]
-    f = _frame_outputs(n, k.bones.shape[0])
-    r = _result_arrays(n, markers.shape[1], k)
     for chunk in prange((n + _CHUNK - 1) // _CHUNK):
         _solve_frames(markers, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), f, r)
-    return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
-            f[3])
 
 
 @jit
@@ -966,12 +962,10 @@ def _closed_form_serial(markers, k):
 
 
 @jit(parallel=True)
-def _closed_form_parallel(markers, k):
+def _closed_form_parallel(markers, k, s):
     n = markers.shape[0]
-    s = _closed_form_arrays(n, markers.shape[1], k)
     for chunk in prange((n + _CHUNK - 1) // _CHUNK):
         _closed_form_frames(markers, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), s)
-    return s
 
 
 @jit
@@ -984,13 +978,22 @@ def _finish_serial(s, hats, k):
 
 
 @jit(parallel=True)
-def _finish_parallel(s, hats, k):
+def _finish_parallel(s, hats, k, r):
     n = s[0].shape[0]
-    r = _result_arrays(n, hats.shape[1], k)
     for chunk in prange((n + _CHUNK - 1) // _CHUNK):
         _finish_frames(s, hats, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), r)
-    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
-            s[12])
+
+
+def _numpy_arrays(allocate, n, *args):
+    """
+    Return ``allocate(n, *args)``'s arrays, allocated by numpy instead of inside the kernel.
+
+    A parallel batch's outputs are hundreds of MB. numpy's allocator asks the OS for huge
+    pages for them (``madvise``), numba's does not: its 4 KiB pages cost about one page
+    fault per frame, 1.1 us of the 9.9 us per frame measured on one core, and the faults of
+    two threads wait on each other. The shapes stay written once, in ``allocate``.
+    """
+    return tuple(np.empty((n,) + a.shape[1:], a.dtype) for a in allocate(1, *args))
 
 
 #: Below this many frames a batch runs on one thread (the thread pool's start costs more).
@@ -1017,14 +1020,19 @@ def solve(markers: np.ndarray, constants: KernelConstants) -> tuple:
     """
     if len(markers) < PARALLEL_FRAMES:
         return _solve_serial(markers, constants)
-    return _solve_parallel(markers, constants)
+    f = _numpy_arrays(_frame_outputs, len(markers), constants.bones.shape[0])
+    r = _numpy_arrays(_result_arrays, len(markers), markers.shape[1], constants)
+    _solve_parallel(markers, constants, f, r)
+    return r[:6] + f[:3] + r[6:] + f[3:]
 
 
 def solve_closed_form(markers: np.ndarray, constants: KernelConstants) -> ClosedForm:
     """Run steps 1-4 (to the final skeletal angles) on (N, 25, 3) markers."""
     if len(markers) < PARALLEL_FRAMES:
         return ClosedForm(*_closed_form_serial(markers, constants))
-    return ClosedForm(*_closed_form_parallel(markers, constants))
+    s = _numpy_arrays(_closed_form_arrays, len(markers), markers.shape[1], constants)
+    _closed_form_parallel(markers, constants, s)
+    return ClosedForm(*s)
 
 
 def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> tuple:
@@ -1036,4 +1044,6 @@ def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> t
     hats = np.ascontiguousarray(hats, dtype=np.float64)
     if len(hats) < PARALLEL_FRAMES:
         return _finish_serial(tuple(state), hats, constants)
-    return _finish_parallel(tuple(state), hats, constants)
+    r = _numpy_arrays(_result_arrays, len(hats), hats.shape[1], constants)
+    _finish_parallel(tuple(state), hats, constants, r)
+    return r[:6] + state[:3] + r[6:] + state[12:]
