@@ -329,15 +329,18 @@ def _chains_inverse(local, twist_a, twist_b, rules, locked, one, angles, a_out, 
 
 
 @jit
-def _cor_in_plane(nxt, px, py, origin, marker_sq, difference, cor):
+def _cor_in_plane(chains, c, g, nxt, origins, px, py, marker_sq, difference):
     """
     Intersect the circles of ``joint_centres.cor_in_plane`` for one row (volar point).
 
-    Writes the CoR (3,) into ``cor`` and returns the gap (m): the point at ``sqrt(marker_sq)``
-    from ``origin`` and at the bone length from ``nxt``, in the plane through ``origin``
-    spanned by the unit rows ``px`` and ``py`` (+y volar).
+    Writes the CoR into ``chains[c, g]`` and returns the gap (m): the point at
+    ``sqrt(marker_sq)`` from ``origins[c, g]`` and at the bone length from ``chains[c, nxt]``,
+    in the plane through ``origins[c, g]`` spanned by the unit rows ``px`` and ``py`` (+y
+    volar). Points are passed as (array, index), not as row views: each view costs numba an
+    atomic reference count increment and decrement.
     """
-    d0, d1, d2 = nxt[0] - origin[0], nxt[1] - origin[1], nxt[2] - origin[2]
+    o0, o1, o2 = origins[c, g, 0], origins[c, g, 1], origins[c, g, 2]
+    d0, d1, d2 = chains[c, nxt, 0] - o0, chains[c, nxt, 1] - o1, chains[c, nxt, 2] - o2
     bx = px[0] * d0 + px[1] * d1 + px[2] * d2
     by = py[0] * d0 + py[1] * d1 + py[2] * d2
     dist = math.sqrt(bx * bx + by * by)
@@ -351,8 +354,9 @@ def _cor_in_plane(nxt, px, py, origin, marker_sq, difference, cor):
     across *= inv
     wx = bx * along - by * across
     wy = by * along + bx * across
-    for k in range(3):
-        cor[k] = wx * px[k] + wy * py[k] + origin[k]
+    chains[c, g, 0] = wx * px[0] + wy * py[0] + o0
+    chains[c, g, 1] = wx * px[1] + wy * py[1] + o1
+    chains[c, g, 2] = wx * px[2] + wy * py[2] + o2
     return gap
 
 
@@ -412,9 +416,8 @@ def _jacobi_top(A, V):
 
 
 @jit
-def _bh_palm(m, k, bh):
+def _bh_palm(m, idx, t, h2n, qq2t, limits, bh):
     """Rigid palm fit of one frame (``frames.bh_from_palm``) into ``bh`` (4, 4); validity."""
-    idx = k.palm_index
     o = m[idx[0]]
     rel = np.empty((5, 3))
     for r in range(5):
@@ -423,10 +426,9 @@ def _bh_palm(m, k, bh):
     nx2 = rel[1, 0] ** 2 + rel[1, 1] ** 2 + rel[1, 2] ** 2
     ny2 = rel[2, 0] ** 2 + rel[2, 1] ** 2 + rel[2, 2] ** 2
     dot = rel[1, 0] * rel[2, 0] + rel[1, 1] * rel[2, 1] + rel[1, 2] * rel[2, 2]
-    if not (min(nx2, ny2) > k.limits[1] and dot * dot < nx2 * ny2 * k.limits[2]):
+    if not (min(nx2, ny2) > limits[1] and dot * dot < nx2 * ny2 * limits[2]):
         bh[:, :] = np.nan
         return False
-    t = k.palm_template
     s_tp = np.zeros((3, 3))
     t_sum = np.zeros(3)
     p_sum = np.zeros(3)
@@ -446,7 +448,7 @@ def _bh_palm(m, k, bh):
         for b in range(3):
             h = s_tp[a, b] * count - t_sum[a] * p_sum[b]
             for e in range(16):
-                N[e // 4, e % 4] += h * k.h2n[3 * a + b, e]
+                N[e // 4, e % 4] += h * h2n[3 * a + b, e]
     q = _jacobi_top(N, np.empty((4, 4)))
     R = np.zeros((3, 3))
     for a in range(4):
@@ -454,7 +456,7 @@ def _bh_palm(m, k, bh):
             qq = q[a] * q[b]
             for i in range(3):
                 for j in range(3):
-                    R[i, j] += qq * k.qq2t[4 * a + b, 4 * i + j]
+                    R[i, j] += qq * qq2t[4 * a + b, 4 * i + j]
     for i in range(3):
         for j in range(3):
             bh[i, j] = R[i, j]
@@ -466,7 +468,7 @@ def _bh_palm(m, k, bh):
 
 
 @jit
-def _bh_cluster(m, k, bh):
+def _bh_cluster(m, limits, bh):
     """Build the BH cluster frame (``frames.frame_from_cluster``) into ``bh``; validity."""
     o, px, py = m[_BH0], m[_BHX], m[_BHY]
     ex = np.empty(3)
@@ -482,8 +484,8 @@ def _bh_cluster(m, k, bh):
     z[1] = x[2] * ey[0] - x[0] * ey[2]
     z[2] = x[0] * ey[1] - x[1] * ey[0]
     nz = math.sqrt(z[0] ** 2 + z[1] ** 2 + z[2] ** 2)
-    edge = k.limits[4]
-    if not (nx > edge and ny > edge and nz > k.limits[3] * ny):
+    edge = limits[4]
+    if not (nx > edge and ny > edge and nz > limits[3] * ny):
         bh[:, :] = np.nan
         return False
     z /= nz
@@ -500,149 +502,183 @@ def _bh_cluster(m, k, bh):
 
 
 @jit
-def _planes(R, frame, px, py):
-    """Rows x, y (3,) of a skeletal frame's columns 0, 1 in {BH}: ``R @ frame[:, i]``."""
+def _planes(R, frames, c, g, px, py):
+    """Rows x, y (3,) of frame ``frames[c, g]``'s columns 0, 1 in {BH}: ``R[c] @ F[:, i]``."""
     for i in range(3):
-        px[i] = R[i, 0] * frame[0, 0] + R[i, 1] * frame[1, 0] + R[i, 2] * frame[2, 0]
-        py[i] = R[i, 0] * frame[0, 1] + R[i, 1] * frame[1, 1] + R[i, 2] * frame[2, 1]
+        r0, r1, r2 = R[c, i, 0], R[c, i, 1], R[c, i, 2]
+        px[i] = r0 * frames[c, g, 0, 0] + r1 * frames[c, g, 1, 0] + r2 * frames[c, g, 2, 0]
+        py[i] = r0 * frames[c, g, 0, 1] + r1 * frames[c, g, 1, 1] + r2 * frames[c, g, 2, 1]
 
 
 @jit
-def _skeletal(k, cors, angles, a, b, L, d, flex, joint, local, rows):
+def _skeletal(R_skeletal, o_skeletal, found_first, base_point, twist_a, twist_b,
+              skeletal_rules, skeletal_locked, one, cors, angles, a, b, L, d, flex, joint, local,
+              rows):
     """Skeletal inverse of all chains from their CoR chains (C, G + 1, 3) in {BH}."""
     n_c, n_p = cors.shape[0], cors.shape[1]
     for c in range(n_c):
-        R = k.R_skeletal[c]
-        if k.found_first[c]:
-            o0, o1, o2 = k.o_skeletal[c, 0], k.o_skeletal[c, 1], k.o_skeletal[c, 2]
+        if found_first[c]:
+            o0, o1, o2 = o_skeletal[c, 0], o_skeletal[c, 1], o_skeletal[c, 2]
         else:
-            bp = k.base_point[c]
+            bp = base_point[c]
             o0, o1, o2 = cors[c, bp, 0], cors[c, bp, 1], cors[c, bp, 2]
         for p in range(n_p):
             v0, v1, v2 = cors[c, p, 0] - o0, cors[c, p, 1] - o1, cors[c, p, 2] - o2
             for j in range(3):
-                local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
-    _chains_inverse(local, k.twist_a, k.twist_b, k.skeletal_rules, k.skeletal_locked, k.one,
+                local[c, p, j] = (v0 * R_skeletal[c, 0, j] + v1 * R_skeletal[c, 1, j]
+                                  + v2 * R_skeletal[c, 2, j])
+    _chains_inverse(local, twist_a, twist_b, skeletal_rules, skeletal_locked, one,
                     angles, a, b, L, d, flex, joint, rows)
 
 
-# ---------------------------------------------------------------------------- one frame
+# ------------------------------------------------------------------------- the frame loops
 
 
 @jit
-def _closed_form(m, k, i, j0, bh2w, bh_valid, digit_valid, X, skel_a, skel_b, skel_d, joint_R,
-                 cors, surf_a, surf_b, gaps, edge_large):
+def _closed_form(markers, k, start, stop, offset, bh2w, bh_valid, digit_valid, X, skel_a,
+                 skel_b, skel_d, joint_R, cors, surf_a, surf_b, gaps, edge_large):
     """
-    Run steps 1-4 on frame ``i``: {BH}, X, validity, surface pass, skeletal passes.
+    Run steps 1-4 on frames ``start`` ... ``stop`` - 1: {BH}, X, validity, the passes.
 
-    Writes ``bh2w[i]``, ``bh_valid[i]``, ``digit_valid[i]`` (before the gate), ``X[j0]``
-    (markers in normalised {BH}), the final skeletal a, b, d (C, G), joint frames' rows
-    (C, G, 3, 3), CoR chains (C, G + 1, 3) in {BH}, surface a, b and the last pass's gaps
-    (K, C).
+    Writes, for frame ``i``, ``bh2w[i]``, ``bh_valid[i]``, ``digit_valid[i]`` (before the
+    gate), ``edge_large[i]``, and at ``j0 = i - offset``: ``X[j0]`` (markers in normalised
+    {BH}), the final skeletal a, b, d (C, G), joint frames' rows (C, G, 3, 3), CoR chains
+    (C, G + 1, 3) in {BH}, surface a, b and the last pass's gaps (K, C).
+
+    The frame loop is here, not in the caller: passing the constants ``k`` (a tuple of ~40
+    arrays) to a function costs numba an atomic reference count increment and decrement per
+    array. Once per frame and helper that was 220 increments per frame and 2.2 of the 9.6 us a
+    frame took on one core (now 60 and 7.4 us). The helpers take the arrays they need.
     """
-    n_c, n_g = k.bones.shape
-    n_k = k.cor_groups.shape[0]
-    reflected, palm, refinements, proximal = (k.options[0], k.options[1], k.options[2],
-                                              k.options[3])
-    bh = bh2w[i]
-    ex0 = m[_BHX, 0] - m[_BH0, 0]
-    ex1 = m[_BHX, 1] - m[_BH0, 1]
-    ex2 = m[_BHX, 2] - m[_BH0, 2]
-    edge_large[i] = ex0 * ex0 + ex1 * ex1 + ex2 * ex2 > k.limits[5]
-    valid = _bh_palm(m, k, bh) if palm else _bh_cluster(m, k, bh)
-    bh_valid[i] = valid
-    # Markers in the normalised {BH}: (m - o) @ R, z flipped for a left hand.
-    Xi = X[j0]
-    for p in range(m.shape[0]):
-        v0, v1, v2 = m[p, 0] - bh[0, 3], m[p, 1] - bh[1, 3], m[p, 2] - bh[2, 3]
-        for j in range(3):
-            Xi[p, j] = v0 * bh[0, j] + v1 * bh[1, j] + v2 * bh[2, j]
-        if reflected:
-            Xi[p, 2] = -Xi[p, 2]
-    for c in range(n_c):
-        ok = valid
-        for r in range(k.needed.shape[1]):
-            p = k.needed[c, r]
-            if not (math.isfinite(m[p, 0]) and math.isfinite(m[p, 1])
-                    and math.isfinite(m[p, 2])):
-                ok = False
-        digit_valid[i, c] = ok
-    # Surface pass.
+    bones = k.bones
+    cor_groups = k.cor_groups
+    options = k.options
+    limits = k.limits
+    needed = k.needed
+    marker_less = k.marker_less
+    surface_origin = k.surface_origin
+    point_landmark = k.point_landmark
+    R_surface = k.R_surface
+    twist_a = k.twist_a
+    twist_b = k.twist_b
+    surface_rules = k.surface_rules
+    surface_locked = k.surface_locked
+    one = k.one
+    marker_sq = k.marker_sq
+    difference = k.difference
+    R_skeletal = k.R_skeletal
+    found_first = k.found_first
+    o_skeletal = k.o_skeletal
+    difference_up = k.difference_up
+    palm_index = k.palm_index
+    palm_template = k.palm_template
+    h2n = k.h2n
+    qq2t = k.qq2t
+    base_point = k.base_point
+    skeletal_rules = k.skeletal_rules
+    skeletal_locked = k.skeletal_locked
+    n_c, n_g = bones.shape
+    n_k = cor_groups.shape[0]
+    reflected, palm, refinements, proximal = options[0], options[1], options[2], options[3]
     pts = np.empty((n_c, n_g + 1, 3))
     local = np.empty((n_c, n_g + 1, 3))
     rows = np.empty((n_c, n_g + 3, 3))
     L = np.empty((n_c, n_g))
     flex = np.empty((n_c, n_g, 3, 3))
-    joint = joint_R[j0]
     px = np.empty(3)
     py = np.empty(3)
-    gap = gaps[j0]
-    chains = cors[j0]
-    for c in range(n_c):
-        for p in range(n_g + 1):
-            if p == 0 and k.marker_less[c]:
-                for j in range(3):
-                    pts[c, p, j] = k.surface_origin[c, j]
-            else:
-                for j in range(3):
-                    pts[c, p, j] = Xi[k.point_landmark[c, p], j]
-        R = k.R_surface[c]
-        for p in range(n_g + 1):
-            v0, v1, v2 = pts[c, p, 0] - pts[c, 0, 0], pts[c, p, 1] - pts[c, 0, 1], \
-                pts[c, p, 2] - pts[c, 0, 2]
+    for i in range(start, stop):
+        j0 = i - offset
+        m = markers[i]
+        bh = bh2w[i]
+        ex0 = m[_BHX, 0] - m[_BH0, 0]
+        ex1 = m[_BHX, 1] - m[_BH0, 1]
+        ex2 = m[_BHX, 2] - m[_BH0, 2]
+        edge_large[i] = ex0 * ex0 + ex1 * ex1 + ex2 * ex2 > limits[5]
+        valid = (_bh_palm(m, palm_index, palm_template, h2n, qq2t, limits, bh) if palm
+                 else _bh_cluster(m, limits, bh))
+        bh_valid[i] = valid
+        # Markers in the normalised {BH}: (m - o) @ R, z flipped for a left hand.
+        Xi = X[j0]
+        for p in range(m.shape[0]):
+            v0, v1, v2 = m[p, 0] - bh[0, 3], m[p, 1] - bh[1, 3], m[p, 2] - bh[2, 3]
             for j in range(3):
-                local[c, p, j] = v0 * R[0, j] + v1 * R[1, j] + v2 * R[2, j]
-    _chains_inverse(local, k.twist_a, k.twist_b, k.surface_rules, k.surface_locked, k.one,
-                    True, surf_a[j0], surf_b[j0], L, skel_d[j0], flex, joint, rows)
-    chains[:, :, :] = local
-    # The CoR steps, distal to proximal; each step over all chains (independent: they
-    # overlap).
-    for s in range(n_k):
-        g = k.cor_groups[s]
+                Xi[p, j] = v0 * bh[0, j] + v1 * bh[1, j] + v2 * bh[2, j]
+            if reflected:
+                Xi[p, 2] = -Xi[p, 2]
         for c in range(n_c):
-            for j in range(3):
-                px[j] = flex[c, g, j, 0]
-                py[j] = flex[c, g, j, 1]
-            gap[s, c] = _cor_in_plane(chains[c, g + 1], px, py, local[c, g],
-                                      k.marker_sq[c, g], k.difference[c, g], chains[c, g])
-    for c in range(n_c):
-        cor_local = chains[c]
-        # Back to {BH}: R v + the base point (in place: each point is read before written).
-        R = k.R_surface[c]
-        for p in range(n_g + 1):
-            v0, v1, v2 = cor_local[p, 0], cor_local[p, 1], cor_local[p, 2]
-            for j in range(3):
-                cor_local[p, j] = (R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2
-                                   + pts[c, 0, j])
-    # Skeletal passes.
-    _skeletal(k, chains, refinements == 0, skel_a[j0], skel_b[j0], L, skel_d[j0], flex, joint,
-              local, rows)
-    for pass_ in range(refinements):
-        if not proximal:
-            chains[:, :, :] = pts
-        for s in range(n_k):
-            for c in range(n_c):
-                R = k.R_skeletal[c]
-                chain = chains[c]
-                if proximal:
-                    g = k.cor_groups[n_k - 1 - s]
-                    gap[s, c] = 0.0
-                    if s == 0 and not k.found_first[c]:
-                        for j in range(3):
-                            chain[g, j] = k.o_skeletal[c, j]
-                        continue
-                    _planes(R, joint[c, g - 1], px, py)
-                    gap[s, c] = _cor_in_plane(chain[g - 1], px, py, pts[c, g],
-                                              k.marker_sq[c, g], k.difference_up[c, g],
-                                              chain[g])
+            ok = valid
+            for r in range(needed.shape[1]):
+                p = needed[c, r]
+                if not (math.isfinite(m[p, 0]) and math.isfinite(m[p, 1])
+                        and math.isfinite(m[p, 2])):
+                    ok = False
+            digit_valid[i, c] = ok
+        # Surface pass.
+        joint = joint_R[j0]
+        gap = gaps[j0]
+        chains = cors[j0]
+        for c in range(n_c):
+            for p in range(n_g + 1):
+                if p == 0 and marker_less[c]:
+                    for j in range(3):
+                        pts[c, p, j] = surface_origin[c, j]
                 else:
-                    g = k.cor_groups[s]
-                    _planes(R, flex[c, g], px, py)
-                    gap[s, c] = _cor_in_plane(chain[g + 1], px, py, pts[c, g],
-                                              k.marker_sq[c, g], k.difference[c, g],
-                                              chain[g])
-        _skeletal(k, chains, pass_ + 1 == refinements, skel_a[j0], skel_b[j0], L, skel_d[j0],
-                  flex, joint, local, rows)
+                    for j in range(3):
+                        pts[c, p, j] = Xi[point_landmark[c, p], j]
+            for p in range(n_g + 1):
+                v0, v1, v2 = pts[c, p, 0] - pts[c, 0, 0], pts[c, p, 1] - pts[c, 0, 1], \
+                    pts[c, p, 2] - pts[c, 0, 2]
+                for j in range(3):
+                    local[c, p, j] = (v0 * R_surface[c, 0, j] + v1 * R_surface[c, 1, j]
+                                      + v2 * R_surface[c, 2, j])
+        _chains_inverse(local, twist_a, twist_b, surface_rules, surface_locked, one,
+                        True, surf_a[j0], surf_b[j0], L, skel_d[j0], flex, joint, rows)
+        chains[:, :, :] = local
+        # The CoR steps, distal to proximal; each step over all chains (independent: they
+        # overlap).
+        for s in range(n_k):
+            g = cor_groups[s]
+            for c in range(n_c):
+                for j in range(3):
+                    px[j] = flex[c, g, j, 0]
+                    py[j] = flex[c, g, j, 1]
+                gap[s, c] = _cor_in_plane(chains, c, g, g + 1, local, px, py, marker_sq[c, g],
+                                          difference[c, g])
+        for c in range(n_c):
+            # Back to {BH}: R v + the base point (in place: each point is read before written).
+            for p in range(n_g + 1):
+                v0, v1, v2 = chains[c, p, 0], chains[c, p, 1], chains[c, p, 2]
+                for j in range(3):
+                    chains[c, p, j] = (R_surface[c, j, 0] * v0 + R_surface[c, j, 1] * v1
+                                       + R_surface[c, j, 2] * v2 + pts[c, 0, j])
+        # Skeletal passes.
+        _skeletal(R_skeletal, o_skeletal, found_first, base_point, twist_a, twist_b,
+                  skeletal_rules, skeletal_locked, one, chains, refinements == 0, skel_a[j0],
+                  skel_b[j0], L, skel_d[j0], flex, joint, local, rows)
+        for pass_ in range(refinements):
+            if not proximal:
+                chains[:, :, :] = pts
+            for s in range(n_k):
+                for c in range(n_c):
+                    if proximal:
+                        g = cor_groups[n_k - 1 - s]
+                        gap[s, c] = 0.0
+                        if s == 0 and not found_first[c]:
+                            for j in range(3):
+                                chains[c, g, j] = o_skeletal[c, j]
+                            continue
+                        _planes(R_skeletal, joint, c, g - 1, px, py)
+                        gap[s, c] = _cor_in_plane(chains, c, g, g - 1, pts, px, py,
+                                                  marker_sq[c, g], difference_up[c, g])
+                    else:
+                        g = cor_groups[s]
+                        _planes(R_skeletal, flex, c, g, px, py)
+                        gap[s, c] = _cor_in_plane(chains, c, g, g + 1, pts, px, py,
+                                                  marker_sq[c, g], difference[c, g])
+            _skeletal(R_skeletal, o_skeletal, found_first, base_point, twist_a, twist_b,
+                      skeletal_rules, skeletal_locked, one, chains, pass_ + 1 == refinements,
+                      skel_a[j0], skel_b[j0], L, skel_d[j0], flex, joint, local, rows)
 
 
 @jit
@@ -654,202 +690,237 @@ def _trig(t):
 
 
 @jit
-def _forward(k, a, b, c, hats, rows, frames, local):
+def _forward(R_skeletal, o_skeletal, skeletal_off_b, d_poly, one, twist_a, twist_b, bones,
+             seg_group, h_local, a, b, hats, rows, frames, local):
     """
-    Run the validation path of chain ``c``: raw skeletal angles a, b (G,) -> X-hat.
+    Run the validation path of every chain: raw skeletal angles a, b (C, G) -> X-hat.
 
-    Writes ``hats`` (G, 3): points 1 ... G in {BH}, each chain point plus its h vector (NaN
-    where none), the tip itself. ``rows`` (3, 3), ``frames`` (G, 3, 3) and ``local`` (G, 3)
-    are scratch.
+    Writes ``hats`` (C, G, 3): points 1 ... G of each chain in {BH}, each chain point plus its
+    h vector (NaN where none), the tip itself. ``rows`` (3, 3), ``frames`` (G, 3, 3) and
+    ``local`` (G, 3) are scratch.
     """
-    n_g = a.shape[0]
-    R = k.R_skeletal[c]
-    o = k.o_skeletal[c]
-    p0 = p1 = p2 = 0.0
-    for i in range(3):
-        for j in range(3):
-            rows[i, j] = 1.0 if i == j else 0.0
-    for g in range(n_g):
-        x = b[g] - k.skeletal_off_b[c, g]
-        d = 0.0
-        for e in range(k.d_poly.shape[0]):
-            d = d * x + k.d_poly[e, c, g]
-        d *= k.one[c, g]
-        ta = -a[g] + b[g] * 0.0                 # a NaN b voids the whole frame
-        ca, sa = _trig(ta)
-        cb, sb = _trig(-b[g])
-        wc, ws = k.twist_a[c, g, 0], k.twist_a[c, g, 1]
-        for r in range(3):
-            if ca != 1.0 or sa != 0.0:
-                u, v = rows[r, 0], rows[r, 1]                   # Rz(a)
-                rows[r, 0] = u * ca - v * sa
-                rows[r, 1] = u * sa + v * ca
-            if wc != 1.0 or ws != 0.0:
-                u, v = rows[r, 1], rows[r, 2]                   # W
-                rows[r, 1] = u * wc - v * ws
-                rows[r, 2] = u * ws + v * wc
-            if cb != 1.0 or sb != 0.0:
-                u, v = rows[r, 0], rows[r, 1]                   # Rz(b)
-                rows[r, 0] = u * cb - v * sb
-                rows[r, 1] = u * sb + v * cb
-        for r in range(3):
+    n_c, n_g = a.shape
+    for c in range(n_c):
+        p0 = p1 = p2 = 0.0
+        for i in range(3):
             for j in range(3):
-                frames[g, r, j] = rows[r, j]
-        L = k.bones[c, g]
-        p0 += rows[0, 0] * L + rows[0, 2] * d
-        p1 += rows[1, 0] * L + rows[1, 2] * d
-        p2 += rows[2, 0] * L + rows[2, 2] * d
-        local[g, 0], local[g, 1], local[g, 2] = p0, p1, p2
-        if g + 1 < n_g:
-            wc, ws = k.twist_b[c, g, 0], k.twist_b[c, g, 1]
-            for r in range(3 if wc != 1.0 or ws != 0.0 else 0):
-                u, v = rows[r, 1], rows[r, 2]                   # closing twist
-                rows[r, 1] = u * wc - v * ws
-                rows[r, 2] = u * ws + v * wc
-    for p in range(n_g - 1):
-        F = frames[k.seg_group[c, p]]
-        h = k.h_local[c, p]
-        for r in range(3):
-            local[p, r] += F[r, 0] * h[0] + F[r, 1] * h[1] + F[r, 2] * h[2]
-    for p in range(n_g):
-        v0, v1, v2 = local[p, 0], local[p, 1], local[p, 2]
-        for j in range(3):
-            hats[p, j] = R[j, 0] * v0 + R[j, 1] * v1 + R[j, 2] * v2 + o[j]
-
-
-@jit
-def _finish_frame(k, i, j0, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a, skel_b,
-                  skel_d, joint_R, cors, surf_a, surf_b, gaps, q, Q, cors_w, cor2bh,
-                  markers_hat, errors, gap_out, skeletal_d, cor_gap, implausible):
-    """Run steps 5-6 on frame ``i``: validation, outputs, masking, gate, back to {W}."""
-    n_c, n_g = k.bones.shape
-    n_k = k.cor_groups.shape[0]
-    reflected = k.options[0]
-    n_joints = k.joint_d_source.shape[0]
-    valid = digit_valid[i]
-    # Joint-space outputs.
-    for j in range(k.qQ_source.shape[0]):
-        part, c, g = k.qQ_source[j, 0], k.qQ_source[j, 1], k.qQ_source[j, 2]
-        if part == 0:
-            v = skel_a[j0, c, g]
-        elif part == 1:
-            v = skel_b[j0, c, g]
-        elif part == 2:
-            v = surf_a[j0, c, g]
-        else:
-            v = surf_b[j0, c, g]
-        v -= k.qQ_offset[j]
-        if not valid[k.qQ_digit[j]]:
-            v = np.nan
-        if j < n_joints:
-            q[i, j] = v
-        else:
-            Q[i, j - n_joints] = v
-    for j in range(n_joints):
-        c, g = k.joint_d_source[j, 0], k.joint_d_source[j, 1]
-        v = skel_d[j0, c, g] if k.joint_one_dof[j] else 0.0
-        skeletal_d[i, j] = v if valid[k.qQ_digit[j]] else 0.0
-    # CoRs and their joint frames in the real {BH}.
-    n_cor = k.cor_source.shape[0]
-    cors_bh = np.empty((n_cor, 3))
-    for s in range(n_cor):
-        c, p, g = k.cor_source[s, 0], k.cor_source[s, 1], k.cor_source[s, 2]
-        F = joint_R[j0, c, g]
-        Rc = k.cor_rotation[s]
-        out = cor2bh[i, s]
-        if not valid[c]:
-            out[:, :] = np.nan
-            cors_bh[s, :] = np.nan
-            continue
-        for r in range(3):
-            for j in range(3):
-                out[r, j] = Rc[r, 0] * F[0, j] + Rc[r, 1] * F[1, j] + Rc[r, 2] * F[2, j]
-            out[r, 3] = cors[j0, c, p, r]
-            cors_bh[s, r] = cors[j0, c, p, r]
-            out[3, r] = 0.0
-        out[3, 3] = 1.0
-        if reflected:
+                rows[i, j] = 1.0 if i == j else 0.0
+        for g in range(n_g):
+            x = b[c, g] - skeletal_off_b[c, g]
+            d = 0.0
+            for e in range(d_poly.shape[0]):
+                d = d * x + d_poly[e, c, g]
+            d *= one[c, g]
+            ta = -a[c, g] + b[c, g] * 0.0               # a NaN b voids the whole frame
+            ca, sa = _trig(ta)
+            cb, sb = _trig(-b[c, g])
+            wc, ws = twist_a[c, g, 0], twist_a[c, g, 1]
             for r in range(3):
-                out[r, 2] = -out[r, 2]
-            out[2, 3] = -out[2, 3]
-    # Model markers in {BH}.
-    hat = np.full((X.shape[1], 3), np.nan)
-    if hats_given:
-        for s in range(k.lm_dst.shape[0]):
-            p = k.lm_dst[s]
+                if ca != 1.0 or sa != 0.0:
+                    u, v = rows[r, 0], rows[r, 1]               # Rz(a)
+                    rows[r, 0] = u * ca - v * sa
+                    rows[r, 1] = u * sa + v * ca
+                if wc != 1.0 or ws != 0.0:
+                    u, v = rows[r, 1], rows[r, 2]               # W
+                    rows[r, 1] = u * wc - v * ws
+                    rows[r, 2] = u * ws + v * wc
+                if cb != 1.0 or sb != 0.0:
+                    u, v = rows[r, 0], rows[r, 1]               # Rz(b)
+                    rows[r, 0] = u * cb - v * sb
+                    rows[r, 1] = u * sb + v * cb
+            for r in range(3):
+                for j in range(3):
+                    frames[g, r, j] = rows[r, j]
+            L = bones[c, g]
+            p0 += rows[0, 0] * L + rows[0, 2] * d
+            p1 += rows[1, 0] * L + rows[1, 2] * d
+            p2 += rows[2, 0] * L + rows[2, 2] * d
+            local[g, 0], local[g, 1], local[g, 2] = p0, p1, p2
+            if g + 1 < n_g:
+                wc, ws = twist_b[c, g, 0], twist_b[c, g, 1]
+                for r in range(3 if wc != 1.0 or ws != 0.0 else 0):
+                    u, v = rows[r, 1], rows[r, 2]               # closing twist
+                    rows[r, 1] = u * wc - v * ws
+                    rows[r, 2] = u * ws + v * wc
+        for p in range(n_g - 1):
+            f = seg_group[c, p]
+            h0, h1, h2 = h_local[c, p, 0], h_local[c, p, 1], h_local[c, p, 2]
+            for r in range(3):
+                local[p, r] += frames[f, r, 0] * h0 + frames[f, r, 1] * h1 + frames[f, r, 2] * h2
+        for p in range(n_g):
+            v0, v1, v2 = local[p, 0], local[p, 1], local[p, 2]
             for j in range(3):
-                hat[p, j] = tilted_hat[i, p, j]
-    else:
-        rows = np.empty((3, 3))
-        model = np.empty((n_c, n_g, 3))
-        frames = np.empty((n_g, 3, 3))
-        local = np.empty((n_g, 3))
-        for c in range(n_c):
-            _forward(k, skel_a[j0, c], skel_b[j0, c], c, model[c], rows, frames, local)
-        for s in range(k.lm_dst.shape[0]):
-            c, g = k.lm_source[s, 0], k.lm_source[s, 1]
-            for j in range(3):
-                hat[k.lm_dst[s], j] = model[c, g, j]
-    for s in range(k.lm_dst.shape[0]):
-        if not valid[k.lm_source[s, 0]]:
-            hat[k.lm_dst[s], :] = np.nan
-    # Gaps: the largest per digit and each CoR's.
-    gap = gaps[j0]
-    for c in range(n_c):
-        worst = gap[0, c]
-        for s in range(1, n_k):
-            if gap[s, c] > worst or math.isnan(gap[s, c]):
-                worst = gap[s, c]
-        gap_out[i, c] = worst if valid[c] else np.nan
-    for s in range(n_cor):
-        step, c = k.gap_source[s, 0], k.gap_source[s, 1]
-        cor_gap[i, s] = gap[step, c] if valid[c] else np.nan
-    # Errors, and the gate.
-    Xi = X[j0]
-    for p in range(X.shape[1]):
-        e0, e1, e2 = hat[p, 0] - Xi[p, 0], hat[p, 1] - Xi[p, 1], hat[p, 2] - Xi[p, 2]
-        errors[i, p] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    gated = k.options[4]
-    for c in range(n_c):
-        bad = False
-        if gated and valid[c]:
-            worst = 0.0
-            for r in range(k.needed.shape[1]):
-                e = errors[i, k.needed[c, r]]
-                if e > worst:
-                    worst = e
-            g = gap_out[i, c]
-            if g > worst:
-                worst = g
-            bad = worst > k.limits[0]
-        implausible[i, c] = bad
-    for c in range(n_c):
-        if implausible[i, c]:
-            valid[c] = False
-            for j in range(n_joints):
-                if k.qQ_digit[j] == c:
-                    q[i, j] = np.nan
-                    skeletal_d[i, j] = 0.0
-            for s in range(n_cor):
-                if k.cor_source[s, 0] == c:
-                    cors_bh[s, :] = np.nan
-                    cor2bh[i, s, :, :] = np.nan
-            for r in range(k.needed.shape[1]):
-                hat[k.needed[c, r], :] = np.nan
-    # Back to {W}: (p @ refl) @ R^T + t.
-    bh = bh2w[i]
-    for s in range(cors_bh.shape[0]):
-        _to_world(cors_bh[s], bh, reflected, cors_w[i, s])
-    for p in range(hat.shape[0]):
-        _to_world(hat[p], bh, reflected, markers_hat[i, p])
+                hats[c, p, j] = (R_skeletal[c, j, 0] * v0 + R_skeletal[c, j, 1] * v1
+                                 + R_skeletal[c, j, 2] * v2 + o_skeletal[c, j])
 
 
 @jit
-def _to_world(v, bh, reflected, out):
-    """``from_bh`` of one point (3,) of the normalised {BH}."""
-    v2 = -v[2] if reflected else v[2]
+def _finish(k, start, stop, offset, hats_given, tilted_hat, bh2w, digit_valid, X, skel_a,
+            skel_b, skel_d, joint_R, cors, surf_a, surf_b, gaps, q, Q, cors_w, cor2bh,
+            markers_hat, errors, gap_out, skeletal_d, cor_gap, implausible):
+    """
+    Run steps 5-6 on frames ``start`` ... ``stop`` - 1: validation, outputs, gate, to {W}.
+
+    Frame ``i``'s closed-form state is at ``j0 = i - offset`` (as ``_closed_form`` wrote it);
+    ``tilted_hat`` (N, 25, 3) holds given model markers if ``hats_given``.
+    """
+    bones = k.bones
+    cor_groups = k.cor_groups
+    options = k.options
+    joint_d_source = k.joint_d_source
+    qQ_source = k.qQ_source
+    qQ_offset = k.qQ_offset
+    qQ_digit = k.qQ_digit
+    joint_one_dof = k.joint_one_dof
+    cor_source = k.cor_source
+    cor_rotation = k.cor_rotation
+    lm_dst = k.lm_dst
+    lm_source = k.lm_source
+    gap_source = k.gap_source
+    needed = k.needed
+    limits = k.limits
+    n_c, n_g = bones.shape
+    n_k = cor_groups.shape[0]
+    reflected = options[0]
+    n_joints = joint_d_source.shape[0]
+    R_skeletal = k.R_skeletal
+    o_skeletal = k.o_skeletal
+    skeletal_off_b = k.skeletal_off_b
+    d_poly = k.d_poly
+    one = k.one
+    twist_a = k.twist_a
+    twist_b = k.twist_b
+    seg_group = k.seg_group
+    h_local = k.h_local
+    n_cor = cor_source.shape[0]
+    n_m = X.shape[1]
+    cors_bh = np.empty((n_cor, 3))
+    hat = np.empty((n_m, 3))
+    rows = np.empty((3, 3))
+    model = np.empty((n_c, n_g, 3))
+    frames = np.empty((n_g, 3, 3))
+    local = np.empty((n_g, 3))
+    for i in range(start, stop):
+        j0 = i - offset
+        valid = digit_valid[i]
+        # Joint-space outputs.
+        for j in range(qQ_source.shape[0]):
+            part, c, g = qQ_source[j, 0], qQ_source[j, 1], qQ_source[j, 2]
+            if part == 0:
+                v = skel_a[j0, c, g]
+            elif part == 1:
+                v = skel_b[j0, c, g]
+            elif part == 2:
+                v = surf_a[j0, c, g]
+            else:
+                v = surf_b[j0, c, g]
+            v -= qQ_offset[j]
+            if not valid[qQ_digit[j]]:
+                v = np.nan
+            if j < n_joints:
+                q[i, j] = v
+            else:
+                Q[i, j - n_joints] = v
+        for j in range(n_joints):
+            c, g = joint_d_source[j, 0], joint_d_source[j, 1]
+            v = skel_d[j0, c, g] if joint_one_dof[j] else 0.0
+            skeletal_d[i, j] = v if valid[qQ_digit[j]] else 0.0
+        # CoRs and their joint frames in the real {BH}.
+        for s in range(n_cor):
+            c, p, g = cor_source[s, 0], cor_source[s, 1], cor_source[s, 2]
+            if not valid[c]:
+                cor2bh[i, s, :, :] = np.nan
+                cors_bh[s, :] = np.nan
+                continue
+            for r in range(3):
+                for j in range(3):
+                    cor2bh[i, s, r, j] = (cor_rotation[s, r, 0] * joint_R[j0, c, g, 0, j]
+                                          + cor_rotation[s, r, 1] * joint_R[j0, c, g, 1, j]
+                                          + cor_rotation[s, r, 2] * joint_R[j0, c, g, 2, j])
+                cor2bh[i, s, r, 3] = cors[j0, c, p, r]
+                cors_bh[s, r] = cors[j0, c, p, r]
+                cor2bh[i, s, 3, r] = 0.0
+            cor2bh[i, s, 3, 3] = 1.0
+            if reflected:
+                for r in range(3):
+                    cor2bh[i, s, r, 2] = -cor2bh[i, s, r, 2]
+                cor2bh[i, s, 2, 3] = -cor2bh[i, s, 2, 3]
+        # Model markers in {BH}.
+        hat[:, :] = np.nan
+        if hats_given:
+            for s in range(lm_dst.shape[0]):
+                p = lm_dst[s]
+                for j in range(3):
+                    hat[p, j] = tilted_hat[i, p, j]
+        else:
+            _forward(R_skeletal, o_skeletal, skeletal_off_b, d_poly, one, twist_a, twist_b, bones,
+                     seg_group, h_local, skel_a[j0], skel_b[j0], model, rows, frames, local)
+            for s in range(lm_dst.shape[0]):
+                c, g = lm_source[s, 0], lm_source[s, 1]
+                for j in range(3):
+                    hat[lm_dst[s], j] = model[c, g, j]
+        for s in range(lm_dst.shape[0]):
+            if not valid[lm_source[s, 0]]:
+                hat[lm_dst[s], :] = np.nan
+        # Gaps: the largest per digit and each CoR's.
+        gap = gaps[j0]
+        for c in range(n_c):
+            worst = gap[0, c]
+            for s in range(1, n_k):
+                if gap[s, c] > worst or math.isnan(gap[s, c]):
+                    worst = gap[s, c]
+            gap_out[i, c] = worst if valid[c] else np.nan
+        for s in range(n_cor):
+            step, c = gap_source[s, 0], gap_source[s, 1]
+            cor_gap[i, s] = gap[step, c] if valid[c] else np.nan
+        # Errors, and the gate.
+        Xi = X[j0]
+        for p in range(X.shape[1]):
+            e0, e1, e2 = hat[p, 0] - Xi[p, 0], hat[p, 1] - Xi[p, 1], hat[p, 2] - Xi[p, 2]
+            errors[i, p] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        gated = options[4]
+        for c in range(n_c):
+            bad = False
+            if gated and valid[c]:
+                worst = 0.0
+                for r in range(needed.shape[1]):
+                    e = errors[i, needed[c, r]]
+                    if e > worst:
+                        worst = e
+                g = gap_out[i, c]
+                if g > worst:
+                    worst = g
+                bad = worst > limits[0]
+            implausible[i, c] = bad
+        for c in range(n_c):
+            if implausible[i, c]:
+                valid[c] = False
+                for j in range(n_joints):
+                    if qQ_digit[j] == c:
+                        q[i, j] = np.nan
+                        skeletal_d[i, j] = 0.0
+                for s in range(n_cor):
+                    if cor_source[s, 0] == c:
+                        cors_bh[s, :] = np.nan
+                        cor2bh[i, s, :, :] = np.nan
+                for r in range(needed.shape[1]):
+                    hat[needed[c, r], :] = np.nan
+        # Back to {W}: (p @ refl) @ R^T + t.
+        bh = bh2w[i]
+        for s in range(cors_bh.shape[0]):
+            _to_world(cors_bh, s, bh, reflected, cors_w, i)
+        for p in range(hat.shape[0]):
+            _to_world(hat, p, bh, reflected, markers_hat, i)
+
+
+@jit
+def _to_world(points, p, bh, reflected, out, i):
+    """``from_bh`` of point ``points[p]`` of the normalised {BH}, into ``out[i, p]``."""
+    v0, v1, v2 = points[p, 0], points[p, 1], points[p, 2]
+    if reflected:
+        v2 = -v2
     for j in range(3):
-        out[j] = bh[j, 0] * v[0] + bh[j, 1] * v[1] + bh[j, 2] * v2 + bh[j, 3]
+        out[i, p, j] = bh[j, 0] * v0 + bh[j, 1] * v1 + bh[j, 2] * v2 + bh[j, 3]
 
 
 # ---------------------------------------------------------------------------- batches
@@ -904,20 +975,21 @@ def _frame_outputs(n, n_c):
             np.empty(n, dtype=np.bool_))
 
 
+#: Frames per chunk: of a parallel batch, and of the closed-form state between the two
+#: halves (it stays in the cache).
+_CHUNK = 32
+
+
 @jit
 def _solve_frames(markers, k, start, stop, f, r):
-    """Run frames ``start`` ... ``stop`` - 1 on one scratch state (it stays in the cache)."""
-    s = _closed_form_arrays(1, markers.shape[1], k)
-    for i in range(start, stop):
-        _closed_form(markers[i], k, i, 0, f[0], f[1], f[2], s[3], s[4], s[5], s[6], s[7],
+    """Run frames ``start`` ... ``stop`` - 1, ``_CHUNK`` at a time on one scratch state."""
+    s = _closed_form_arrays(min(stop - start, _CHUNK), markers.shape[1], k)
+    for c0 in range(start, stop, _CHUNK):
+        c1 = min(stop, c0 + _CHUNK)
+        _closed_form(markers, k, c0, c1, c0, f[0], f[1], f[2], s[3], s[4], s[5], s[6], s[7],
                      s[8], s[9], s[10], s[11], f[3])
-        _finish_frame(k, i, 0, False, markers, f[0], f[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
-                      r[8], r[9])
-
-
-#: Frames per chunk of a parallel batch (one scratch state each).
-_CHUNK = 32
+        _finish(k, c0, c1, c0, False, markers, f[0], f[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9])
 
 
 @jit
@@ -940,18 +1012,15 @@ def _solve_parallel(markers, k, f, r):
 @jit
 def _closed_form_frames(markers, k, start, stop, s):
     """Run steps 1-4 on frames ``start`` ... ``stop`` - 1 into the state ``s``."""
-    for i in range(start, stop):
-        _closed_form(markers[i], k, i, i, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
-                     s[8], s[9], s[10], s[11], s[12])
+    _closed_form(markers, k, start, stop, 0, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
+                 s[8], s[9], s[10], s[11], s[12])
 
 
 @jit
 def _finish_frames(s, hats, k, start, stop, r):
     """Run steps 5-6 on frames ``start`` ... ``stop`` - 1 into the results ``r``."""
-    for i in range(start, stop):
-        _finish_frame(k, i, i, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                      s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7],
-                      r[8], r[9])
+    _finish(k, start, stop, 0, True, hats, s[0], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+            s[9], s[10], s[11], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9])
 
 
 @jit
