@@ -52,9 +52,11 @@ import os
 import sys
 import time
 
-# One BLAS/OpenMP thread: set before numpy is imported (below, hence the E402 waivers).
+# One BLAS/OpenMP thread: set before numpy is imported (below, hence the E402 waivers). numba
+# keeps its threads: they are set to one at run time (``numba_threads``), and to all cores
+# only for the all-cores batch.
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS',
-             'NUMEXPR_NUM_THREADS', 'VECLIB_MAXIMUM_THREADS', 'NUMBA_NUM_THREADS'):
+             'NUMEXPR_NUM_THREADS', 'VECLIB_MAXIMUM_THREADS'):
     os.environ[_var] = '1'
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), 'opensim'))
 
@@ -88,6 +90,38 @@ CLOCKS = {'cpu': time.thread_time, 'wall': time.perf_counter}
 _CLOCK = {'name': 'cpu'}
 #: The issue's baseline (OpenSim 4.6, 26 DoF, 25 markers, accuracy 1e-8), ms per frame.
 ISSUE_BASELINE_MS = (4.7, 5.6)
+#: Frames of the all-cores batch (the trial repeated; ``--quick``: a quarter).
+ALL_CORES_FRAMES = 200_000
+
+
+def numba_threads(count):
+    """Set numba's threads (the kernel's parallel batch) to ``count``; no-op without numba."""
+    try:
+        import numba
+    except ImportError:
+        return
+    numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))
+
+
+def all_cores_fps(pipe, markers, frames, repeats):
+    """
+    Return the best frames/s (wall clock) of ``pipe.process`` on ``frames`` frames, all cores.
+
+    The issue's batch target is for both cores (``prange``): the kernel's threads are set to
+    every core for this call only, and the trial is repeated to ``frames`` frames.
+    """
+    tiled = np.ascontiguousarray(np.tile(markers, (-(-frames // len(markers)), 1, 1))[:frames])
+    numba_threads(os.cpu_count() or 1)
+    try:
+        pipe.process(tiled[:1000])
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            pipe.process(tiled)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        numba_threads(1)
+    return frames / best
 
 
 def clock():
@@ -320,7 +354,9 @@ def main(argv=None):
     duration = args.duration or (2.0 if args.quick else 10.0)
     t_start = time.perf_counter()
     print('hand_kinematics vs OpenSim IK' + (' (quick)' if args.quick else ''))
-    print('machine:', machine_description(), '(benchmark uses 1 thread)')
+    numba_threads(1)
+    print('machine:', machine_description(), '(benchmark uses 1 thread, but for the all-cores '
+          'batch)')
     what = ('the thread CPU time, time.thread_time' if args.clock == 'cpu' else
             'wall time, time.perf_counter')
     print(f'clock: {args.clock} ({what}); load average '
@@ -403,6 +439,8 @@ def main(argv=None):
                      f'{fps:,.0f}', '1x', '1x', *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(solver.errors[:, recon]))])
     repeats = 3 if args.quick else 5
+    all_frames = ALL_CORES_FRAMES // 4 if args.quick else ALL_CORES_FRAMES
+    all_cores = {}
     for k, (label, pipe) in enumerate(ours):
         back_to_back = time_calls(lambda i: pipe.process(trial.markers[i]), n)
         result, batch = time_batch(pipe, trial.markers, repeats)
@@ -420,6 +458,8 @@ def main(argv=None):
                      ' / '.join(f'{r[1]:,.0f}x' for r in ratios), *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(result.errors[:, RECON_IDX]))])
         speed[label] = ratios
+        if getattr(pipe, 'kernel', 'numpy') == 'numba':
+            all_cores[label] = all_cores_fps(pipe, trial.markers, all_frames, repeats)
     print('\nb. Speed and accuracy on the same frames')
     print(table(['path', 'single ms/frame (median)', 'p99 ms', 'back-to-back ms',
                  'batch frames/s',
@@ -455,16 +495,26 @@ def main(argv=None):
     trows = []
     for label, _ in ours:
         for base, (single_x, batch_x, b2b_x) in zip(bases, speed[label]):
+            if label in all_cores:
+                cores_x = all_cores[label] / speed[base][1]
+                cores = (f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; '
+                         f'{all_cores[label]:,.0f} frames/s)')
+            else:
+                cores = '- (one thread)'
             trows.append([label, f'{base} base',
                           f'{single_x:,.0f}x ({met(single_x >= TARGET_SINGLE)})',
                           f'{b2b_x:,.0f}x ({met(b2b_x >= TARGET_SINGLE)})',
-                          f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})'])
+                          f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})', cores])
     print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (interleaved)',
                  f'single >= {TARGET_SINGLE:.0f}x (back-to-back)',
-                 f'batch >= {TARGET_BATCH:.0f}x'], trows))
+                 f'batch >= {TARGET_BATCH:.0f}x (1 thread, {n} frames)',
+                 f'batch >= {TARGET_BATCH:.0f}x (all {os.cpu_count()} cores, {all_frames:,} '
+                 'frames)'], trows))
     print('(single: OpenSim median solve over our median process() call, interleaved (the '
           "same moments, but OpenSim's solve between two of our calls leaves the caches "
-          'cold) or back-to-back (warm caches); the OpenSim solves are the same in both)')
+          'cold) or back-to-back (warm caches); the OpenSim solves are the same in both. '
+          "Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
+          "best of the runs, over OpenSim's frames/s on one thread, as the issue's target)")
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
     return 0 if ok else 1
 
