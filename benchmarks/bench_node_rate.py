@@ -17,19 +17,24 @@ r"""
 hand_kinematics_node at a fixed marker rate: dropped frames, latency, CPU and RSS.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_node_rate.py \\
-        --rates 250 500 1000 --seconds 30 [--executor events single multi] [--stub-pipeline]
+        --rates 250 500 1000 --seconds 30 [--executor events single multi] [--stub-pipeline] \\
+        [--calibration table|motion]
 
 Three processes over loopback DDS (scripts/ros_env.sh defaults are applied if the shell did
 not source it):
 
-* the node, ``hand_kinematics_node`` already identified (a calibration file made here), in
-  a process of its own, spun by the executor under test (``--executor``: ``events``, rclpy's
-  ``rclpy.experimental.EventsExecutor``, the node's own choice; ``single``,
-  ``SingleThreadedExecutor``; ``multi``, ``MultiThreadedExecutor`` with 2 threads). Its
-  program is this script (``--child node``), which calls the node's own ``run_node`` with
-  that executor; ``--stub-pipeline`` (BENCHMARK ONLY, never in the product) makes that
-  process's ``HandPipeline.process`` return its first frame's result again, so the
-  non-kinematic ceiling of the node is measured;
+* the node, ``hand_kinematics_node`` already identified, in a process of its own (the
+  calibration: ``--calibration table``, the default, a table identification of the default
+  simulated subject made here; ``motion``, the motion-identified calibration with tilted
+  joint axes and fitted d(q) of ``test/test_kernel.py``, ``test/data/
+  kernel_motion_calibration.yaml``, whose kernel runs in two halves around the refinement
+  kernel's model markers, with its own simulated subject), spun by the executor under test
+  (``--executor``: ``events``, rclpy's ``rclpy.experimental.EventsExecutor``, the node's own
+  choice; ``single``, ``SingleThreadedExecutor``; ``multi``, ``MultiThreadedExecutor`` with
+  2 threads). Its program is this script (``--child node``), which calls the node's own
+  ``run_node`` with that executor; ``--stub-pipeline`` (BENCHMARK ONLY, never in the
+  product) makes that process's ``HandPipeline.process`` return its first frame's result
+  again, so the non-kinematic ceiling of the node is measured;
 * the publisher (``--child publisher``): 25-marker MarkerArrays of the simulator's D2 task,
   serialised once and patched per frame (stamps, positions: ``live_node.MarkerTemplate``),
   published at ``--rate`` on an absolute schedule, each stamped with the system clock just
@@ -120,7 +125,14 @@ def child_node(executor, stub, ros_args):
 
 # ------------------------------------------------------------------ child: the publisher
 
-def child_publisher(rate, seconds, seed):
+def motion_case():
+    """Return ``test_kernel``'s motion calibration file and its simulated subject."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+    from test_kernel import MOTION_CALIBRATION, motion_subject
+    return MOTION_CALIBRATION, motion_subject()
+
+
+def child_publisher(rate, seconds, seed, calibration):
     """Publish ``rate`` Hz of MarkerArrays for ``seconds`` once the node subscribes."""
     import rclpy
     from hand_kinematics.model import LANDMARKS
@@ -129,7 +141,9 @@ def child_publisher(rate, seconds, seed):
     from rclpy.signals import SignalHandlerOptions
     from visualization_msgs.msg import MarkerArray
 
-    markers = simulate('D2', duration=10.0, rate=rate, noise=0.0005, seed=seed).markers
+    subject = motion_case()[1] if calibration == 'motion' else None
+    markers = simulate('D2', duration=10.0, rate=rate, noise=0.0005, seed=seed,
+                       subject=subject).markers
     template = live_node.MarkerTemplate(LANDMARKS)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('hk_bench_rate_publisher')
@@ -219,7 +233,7 @@ def _stop(proc, timeout=5.0):
     return proc.returncode
 
 
-def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed):
+def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed, kind):
     """Run one (executor, rate) case; return a dict of results."""
     from hand_kinematics.tools.demo import _ros_args
     tag = f'{executor}_{rate:g}{"_stub" if stub else ""}'
@@ -241,7 +255,8 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
             time.sleep(0.05)
         pub, pub_log = _spawn([sys.executable, '-u', __file__, '--child', 'publisher',
                                '--rate', str(rate), '--seconds', str(seconds), '--seed',
-                               str(seed)], out_dir / f'publisher_{tag}.log',
+                               str(seed), '--calibration', kind],
+                              out_dir / f'publisher_{tag}.log',
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE)
         if pub.stdout.readline().strip() != 'ready':
             raise RuntimeError('publisher did not start')
@@ -305,6 +320,9 @@ def main(argv=None):
     parser.add_argument('--stub-pipeline', action='store_true',
                         help="BENCHMARK ONLY: the node process's HandPipeline.process returns "
                              'its first result again (the non-kinematic ceiling)')
+    parser.add_argument('--calibration', choices=('table', 'motion'), default='table',
+                        help="the node's calibration: a table identification (default) or "
+                             "test_kernel's motion identification (tilted axes)")
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--logs', metavar='DIR', default=None,
                         help='keep the node and publisher logs in DIR')
@@ -315,7 +333,7 @@ def main(argv=None):
     if args.child == 'node':
         return child_node(args.executor[0], args.stub_pipeline, rest)
     if args.child == 'publisher':
-        return child_publisher(args.rate, args.seconds, args.seed)
+        return child_publisher(args.rate, args.seconds, args.seed, args.calibration)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     import rclpy
     from hand_kinematics import compiled
@@ -348,17 +366,23 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix='hk-rate-') as tmp:
         out_dir = Path(args.logs or tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
-        calibration = out_dir / 'calibration.yaml'
-        _make_calibration(calibration, args.seed)
+        if args.calibration == 'motion':
+            calibration = motion_case()[0]
+        else:
+            calibration = out_dir / 'calibration.yaml'
+            _make_calibration(calibration, args.seed)
         from hand_kinematics.calibration import load_calibration
-        kernel = getattr(HandPipeline(load_calibration(calibration)), 'kernel', 'n/a')
-        print(f"the node's HandPipeline runs: kernel={kernel!r} (the default options)")
+        cal = load_calibration(calibration)
+        kernel = getattr(HandPipeline(cal), 'kernel', 'n/a')
+        print(f"the node's HandPipeline runs: kernel={kernel!r} (the default options); "
+              f'calibration {args.calibration} ({calibration.name}, method {cal.method}, '
+              f'tilted axes: {bool(cal.tilted)})')
         print(header, flush=True)
         try:
             for executor in args.executor:
                 for rate in args.rates:
                     r = run_case(receiver, executor, rate, args.seconds, args.stub_pipeline,
-                                 calibration, out_dir, args.seed)
+                                 calibration, out_dir, args.seed, args.calibration)
                     ok = r['dropped'] <= TARGET_DROPPED and r['p99'] <= TARGET_P99
                     print(f'{executor:>8} {rate:6g} {r["achieved"]:8.1f} {r["sent"]:7d} '
                           f'{r["recv"]:7d} {r["dropped"]:7.2f}% {r["p50"]:7.2f} '
