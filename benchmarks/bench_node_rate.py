@@ -233,7 +233,8 @@ def _stop(proc, timeout=5.0):
     return proc.returncode
 
 
-def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed, kind):
+def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed, kind,
+             keep_latencies=False):
     """Run one (executor, rate) case; return a dict of results."""
     from hand_kinematics.tools.demo import _ros_args
     tag = f'{executor}_{rate:g}{"_stub" if stub else ""}'
@@ -291,6 +292,8 @@ def run_case(receiver, executor, rate, seconds, stub, calibration, out_dir, seed
         _stop(node)
         node_log.close()
     lat = receiver.latencies()
+    if keep_latencies:
+        np.save(out_dir / f'latency_{tag}.npy', lat)
     recv = len(lat)
     if others:
         print(f'  warning: other ROS nodes on this domain during the case: {others} (set '
@@ -325,7 +328,8 @@ def main(argv=None):
                              "test_kernel's motion identification (tilted axes)")
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--logs', metavar='DIR', default=None,
-                        help='keep the node and publisher logs in DIR')
+                        help="keep the node and publisher logs in DIR, and each case's "
+                             'latencies (ms, in order of receipt) as latency_<case>.npy')
     parser.add_argument('--child', choices=('node', 'publisher'), help=argparse.SUPPRESS)
     parser.add_argument('--rate', type=float, help=argparse.SUPPRESS)
     args, rest = parser.parse_known_args(argv)
@@ -382,7 +386,8 @@ def main(argv=None):
             for executor in args.executor:
                 for rate in args.rates:
                     r = run_case(receiver, executor, rate, args.seconds, args.stub_pipeline,
-                                 calibration, out_dir, args.seed, args.calibration)
+                                 calibration, out_dir, args.seed, args.calibration,
+                                 keep_latencies=bool(args.logs))
                     ok = r['dropped'] <= TARGET_DROPPED and r['p99'] <= TARGET_P99
                     print(f'{executor:>8} {rate:6g} {r["achieved"]:8.1f} {r["sent"]:7d} '
                           f'{r["recv"]:7d} {r["dropped"]:7.2f}% {r["p50"]:7.2f} '
