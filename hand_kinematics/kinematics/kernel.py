@@ -42,6 +42,12 @@ pads in front), and every per-calibration number is precomputed once in a
 frame axes), and each elementary rotation turns a pair of coordinates of a stack of row
 vectors (``StackedChains.inverse`` multiplies the same rotations as 3x3 matrices).
 
+The constants are one tuple of about 40 arrays, and numba increments and decrements the
+reference count of every one of them (atomic instructions) each time a function receives the
+tuple. So only the frame loops (``_closed_form``, ``_finish``) receive it, once per chunk of
+frames; the helpers they call take the arrays they need, and points as (array, index)
+rather than as row views, which cost the same per view.
+
 Calibrations with tilted joint axes give the kernel their model markers (``hats`` of
 ``solve``), computed by the numpy model (``Refiner.model_markers``) between the kernel's two
 halves (``solve_closed_form`` and ``finish``).
