@@ -161,6 +161,18 @@ def test_refined_model_variants(index):
         compare(cal, markers, f'{side} {kw} refined {steps}', single=2, refine_steps=steps)
 
 
+def test_serial_chunks_equal_parallel():
+    """The serial frame loop over several chunks (a partial last) == the parallel batch."""
+    cal = calibrate('left', SEED + 300)
+    markers = np.ascontiguousarray(trial_markers('left', SEED + 301, frames=100))
+    constants = HandPipeline(cal, kernel='numba')._constants
+    assert len(markers) > 3 * kernel_module._CHUNK
+    serial = kernel_module._solve_serial(markers, constants)
+    parallel = kernel_module.solve(markers, constants)
+    for name, a, b in zip(kernel_module.RESULT_NAMES, serial, parallel):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+
+
 def test_random_poses_many_seeds():
     """Random poses (ROM, protocol tasks) of several seeds, in one long parallel batch."""
     cal = calibrate('right', SEED + 200)
