@@ -7,7 +7,10 @@
   Exported as FASTDDS_DEFAULT_PROFILES_FILE by
   scripts/ros_env.sh and test/conftest.py. It is the second guard next to
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: the built-in transports (UDP on every interface,
-  shared memory) are replaced by one UDPv4 transport allowed on 127.0.0.1 only.
+  shared memory) are replaced by one UDPv4 transport allowed on 127.0.0.1 only. With
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps then appends a shared-memory transport
+  (data between local processes goes through it) and an idle UDPv4 one: see
+  docs/ros_on_pip_notes.md, "How the two guards combine".
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
