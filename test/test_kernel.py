@@ -161,6 +161,21 @@ def test_refined_model_variants(index):
         compare(cal, markers, f'{side} {kw} refined {steps}', single=2, refine_steps=steps)
 
 
+def test_top_eigenvector_against_eigh():
+    """The palm fit's eigen solver (Newton + adjugate) == numpy's eigh, up to sign."""
+    rng = np.random.default_rng(SEED + 400)
+    matrices = [np.diag([0.3, -1.0, 2.0, 0.5]),            # diagonal: a one-hot adjugate
+                np.diag([1.0, 1.0, 1.0, 3.0])]              # a repeated lower eigenvalue
+    for _ in range(200):
+        a = rng.normal(size=(4, 4)) * 10.0 ** rng.uniform(-4, 2)
+        matrices.append(a + a.T)
+    for A in matrices:
+        values, vectors = np.linalg.eigh(A)
+        q = np.empty(4)
+        kernel_module._top_eigenvector(A.copy(), q)
+        assert abs(abs(q @ vectors[:, 3]) - 1.0) < 1e-12, (A, q, values)
+
+
 def test_serial_chunks_equal_parallel():
     """The serial frame loop over several chunks (a partial last) == the parallel batch."""
     cal = calibrate('left', SEED + 300)
