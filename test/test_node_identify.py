@@ -184,7 +184,11 @@ def test_identification_from_motion(node, probe, trials, workdir):
         probe.wait_until(future.done, IDENTIFY_TIMEOUT, 'the answer of ~/stop_recording')
         answered = time.monotonic()
         during = probe.snapshot('joint_states')
-        status = latest_status(probe, 'hand_kinematics: node')
+        # A period with frames in it. The latest one can hold none (latency NaN), as seen
+        # once in a full-suite run: e.g. the timer, delayed by the identification's worker,
+        # firing twice in a row. The stream still runs, so such a period comes.
+        status = latest_status(probe, 'hand_kinematics: node',
+                               lambda s: int(values(s)['frames received']) > 0)
     finally:
         stop.set()
         streamer.join(10.0)

@@ -58,9 +58,12 @@ RATE = 100.0
 NAMES = list(prefixed_joint_names('rh_'))
 #: Fuzz rounds; the first warms the node up. After it, the node (its DDS readers with the
 #: DYNAMIC history policy that docs/node.md recommends for untrusted publishers) may grow by
-#: at most this (MB). A plain subscriber with rmw_fastrtps' default policy is reported beside.
+#: at most this (MB). A plain subscriber with rmw_fastrtps' default policy is reported beside:
+#: it grows by 38-47 MB, and one round's oversized messages alone are 15 MB. The node's RSS
+#: between rounds moves by a few MB with no trend (eleven runs on this machine, old and new
+#: kernel: -2.2 to +5.6 MB after the last round), which a 5 MB limit failed on twice.
 FUZZ_ROUNDS = 4
-RSS_GROWTH_LIMIT = 5.0
+RSS_GROWTH_LIMIT = 8.0
 
 
 @pytest.fixture(scope='module')
