@@ -120,7 +120,7 @@ def serial_cpu_us(pipe, markers, runs):
     best = np.inf
     for _ in range(runs):
         t0 = time.thread_time()
-        kernel._solve_serial(markers, pipe._constants)
+        kernel._solve_serial(markers, *pipe._constants)
         best = min(best, time.thread_time() - t0)
     return best / len(markers) * 1e6
 

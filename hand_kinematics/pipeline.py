@@ -817,10 +817,11 @@ class HandPipeline:
         #: The implementation that runs: ``'numba'`` (the kernel) or ``'numpy'``.
         self.kernel = 'numba' if use_kernel else 'numpy'
         if use_kernel:
-            # Every per-calibration constant once, then compile or load the kernel now.
-            self._constants = _kernel.kernel_constants(
+            # Every per-calibration constant once (packed: cheap to pass), then compile or
+            # load the kernel now.
+            self._constants = _kernel.pack(_kernel.kernel_constants(
                 self._hand, calibration, self.refinements, self.cor_order,
-                self.plausibility_limit, MAX_PLAUSIBLE_CLUSTER_EDGE)
+                self.plausibility_limit, MAX_PLAUSIBLE_CLUSTER_EDGE))
             self.warm_up()
 
     def warm_up(self):
@@ -856,7 +857,8 @@ class HandPipeline:
             If the array has the wrong shape or the data look like millimetres.
 
         """
-        m = np.asarray(markers, dtype=float)
+        # Contiguous float64: what the kernel takes (a view where the input already is).
+        m = np.ascontiguousarray(markers, dtype=float)
         if m.ndim == 2:
             m = m[None]
         if m.ndim != 3 or m.shape[1:] != (len(LANDMARKS), 3):
@@ -884,8 +886,7 @@ class HandPipeline:
         return HandResult(fitted=self._refiner is not None, **out)
 
     def _process_kernel(self, m):
-        """Process marker frames (N, 25, 3) with the compiled kernel; see ``process``."""
-        m = np.ascontiguousarray(m)
+        """Process contiguous marker frames (N, 25, 3) with the compiled kernel."""
         k = self._constants
         if self._tilted is None:
             out = _kernel.solve(m, k)
@@ -899,7 +900,7 @@ class HandPipeline:
             with np.errstate(invalid='ignore', divide='ignore'):
                 hats = self._tilted.model_markers(raw)
             out = _kernel.finish(state, hats, k)
-        if out[-1].any():
+        if out[-1]:
             check_marker_units(m)      # raises if the data look like millimetres
         return HandResult(*out[:12], False, out[12])
 

@@ -40,7 +40,8 @@ from hand_kinematics.compiled import kernel_available
 from hand_kinematics.identification import identify
 from hand_kinematics.kinematics import kernel as kernel_module
 from hand_kinematics.model.names import landmark_index
-from hand_kinematics.pipeline import HandPipeline, HandResult
+from hand_kinematics.pipeline import (
+    HandPipeline, HandResult, MAX_PLAUSIBLE_CLUSTER_EDGE, PLAUSIBILITY_LIMIT)
 from hand_kinematics.simulator import PROTOCOL_TASKS, random_subject, simulate
 import numpy as np
 import pytest
@@ -182,7 +183,7 @@ def test_serial_chunks_equal_parallel():
     markers = np.ascontiguousarray(trial_markers('left', SEED + 301, frames=100))
     constants = HandPipeline(cal, kernel='numba')._constants
     assert len(markers) > 3 * kernel_module._CHUNK
-    serial = kernel_module._solve_serial(markers, constants)
+    serial = kernel_module._solve_serial(markers, *constants)
     parallel = kernel_module.solve(markers, constants)
     for name, a, b in zip(kernel_module.RESULT_NAMES, serial, parallel):
         np.testing.assert_array_equal(a, b, err_msg=name)
@@ -295,10 +296,29 @@ def test_constants_are_fixed_types():
     a = HandPipeline(calibrate('right', SEED + 600))._constants
     b = HandPipeline(calibrate('left', SEED + 601, thumb_dof=4, palm_arc='static',
                                dynamic='D1', degree=3), plausibility_limit=None)._constants
-    assert isinstance(a, kernel_module.KernelConstants)
+    assert isinstance(a, kernel_module.PackedConstants)
     for x, y in zip(a, b):
-        assert x.dtype == y.dtype and x.ndim == y.ndim and x.flags.c_contiguous
-        assert y.flags.c_contiguous
+        assert x.dtype == y.dtype and x.ndim == y.ndim == 1 + (x is a.layout)
+        assert x.flags.c_contiguous and y.flags.c_contiguous
+
+
+def test_packed_constants_unpack_to_the_same_arrays():
+    """``pack`` then the kernel's ``_unpack`` gives back every field: shape, dtype, values."""
+    for cal, limit in ((calibrate('right', SEED + 600), PLAUSIBILITY_LIMIT),
+                       (calibrate('left', SEED + 601, thumb_dof=4, palm_arc='static',
+                                  dynamic='D1', degree=3), None)):
+        pipe = HandPipeline(cal, plausibility_limit=limit)
+        constants = kernel_module.kernel_constants(
+            pipe._hand, cal, pipe.refinements, pipe.cor_order, limit,
+            MAX_PLAUSIBLE_CLUSTER_EDGE)
+        unpacked = kernel_module._unpack(*kernel_module.pack(constants))
+        assert type(unpacked).__name__ == 'KernelConstants'
+        for name in kernel_module.KernelConstants._fields:
+            x, y = getattr(constants, name), getattr(unpacked, name)
+            assert x.dtype == y.dtype and x.shape == y.shape, name
+            np.testing.assert_array_equal(x, y, err_msg=name)
+    with pytest.raises(ValueError, match='field bones'):
+        kernel_module.pack(constants._replace(bones=constants.bones.astype(np.float32)))
 
 
 _CHILD = """

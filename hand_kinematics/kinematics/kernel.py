@@ -49,6 +49,12 @@ tuple. So only the frame loops (``_closed_form``, ``_finish``) receive it, once 
 frames; the helpers they call take the arrays they need, and points as (array, index)
 rather than as row views, which cost the same per view.
 
+Across the Python boundary the constants travel packed (``PackedConstants``: every field
+flattened into one float, one int and one bool array, with a layout table), because numba
+types and unboxes each array of a tuple argument on every call: 41 arrays in a named tuple
+cost about 7 us of a 25 us single-frame call. The entry points rebuild the named tuple of
+views (``_unpack``) once per call.
+
 Calibrations with tilted joint axes give the kernel their model markers (``hats`` of
 ``solve``), computed by the numpy model (``Refiner.model_markers``) between the kernel's two
 halves (``solve_closed_form`` and ``finish``).
@@ -63,13 +69,13 @@ from hand_kinematics.kinematics.frames import (
 from hand_kinematics.model.names import landmark_index
 import numpy as np
 
-__all__ = ['KernelConstants', 'kernel_constants', 'solve', 'solve_closed_form', 'finish',
-           'ClosedForm', 'RESULT_NAMES']
+__all__ = ['KernelConstants', 'kernel_constants', 'PackedConstants', 'pack', 'solve',
+           'solve_closed_form', 'finish', 'ClosedForm', 'RESULT_NAMES']
 
-#: The kernel's outputs, in the order ``solve`` and ``finish`` return them (``HandResult``
-#: fields; ``fitted`` is always False here).
+#: The kernel's outputs, in the order ``solve`` and ``finish`` return them: ``HandResult``
+#: fields (``fitted`` is always False here), then the unit check's flag.
 RESULT_NAMES = ('q', 'Q', 'cors', 'cor2bh', 'markers_hat', 'errors', 'bh2w', 'bh_valid',
-                'digit_valid', 'gap', 'skeletal_d', 'cor_gap', 'implausible', 'edge_large')
+                'digit_valid', 'gap', 'skeletal_d', 'cor_gap', 'implausible', 'any_edge_large')
 
 #: Newton steps at most for the largest eigenvalue (from the Frobenius bound it takes about
 #: six to eight).
@@ -235,6 +241,87 @@ def kernel_constants(hand, calibration, refinements: int, cor_order: str,
         options=_ints(options),
         limits=_floats([limit, MIN_CLUSTER_EDGE ** 2, 1.0 - MIN_CLUSTER_SINE ** 2,
                         MIN_CLUSTER_SINE, MIN_CLUSTER_EDGE, max_cluster_edge ** 2]))
+
+
+class PackedConstants(NamedTuple):
+    """
+    A ``KernelConstants`` in four arrays (``pack``): what the compiled entry points receive.
+
+    Field ``i`` of ``KernelConstants`` is ``buffer[o:o + size].reshape(shape)`` with
+    ``o, size, shape = layout[i, 0], layout[i, 1], layout[i, 2:2 + ndim]``, where the buffer
+    is ``floats``, ``ints`` or ``bools`` by the field's dtype.
+    """
+
+    floats: np.ndarray      # (F,) float64: the float fields, flattened one after another
+    ints: np.ndarray        # (I,) int64
+    bools: np.ndarray       # (B,) bool
+    layout: np.ndarray      # (41, 2 + _MAX_NDIM) int: offset, size, shape (padded with 1)
+
+
+#: Dimensions at most of a ``KernelConstants`` field.
+_MAX_NDIM = 3
+_BUFFERS = (np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.bool_))
+
+
+def pack(constants: KernelConstants) -> PackedConstants:
+    """Return ``constants`` packed for the compiled entry points (see ``PackedConstants``)."""
+    parts = ([], [], [])
+    sizes = [0, 0, 0]
+    layout = np.ones((len(constants), 2 + _MAX_NDIM), dtype=np.int64)
+    for i, (name, array) in enumerate(zip(KernelConstants._fields, constants)):
+        if array.dtype not in _BUFFERS or array.ndim > _MAX_NDIM:
+            raise ValueError(f'pack: field {name} is {array.dtype} of {array.ndim} '
+                             f'dimensions, not one of {_BUFFERS} of <= {_MAX_NDIM}')
+        b = _BUFFERS.index(array.dtype)
+        layout[i, :2] = sizes[b], array.size
+        layout[i, 2:2 + array.ndim] = array.shape
+        parts[b].append(array.ravel())
+        sizes[b] += array.size
+    floats, ints, bools = (np.ascontiguousarray(np.concatenate(p) if p else np.empty(0, d),
+                                                dtype=d) for p, d in zip(parts, _BUFFERS))
+    return PackedConstants(floats, ints, bools, layout)
+
+
+@jit
+def _view1(buffer, layout, i):
+    return buffer[layout[i, 0]:layout[i, 0] + layout[i, 1]]
+
+
+@jit
+def _view2(buffer, layout, i):
+    return _view1(buffer, layout, i).reshape((layout[i, 2], layout[i, 3]))
+
+
+@jit
+def _view3(buffer, layout, i):
+    return _view1(buffer, layout, i).reshape((layout[i, 2], layout[i, 3], layout[i, 4]))
+
+
+@jit
+def _unpack(f, i, b, layout):
+    """Return the ``KernelConstants`` of packed buffers (views; the inverse of ``pack``)."""
+    return KernelConstants(
+        point_landmark=_view2(i, layout, 0), marker_less=_view1(b, layout, 1),
+        surface_origin=_view2(f, layout, 2), R_surface=_view3(f, layout, 3),
+        R_skeletal=_view3(f, layout, 4), o_skeletal=_view2(f, layout, 5),
+        found_first=_view1(b, layout, 6), base_point=_view1(i, layout, 7),
+        twist_a=_view3(f, layout, 8), twist_b=_view3(f, layout, 9),
+        one=_view2(f, layout, 10), surface_rules=_view3(f, layout, 11),
+        surface_locked=_view1(b, layout, 12), skeletal_rules=_view3(f, layout, 13),
+        skeletal_locked=_view1(b, layout, 14), cor_groups=_view1(i, layout, 15),
+        marker_sq=_view2(f, layout, 16), difference=_view2(f, layout, 17),
+        difference_up=_view2(f, layout, 18), bones=_view2(f, layout, 19),
+        d_poly=_view3(f, layout, 20), skeletal_off_b=_view2(f, layout, 21),
+        h_local=_view3(f, layout, 22), seg_group=_view2(i, layout, 23),
+        qQ_source=_view2(i, layout, 24), qQ_offset=_view1(f, layout, 25),
+        qQ_digit=_view1(i, layout, 26), joint_d_source=_view2(i, layout, 27),
+        joint_one_dof=_view1(b, layout, 28), cor_source=_view2(i, layout, 29),
+        cor_rotation=_view3(f, layout, 30), lm_dst=_view1(i, layout, 31),
+        lm_source=_view2(i, layout, 32), gap_source=_view2(i, layout, 33),
+        needed=_view2(i, layout, 34), palm_index=_view1(i, layout, 35),
+        palm_template=_view2(f, layout, 36), h2n=_view2(f, layout, 37),
+        qq2t=_view2(f, layout, 38), options=_view1(i, layout, 39),
+        limits=_view1(f, layout, 40))
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -1010,13 +1097,14 @@ def _solve_frames(markers, k, start, stop, f, r):
 
 
 @jit
-def _solve_serial(markers, k):
+def _solve_serial(markers, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
     n = markers.shape[0]
     f = _frame_outputs(n, k.bones.shape[0])
     r = _result_arrays(n, markers.shape[1], k)
     _solve_frames(markers, k, 0, n, f, r)
     return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
-            f[3])
+            f[3].any())
 
 
 @jit(parallel=True)
@@ -1041,7 +1129,8 @@ def _finish_frames(s, hats, k, start, stop, r):
 
 
 @jit
-def _closed_form_serial(markers, k):
+def _closed_form_serial(markers, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
     s = _closed_form_arrays(markers.shape[0], markers.shape[1], k)
     _closed_form_frames(markers, k, 0, markers.shape[0], s)
     return s
@@ -1055,12 +1144,13 @@ def _closed_form_parallel(markers, k, s):
 
 
 @jit
-def _finish_serial(s, hats, k):
+def _finish_serial(s, hats, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
     n = s[0].shape[0]
     r = _result_arrays(n, hats.shape[1], k)
     _finish_frames(s, hats, k, 0, n, r)
     return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
-            s[12])
+            s[12].any())
 
 
 @jit(parallel=True)
@@ -1068,6 +1158,25 @@ def _finish_parallel(s, hats, k, r):
     n = s[0].shape[0]
     for chunk in prange((n + _CHUNK - 1) // _CHUNK):
         _finish_frames(s, hats, k, chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), r)
+
+
+# The parallel entry points, from packed constants. (A parfor cannot take the named tuple
+# built inside it, so these unpack and then call the parallel loops.)
+
+
+@jit
+def _packed_solve_parallel(markers, floats, ints, bools, layout, f, r):
+    _solve_parallel(markers, _unpack(floats, ints, bools, layout), f, r)
+
+
+@jit
+def _packed_closed_form_parallel(markers, floats, ints, bools, layout, s):
+    _closed_form_parallel(markers, _unpack(floats, ints, bools, layout), s)
+
+
+@jit
+def _packed_finish_parallel(s, hats, floats, ints, bools, layout, r):
+    _finish_parallel(s, hats, _unpack(floats, ints, bools, layout), r)
 
 
 def _numpy_arrays(allocate, n, *args):
@@ -1086,7 +1195,7 @@ def _numpy_arrays(allocate, n, *args):
 PARALLEL_FRAMES = 16
 
 
-def solve(markers: np.ndarray, constants: KernelConstants) -> tuple:
+def solve(markers: np.ndarray, constants: PackedConstants) -> tuple:
     """
     Run the whole closed form on marker frames (calibrations without tilted axes).
 
@@ -1094,34 +1203,36 @@ def solve(markers: np.ndarray, constants: KernelConstants) -> tuple:
     ----------
     markers : ndarray of float64, shape (N, 25, 3), C-contiguous
         Markers (m) in {W}, ``LANDMARKS`` order; NaN marks a missing marker.
-    constants : KernelConstants
-        From ``kernel_constants``.
+    constants : PackedConstants
+        ``pack(kernel_constants(...))``.
 
     Returns
     -------
     tuple of ndarray
-        ``RESULT_NAMES``: the ``HandResult`` fields (N frames) and ``edge_large`` (N,) of
-        bool, True where a BH cluster edge exceeds 0.5 m (the caller's unit check).
+        ``RESULT_NAMES``: the ``HandResult`` fields (N frames) and ``any_edge_large``, a
+        bool: True where a BH cluster edge of some frame exceeds 0.5 m (the caller's unit
+        check; a scalar, since reducing an array costs a cold single-frame call ~10 us).
 
     """
     if len(markers) < PARALLEL_FRAMES:
-        return _solve_serial(markers, constants)
-    f = _numpy_arrays(_frame_outputs, len(markers), constants.bones.shape[0])
-    r = _numpy_arrays(_result_arrays, len(markers), markers.shape[1], constants)
-    _solve_parallel(markers, constants, f, r)
-    return r[:6] + f[:3] + r[6:] + f[3:]
+        return _solve_serial(markers, *constants)
+    k = _unpack(*constants)
+    f = _numpy_arrays(_frame_outputs, len(markers), k.bones.shape[0])
+    r = _numpy_arrays(_result_arrays, len(markers), markers.shape[1], k)
+    _packed_solve_parallel(markers, *constants, f, r)
+    return r[:6] + f[:3] + r[6:] + (bool(f[3].any()),)
 
 
-def solve_closed_form(markers: np.ndarray, constants: KernelConstants) -> ClosedForm:
+def solve_closed_form(markers: np.ndarray, constants: PackedConstants) -> ClosedForm:
     """Run steps 1-4 (to the final skeletal angles) on (N, 25, 3) markers."""
     if len(markers) < PARALLEL_FRAMES:
-        return ClosedForm(*_closed_form_serial(markers, constants))
-    s = _numpy_arrays(_closed_form_arrays, len(markers), markers.shape[1], constants)
-    _closed_form_parallel(markers, constants, s)
+        return ClosedForm(*_closed_form_serial(markers, *constants))
+    s = _numpy_arrays(_closed_form_arrays, len(markers), markers.shape[1], _unpack(*constants))
+    _packed_closed_form_parallel(markers, *constants, s)
     return ClosedForm(*s)
 
 
-def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> tuple:
+def finish(state: ClosedForm, hats: np.ndarray, constants: PackedConstants) -> tuple:
     """
     Run steps 5-6 with given model markers ``hats`` (N, 25, 3) in normalised {BH}.
 
@@ -1129,7 +1240,7 @@ def finish(state: ClosedForm, hats: np.ndarray, constants: KernelConstants) -> t
     """
     hats = np.ascontiguousarray(hats, dtype=np.float64)
     if len(hats) < PARALLEL_FRAMES:
-        return _finish_serial(tuple(state), hats, constants)
-    r = _numpy_arrays(_result_arrays, len(hats), hats.shape[1], constants)
-    _finish_parallel(tuple(state), hats, constants, r)
-    return r[:6] + state[:3] + r[6:] + state[12:]
+        return _finish_serial(tuple(state), hats, *constants)
+    r = _numpy_arrays(_result_arrays, len(hats), hats.shape[1], _unpack(*constants))
+    _packed_finish_parallel(tuple(state), hats, *constants, r)
+    return r[:6] + state[:3] + r[6:] + (bool(state.edge_large.any()),)
