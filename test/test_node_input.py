@@ -59,11 +59,16 @@ NAMES = list(prefixed_joint_names('rh_'))
 #: Fuzz rounds; the first warms the node up. After it, the node (its DDS readers with the
 #: DYNAMIC history policy that docs/node.md recommends for untrusted publishers) may grow by
 #: at most this (MB). A plain subscriber with rmw_fastrtps' default policy is reported beside:
-#: it grows by 38-47 MB, and one round's oversized messages alone are 15 MB. The node's RSS
-#: between rounds moves by a few MB with no trend (eleven runs on this machine, old and new
-#: kernel: -2.2 to +5.6 MB after the last round), which a 5 MB limit failed on twice.
+#: it grows by 33-53 MB, and one round's oversized messages alone are 15 MB. The node runs
+#: with glibc's mmap threshold fixed (``MALLOC_MMAP_THRESHOLD_``, docs/node.md): by default
+#: glibc raises it after freeing a large block, so later multi-MB messages come from the heap
+#: and their freed memory stays in the RSS. That moved the node's RSS by -2 to +20 MB between
+#: rounds with no leak; with the threshold fixed it grows by 0.2 MB (five runs).
 FUZZ_ROUNDS = 4
-RSS_GROWTH_LIMIT = 8.0
+RSS_GROWTH_LIMIT = 3.0
+#: The node's environment besides the DYNAMIC reader history: glibc's mmap threshold fixed
+#: at its default (128 KiB), so that RSS measures what the node holds.
+FIXED_MMAP_THRESHOLD = {'MALLOC_MMAP_THRESHOLD_': '131072'}
 
 
 @pytest.fixture(scope='module')
@@ -299,7 +304,7 @@ def test_fuzz_is_refused_with_reasons_and_memory_stays_bounded(tmp_path, probe, 
         'calibration_file': str(calibration_file), 'diagnostics_period': 0.3,
         'publish_markers_estimated': False, 'qos_reliability': 'reliable'},
         extra_args=['-r', f'__node:={FUZZED}', '-r', 'markers:=fuzz/markers'],
-        env=dynamic_reader_history_env(tmp_path))
+        env={**dynamic_reader_history_env(tmp_path), **FIXED_MMAP_THRESHOLD})
     sink = subprocess.Popen([sys.executable, '-c', SINK], stdout=subprocess.PIPE, text=True)
     pub = probe.node.create_publisher(type(marker_array_from_positions(
         frames[0], LANDMARKS, 0.0, 'mocap')), 'fuzz/markers', 1000)
