@@ -124,13 +124,17 @@ DIGIT_COR_INDICES = {d: tuple(CORS.index(c) for c in DIGIT_CHAINS[d].cor_names i
                      for d in DIGITS}
 
 
+#: (5, 26) bool: row j marks the joints of digit ``DIGITS[j]`` (``DIGIT_JOINT_SLICES``).
+DIGIT_JOINTS = np.zeros((len(DIGITS), len(JOINTS)), dtype=bool)
+for _j, _digit in enumerate(DIGITS):
+    DIGIT_JOINTS[_j, DIGIT_JOINT_SLICES[_digit]] = True
+
+
 def valid_joint_mask(result: HandResult, index: int = 0) -> np.ndarray:
     """Return the (26,) bool mask of joints to publish: valid digit and finite angle."""
-    mask = np.zeros(len(JOINTS), dtype=bool)
-    for j, digit in enumerate(DIGITS):
-        if result.digit_valid[index, j]:
-            mask[DIGIT_JOINT_SLICES[digit]] = True
-    return mask & np.isfinite(result.q[index])
+    # One bool product (row j of DIGIT_JOINTS where digit j is valid): a few numpy calls
+    # per frame instead of one per digit.
+    return (result.digit_valid[index] @ DIGIT_JOINTS) & np.isfinite(result.q[index])
 
 
 # ------------------------------------------------------------------------------- rotations
@@ -217,7 +221,7 @@ def transform_poses_from_result(
     """
     if not result.bh_valid[index]:
         return (), None
-    valid = result.digit_valid[index]
+    valid = result.digit_valid[index].tolist()
     slots = [c for j, d in enumerate(DIGITS) if valid[j] for c in DIGIT_COR_INDICES[d]]
     # One (1 + n, 4, 4) stack: {BH} in {marker frame}, then the CoR frames in {BH}.
     frames = np.empty((1 + len(slots), 4, 4))

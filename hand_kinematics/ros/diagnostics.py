@@ -260,9 +260,10 @@ class HandDiagnostics:
                     worst = max(worst, float(np.nan_to_num(result.gap[0, j])))
                     stats.implausible_error[j] = max(stats.implausible_error[j], worst)
                     finite[rows] = False  # the evidence is not this digit's marker error
-        stats.err_sum[finite] += err[finite]
+        counted = np.where(finite, err, 0.0)
+        stats.err_sum += counted
         stats.err_n += finite
-        np.fmax(stats.err_max, np.where(finite, err, 0.0), out=stats.err_max)
+        np.fmax(stats.err_max, counted, out=stats.err_max)
         np.fmax(stats.gap_max, np.where(result.digit_valid[0], result.gap[0], 0.0),
                 out=stats.gap_max)
         cor_gap = result.cor_gap[0]

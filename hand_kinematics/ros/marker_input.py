@@ -252,8 +252,9 @@ class MarkerInput:
                 self._empty_frame_warned = True
                 self._node.get_logger().warning(
                     f'markers have no header.frame_id; using {DEFAULT_FRAME!r}')
-        # Millimetres given as metres: the BH cluster edge is metres long.
-        edge = math.dist(markers[0], markers[1]) if np.isfinite(markers[:2]).all() else 0.0
+        # Millimetres given as metres: the BH cluster edge is metres long. (NaN where BH0 or
+        # BHx is missing, and NaN > limit is False; positions are finite or NaN here.)
+        edge = math.dist(markers[0], markers[1])
         if edge > MAX_PLAUSIBLE_CLUSTER_EDGE:
             stats.units_edge = edge
             diagnostics.reject('millimetres?', (
@@ -274,7 +275,8 @@ class MarkerInput:
         if t < buffer.last_time - TIME_JUMP:
             buffer.clear()
         buffer.commit(t)
-        stats.missing += ~np.isfinite(markers).all(axis=1)
+        if report.missing:
+            stats.missing += ~np.isfinite(markers).all(axis=1)
         stats.processed += 1
         self._on_frame(markers, (sec, nanosec), t, frame_id)
         stats.add_latency(time.perf_counter() - t_start)

@@ -231,7 +231,7 @@ class _CachedLayout:
         for start, end in padding:
             keep[start:end] = 0
         self._keep = keep
-        self._fixed = np.frombuffer(data, dtype=np.uint8) & keep
+        self._fixed = (np.frombuffer(data, dtype=np.uint8) & keep).tobytes()
         self._scratch = np.empty(n, dtype=np.uint8)
         order = _ENCAPSULATIONS[data[:2]]
         self._f8 = np.dtype(order + 'f8')
@@ -254,7 +254,7 @@ class _CachedLayout:
         if len(data) != self.size:
             return False
         np.bitwise_and(np.frombuffer(data, dtype=np.uint8), self._keep, out=self._scratch)
-        return np.array_equal(self._scratch, self._fixed)
+        return self._scratch.tobytes() == self._fixed      # one memcmp
 
     def read(self, data):
         """Return the ParsedMarkers of a matching buffer."""

@@ -134,6 +134,7 @@ class _Template:
         if (stamps % 4).any() or (offsets % 8).any():
             raise ValueError('misaligned template offsets')
         self._stamps = stamps // 4
+        self._nanosecs = self._stamps + 1
         self._index = offsets // 8
         if not ((self._sec[self._stamps] == _SENTINEL_SEC).all()
                 and (self._nanosec[self._stamps + 1] == _SENTINEL_NANOSEC).all()
@@ -143,7 +144,7 @@ class _Template:
 
     def _fill(self, sec, nanosec, values):
         self._sec[self._stamps] = sec
-        self._nanosec[self._stamps + 1] = nanosec
+        self._nanosec[self._nanosecs] = nanosec
         self._doubles[self._index] = np.asarray(values, dtype=float).ravel()
         return bytes(self._data)
 
