@@ -125,16 +125,16 @@ DIGIT_COR_INDICES = {d: tuple(CORS.index(c) for c in DIGIT_CHAINS[d].cor_names i
 
 
 #: (5, 26) bool: row j marks the joints of digit ``DIGITS[j]`` (``DIGIT_JOINT_SLICES``).
-DIGIT_JOINTS = np.zeros((len(DIGITS), len(JOINTS)), dtype=bool)
+_DIGIT_JOINT_ROWS = np.zeros((len(DIGITS), len(JOINTS)), dtype=bool)
 for _j, _digit in enumerate(DIGITS):
-    DIGIT_JOINTS[_j, DIGIT_JOINT_SLICES[_digit]] = True
+    _DIGIT_JOINT_ROWS[_j, DIGIT_JOINT_SLICES[_digit]] = True
 
 
 def valid_joint_mask(result: HandResult, index: int = 0) -> np.ndarray:
     """Return the (26,) bool mask of joints to publish: valid digit and finite angle."""
-    # One bool product (row j of DIGIT_JOINTS where digit j is valid): a few numpy calls
+    # One bool product (row j of _DIGIT_JOINT_ROWS where digit j is valid): a few numpy calls
     # per frame instead of one per digit.
-    return (result.digit_valid[index] @ DIGIT_JOINTS) & np.isfinite(result.q[index])
+    return (result.digit_valid[index] @ _DIGIT_JOINT_ROWS) & np.isfinite(result.q[index])
 
 
 # ------------------------------------------------------------------------------- rotations
