@@ -29,8 +29,11 @@ Usage in a kernel module::
     def _solve_frame(...):
         ...
 
-``jit`` compiles with ``nopython=True, cache=True, fastmath=False`` (results must equal the
-reference to 1e-9) and ``error_model='numpy'`` (a division by zero gives inf or NaN as in
+``jit`` compiles with ``nopython=True, cache=True``; ``fastmath={'contract'}`` only (LLVM may
+fuse ``a * b + c`` into one FMA instruction, one rounding instead of two: about 4 % less
+time per frame, results within 1e-14 of the reference as before; no flag that changes NaN,
+infinity or signed-zero semantics, since the results must equal the reference to 1e-9) and
+``error_model='numpy'`` (a division by zero gives inf or NaN as in
 the numpy reference, instead of raising: no zero test before every division, about 6 % of
 the closed form's time, bit-identical results), ``jit(parallel=True)`` for a ``prange``
 batch. numba's cache is keyed on a kernel module's source, not on these options: after
@@ -55,6 +58,9 @@ KERNELS = ('auto', 'numba', 'numpy')
 ENVIRONMENT_VARIABLE = 'HAND_KINEMATICS_KERNEL'
 
 _LOG = logging.getLogger(__name__)
+
+#: numba's fastmath flags (see the module docstring): FMA contraction only.
+_FASTMATH = ('contract',)
 
 
 def _load():
@@ -109,7 +115,7 @@ def jit(function: Optional[Callable] = None, *, parallel: bool = False):
     def wrap(f):
         if _NUMBA is None:
             return f
-        return _NUMBA.njit(cache=True, fastmath=False, error_model='numpy',
+        return _NUMBA.njit(cache=True, fastmath=set(_FASTMATH), error_model='numpy',
                            parallel=parallel, nogil=True)(f)
     return wrap if function is None else wrap(function)
 
