@@ -32,9 +32,11 @@ Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
      timed;
    - ``HandPipeline(cal).process``, one call per frame and one batch call (with the numba
      kernel too where ``HandPipeline`` has a ``kernel`` option and the kernel loads).
-   The single-frame calls are interleaved with the OpenSim solves, frame by frame, so that
-   both see the same load of the shared machine; they are also timed back-to-back (warm
-   caches, as ``bench_core.py`` does).
+   The single-frame calls are interleaved with the OpenSim solves in blocks of ``BLOCK``
+   frames: OpenSim solves a block, then each of our pipelines processes the same block, one
+   call per frame. Both see the same load of the shared machine, and both run warm, as
+   OpenSim's solves do (they follow each other). The first of our calls in a block comes
+   right after OpenSim's solves, with cold caches: those calls are reported apart.
 3. Side by side: ms per frame, frames/s, our speed over OpenSim's, joint-angle RMS against
    the simulator's truth (by joint name) and marker RMS over the 20 model markers, and the
    issue's targets (single frame >= 50x, batch >= 1000x converged OpenSim).
@@ -90,6 +92,9 @@ CLOCKS = {'cpu': time.thread_time, 'wall': time.perf_counter}
 _CLOCK = {'name': 'cpu'}
 #: The issue's baseline (OpenSim 4.6, 26 DoF, 25 markers, accuracy 1e-8), ms per frame.
 ISSUE_BASELINE_MS = (4.7, 5.6)
+#: Frames per block of the interleaved single-frame timing (OpenSim solves a block, then each
+#: of our pipelines processes it).
+BLOCK = 10
 #: Frames of the all-cores batch (the trial repeated; ``--quick``: a quarter).
 ALL_CORES_FRAMES = 200_000
 
@@ -216,16 +221,6 @@ class OpenSimIK:
         self.errors[i] = np.linalg.norm(self.hand.marker_positions(state) - self.markers[i],
                                         axis=-1)
         return elapsed
-
-
-def time_calls(fn, n):
-    """Call ``fn(i)`` for i in range(n); return the per-call times (s)."""
-    out = np.empty(n)
-    for i in range(n):
-        t0 = clock()
-        fn(i)
-        out[i] = clock() - t0
-    return out
 
 
 def pipelines(cal):
@@ -408,16 +403,23 @@ def main(argv=None):
     ours, skipped = pipelines(cal)
     for _, pipe in ours:
         warm_up(pipe, trial.markers)
-    # Single frames, interleaved: each frame goes through every OpenSim solver and every one
-    # of our pipelines in turn, so that all see the same load of the shared machine.
+    # Single frames, interleaved in blocks: each block goes through every OpenSim solver and
+    # then every one of our pipelines, so that all see the same load of the shared machine and
+    # each runs warm, as its own frames follow each other. The first call of each block of
+    # ours follows OpenSim's solves (cold caches): reported apart.
     single = np.empty((len(ours), n))
-    for i in range(n):
+    for start in range(0, n, BLOCK):
+        block = range(start, min(n, start + BLOCK))
         for solver in solvers.values():
-            solver.step(i)
+            for i in block:
+                solver.step(i)
         for k, (_, pipe) in enumerate(ours):
-            t0 = clock()
-            pipe.process(trial.markers[i])
-            single[k, i] = clock() - t0
+            for i in block:
+                t0 = clock()
+                pipe.process(trial.markers[i])
+                single[k, i] = clock() - t0
+    first = np.zeros(n, dtype=bool)
+    first[::BLOCK] = True
     rows = []
     speed = {}
     per_digit = []
@@ -442,18 +444,18 @@ def main(argv=None):
     all_frames = ALL_CORES_FRAMES // 4 if args.quick else ALL_CORES_FRAMES
     all_cores = {}
     for k, (label, pipe) in enumerate(ours):
-        back_to_back = time_calls(lambda i: pipe.process(trial.markers[i]), n)
         result, batch = time_batch(pipe, trial.markers, repeats)
         dq = np.degrees(np.abs(result.q - trial.q))
         per_digit.append([label] + digit_rms(result.q, trial.q))
-        ms = np.median(single[k]) * 1e3
+        warm, cold = single[k, ~first], single[k, first]
+        ms, cold_ms = np.median(warm) * 1e3, np.median(cold) * 1e3
         fps = n / batch
         ratios = []
         for base in bases:
             o_ms, o_fps = speed[base]
-            ratios.append((o_ms / ms, fps / o_fps, o_ms / (np.median(back_to_back) * 1e3)))
-        rows.append([label, f'{ms:.4f}', f'{np.percentile(single[k], 99) * 1e3:.4f}',
-                     f'{np.median(back_to_back) * 1e3:.4f}', f'{fps:,.0f}',
+            ratios.append((o_ms / ms, fps / o_fps, o_ms / cold_ms))
+        rows.append([label, f'{ms:.4f}', f'{np.percentile(warm, 99) * 1e3:.4f}',
+                     f'{cold_ms:.4f}', f'{fps:,.0f}',
                      ' / '.join(f'{r[0]:,.0f}x' for r in ratios),
                      ' / '.join(f'{r[1]:,.0f}x' for r in ratios), *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(result.errors[:, RECON_IDX]))])
@@ -461,7 +463,7 @@ def main(argv=None):
         if getattr(pipe, 'kernel', 'numpy') == 'numba':
             all_cores[label] = all_cores_fps(pipe, trial.markers, all_frames, repeats)
     print('\nb. Speed and accuracy on the same frames')
-    print(table(['path', 'single ms/frame (median)', 'p99 ms', 'back-to-back ms',
+    print(table(['path', 'single ms/frame (median)', 'p99 ms', 'first of block ms (cold)',
                  'batch frames/s',
                  'single speed-up', 'batch speed-up', 'q RMS deg', 'q max deg',
                  'X RMS mm', 'X max mm'], rows))
@@ -470,9 +472,11 @@ def main(argv=None):
           f'frame after the first (assemble), batch = frames per second of solve time, '
           f'frame by frame, accuracy {args.accuracy:g}; fixed base: the markers mapped '
           f'into {{BH}} by our palm fit beforehand, untimed; ours single = one process() '
-          f'call on one (25, 3) frame, interleaved frame by frame with the OpenSim solves '
-          f'(same load; the speed-ups use these), back-to-back = {n} such calls in a row '
-          f'(warm caches, as bench_core.py); batch = one call on all {n} frames, best of '
+          f'call on one (25, 3) frame, in blocks of {BLOCK} frames interleaved with the '
+          f"OpenSim solves of the same frames (same load; both warm, as OpenSim's solves "
+          f'follow each other): median and p99 of the calls after the first of each block, '
+          f'and the median first call of a block, right after the OpenSim solves (cold '
+          f'caches); batch = one call on all {n} frames, best of '
           f'{repeats}; q against the simulator truth by '
           f'joint name, all 26 joints; X over the {len(RECONSTRUCTED)} model markers: '
           "OpenSim's fitted residual, our independent validation error)")
@@ -494,7 +498,7 @@ def main(argv=None):
           'this machine)')
     trows = []
     for label, _ in ours:
-        for base, (single_x, batch_x, b2b_x) in zip(bases, speed[label]):
+        for base, (single_x, batch_x, cold_x) in zip(bases, speed[label]):
             if label in all_cores:
                 cores_x = all_cores[label] / speed[base][1]
                 cores = (f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; '
@@ -503,16 +507,16 @@ def main(argv=None):
                 cores = '- (one thread)'
             trows.append([label, f'{base} base',
                           f'{single_x:,.0f}x ({met(single_x >= TARGET_SINGLE)})',
-                          f'{b2b_x:,.0f}x ({met(b2b_x >= TARGET_SINGLE)})',
+                          f'{cold_x:,.0f}x ({met(cold_x >= TARGET_SINGLE)})',
                           f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})', cores])
-    print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (interleaved)',
-                 f'single >= {TARGET_SINGLE:.0f}x (back-to-back)',
+    print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (warm, as OpenSim)',
+                 f'single >= {TARGET_SINGLE:.0f}x (cold, after OpenSim)',
                  f'batch >= {TARGET_BATCH:.0f}x (1 thread, {n} frames)',
                  f'batch >= {TARGET_BATCH:.0f}x (all {os.cpu_count()} cores, {all_frames:,} '
                  'frames)'], trows))
-    print('(single: OpenSim median solve over our median process() call, interleaved (the '
-          "same moments, but OpenSim's solve between two of our calls leaves the caches "
-          'cold) or back-to-back (warm caches); the OpenSim solves are the same in both. '
+    print(f'(single: OpenSim median solve over our median process() call, both in the same '
+          f'blocks of {BLOCK} frames: warm, as OpenSim (its solves follow each other; the '
+          f'target), or cold, the first call of a block right after the OpenSim solves. '
           "Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
           "best of the runs, over OpenSim's frames/s on one thread, as the issue's target)")
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
