@@ -35,8 +35,9 @@ Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
    The single-frame calls are interleaved with the OpenSim solves in blocks of ``BLOCK``
    frames: OpenSim solves a block, then each of our pipelines processes the same block, one
    call per frame. Both see the same load of the shared machine, and both run warm, as
-   OpenSim's solves do (they follow each other). The first of our calls in a block comes
-   right after OpenSim's solves, with cold caches: those calls are reported apart.
+   OpenSim's solves do (they follow each other). The first of a pipeline's calls in a block
+   comes after the OpenSim solves and the other pipeline's calls, with cold caches: those
+   calls are reported apart.
 3. Side by side: ms per frame, frames/s, our speed over OpenSim's, joint-angle RMS against
    the simulator's truth (by joint name) and marker RMS over the 20 model markers, and the
    issue's targets (single frame >= 50x, batch >= 1000x converged OpenSim).
@@ -475,8 +476,8 @@ def main(argv=None):
           f'call on one (25, 3) frame, in blocks of {BLOCK} frames interleaved with the '
           f"OpenSim solves of the same frames (same load; both warm, as OpenSim's solves "
           f'follow each other): median and p99 of the calls after the first of each block, '
-          f'and the median first call of a block, right after the OpenSim solves (cold '
-          f'caches); batch = one call on all {n} frames, best of '
+          f'and the median first call of a block, after the OpenSim solves and the other '
+          f"pipeline's calls (cold caches); batch = one call on all {n} frames, best of "
           f'{repeats}; q against the simulator truth by '
           f'joint name, all 26 joints; X over the {len(RECONSTRUCTED)} model markers: '
           "OpenSim's fitted residual, our independent validation error)")
@@ -516,7 +517,7 @@ def main(argv=None):
                  'frames)'], trows))
     print(f'(single: OpenSim median solve over our median process() call, both in the same '
           f'blocks of {BLOCK} frames: warm, as OpenSim (its solves follow each other; the '
-          f'target), or cold, the first call of a block right after the OpenSim solves. '
+          f'target), or cold, the first call of a block, after the OpenSim solves. '
           "Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
           "best of the runs, over OpenSim's frames/s on one thread, as the issue's target)")
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
