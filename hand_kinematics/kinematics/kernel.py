@@ -1097,14 +1097,20 @@ def _solve_frames(markers, k, start, stop, f, r):
 
 
 @jit
+def _solve_results(f, r):
+    """Return ``RESULT_NAMES``' arrays of the frame outputs ``f`` and the results ``r``."""
+    return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
+            f[3].any())
+
+
+@jit
 def _solve_serial(markers, floats, ints, bools, layout):
     k = _unpack(floats, ints, bools, layout)
     n = markers.shape[0]
     f = _frame_outputs(n, k.bones.shape[0])
     r = _result_arrays(n, markers.shape[1], k)
     _solve_frames(markers, k, 0, n, f, r)
-    return (r[0], r[1], r[2], r[3], r[4], r[5], f[0], f[1], f[2], r[6], r[7], r[8], r[9],
-            f[3].any())
+    return _solve_results(f, r)
 
 
 @jit(parallel=True)
@@ -1144,13 +1150,19 @@ def _closed_form_parallel(markers, k, s):
 
 
 @jit
+def _finish_results(s, r):
+    """Return ``RESULT_NAMES``' arrays of the closed-form state ``s`` and the results ``r``."""
+    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
+            s[12].any())
+
+
+@jit
 def _finish_serial(s, hats, floats, ints, bools, layout):
     k = _unpack(floats, ints, bools, layout)
     n = s[0].shape[0]
     r = _result_arrays(n, hats.shape[1], k)
     _finish_frames(s, hats, k, 0, n, r)
-    return (r[0], r[1], r[2], r[3], r[4], r[5], s[0], s[1], s[2], r[6], r[7], r[8], r[9],
-            s[12].any())
+    return _finish_results(s, r)
 
 
 @jit(parallel=True)
@@ -1161,34 +1173,38 @@ def _finish_parallel(s, hats, k, r):
 
 
 # The parallel entry points, from packed constants. (A parfor cannot take the named tuple
-# built inside it, so these unpack and then call the parallel loops.)
+# built inside it, so these unpack, allocate and then call the parallel loops.) The outputs
+# are allocated here, by numba, in the OS's ordinary 4 KiB pages. numpy's allocator would
+# ask for huge pages (``madvise``) for outputs this large; where the kernel's transparent
+# huge page setting is ``defrag=madvise`` (a common default) a huge page fault may wait for
+# memory compaction, and after other work (memory fragmented) a batch then took 2-4 times as
+# long, erratically (``docs/layout.md``).
 
 
 @jit
-def _packed_solve_parallel(markers, floats, ints, bools, layout, f, r):
-    _solve_parallel(markers, _unpack(floats, ints, bools, layout), f, r)
+def _packed_solve_parallel(markers, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
+    n = markers.shape[0]
+    f = _frame_outputs(n, k.bones.shape[0])
+    r = _result_arrays(n, markers.shape[1], k)
+    _solve_parallel(markers, k, f, r)
+    return _solve_results(f, r)
 
 
 @jit
-def _packed_closed_form_parallel(markers, floats, ints, bools, layout, s):
-    _closed_form_parallel(markers, _unpack(floats, ints, bools, layout), s)
+def _packed_closed_form_parallel(markers, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
+    s = _closed_form_arrays(markers.shape[0], markers.shape[1], k)
+    _closed_form_parallel(markers, k, s)
+    return s
 
 
 @jit
-def _packed_finish_parallel(s, hats, floats, ints, bools, layout, r):
-    _finish_parallel(s, hats, _unpack(floats, ints, bools, layout), r)
-
-
-def _numpy_arrays(allocate, n, *args):
-    """
-    Return ``allocate(n, *args)``'s arrays, allocated by numpy instead of inside the kernel.
-
-    A parallel batch's outputs are hundreds of MB. numpy's allocator asks the OS for huge
-    pages for them (``madvise``), numba's does not: its 4 KiB pages cost about one page
-    fault per frame, 1.1 us of the 9.9 us per frame measured on one core, and the faults of
-    two threads wait on each other. The shapes stay written once, in ``allocate``.
-    """
-    return tuple(np.empty((n,) + a.shape[1:], a.dtype) for a in allocate(1, *args))
+def _packed_finish_parallel(s, hats, floats, ints, bools, layout):
+    k = _unpack(floats, ints, bools, layout)
+    r = _result_arrays(s[0].shape[0], hats.shape[1], k)
+    _finish_parallel(s, hats, k, r)
+    return _finish_results(s, r)
 
 
 #: Below this many frames a batch runs on one thread (the thread pool's start costs more).
@@ -1216,20 +1232,14 @@ def solve(markers: np.ndarray, constants: PackedConstants) -> tuple:
     """
     if len(markers) < PARALLEL_FRAMES:
         return _solve_serial(markers, *constants)
-    k = _unpack(*constants)
-    f = _numpy_arrays(_frame_outputs, len(markers), k.bones.shape[0])
-    r = _numpy_arrays(_result_arrays, len(markers), markers.shape[1], k)
-    _packed_solve_parallel(markers, *constants, f, r)
-    return r[:6] + f[:3] + r[6:] + (bool(f[3].any()),)
+    return _packed_solve_parallel(markers, *constants)
 
 
 def solve_closed_form(markers: np.ndarray, constants: PackedConstants) -> ClosedForm:
     """Run steps 1-4 (to the final skeletal angles) on (N, 25, 3) markers."""
     if len(markers) < PARALLEL_FRAMES:
         return ClosedForm(*_closed_form_serial(markers, *constants))
-    s = _numpy_arrays(_closed_form_arrays, len(markers), markers.shape[1], _unpack(*constants))
-    _packed_closed_form_parallel(markers, *constants, s)
-    return ClosedForm(*s)
+    return ClosedForm(*_packed_closed_form_parallel(markers, *constants))
 
 
 def finish(state: ClosedForm, hats: np.ndarray, constants: PackedConstants) -> tuple:
@@ -1241,6 +1251,4 @@ def finish(state: ClosedForm, hats: np.ndarray, constants: PackedConstants) -> t
     hats = np.ascontiguousarray(hats, dtype=np.float64)
     if len(hats) < PARALLEL_FRAMES:
         return _finish_serial(tuple(state), hats, *constants)
-    r = _numpy_arrays(_result_arrays, len(hats), hats.shape[1], _unpack(*constants))
-    _packed_finish_parallel(tuple(state), hats, *constants, r)
-    return r[:6] + state[:3] + r[6:] + (bool(state.edge_large.any()),)
+    return _packed_finish_parallel(tuple(state), hats, *constants)
