@@ -37,7 +37,10 @@ Run with the OpenSim venv (``bash benchmarks/opensim/setup_venv.sh`` once)::
    call per frame. Both see the same load of the shared machine, and both run warm, as
    OpenSim's solves do (they follow each other). The first of a pipeline's calls in a block
    comes after the OpenSim solves and the other pipeline's calls, with cold caches: those
-   calls are reported apart.
+   calls are reported apart. The kernel's batch on all cores (the issue's target) runs as
+   ``ALL_CORES_SAMPLES`` calls of the trial repeated, spread over the same blocks, so that
+   it too is timed at the same moments as the OpenSim solves; its rate is all their frames
+   over their summed wall time, a mean, as OpenSim's frames/s is.
 3. Side by side: ms per frame, frames/s, our speed over OpenSim's, joint-angle RMS against
    the simulator's truth (by joint name) and marker RMS over the 20 model markers, and the
    issue's targets (single frame >= 50x, batch >= 1000x converged OpenSim).
@@ -96,8 +99,11 @@ ISSUE_BASELINE_MS = (4.7, 5.6)
 #: Frames per block of the interleaved single-frame timing (OpenSim solves a block, then each
 #: of our pipelines processes it).
 BLOCK = 10
-#: Frames of the all-cores batch (the trial repeated; ``--quick``: a quarter).
+#: Frames of the all-cores batch (the trial repeated; ``--quick``: a quarter), run as
+#: ``ALL_CORES_SAMPLES`` calls spread over the single-frame blocks (the same moments as the
+#: OpenSim solves).
 ALL_CORES_FRAMES = 200_000
+ALL_CORES_SAMPLES = 10
 
 
 def numba_threads(count):
@@ -109,25 +115,30 @@ def numba_threads(count):
     numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))
 
 
-def all_cores_fps(pipe, markers, frames, repeats):
+def tiled(markers, frames):
+    """Return ``markers`` (N, 25, 3) repeated to ``frames`` frames, C-contiguous."""
+    return np.ascontiguousarray(np.tile(markers, (-(-frames // len(markers)), 1, 1))[:frames])
+
+
+def all_cores_time(pipe, markers):
     """
-    Return the best frames/s (wall clock) of ``pipe.process`` on ``frames`` frames, all cores.
+    Return the wall time (s) of a ``pipe.process`` batch call on ``markers``, all cores.
 
     The issue's batch target is for both cores (``prange``): the kernel's threads are set to
-    every core for this call only, and the trial is repeated to ``frames`` frames.
+    every core for these calls only. Two calls run back to back and the second is timed:
+    steady batch processing, warm as OpenSim's consecutive solves are. (On this benchmark's
+    VM, memory left free for a few seconds goes back to the host, and touching it again
+    costs about 6 ms per MB, 25 times a touch of recently freed memory: a lone call on
+    fresh memory times the VM's balloon, not the kernel.)
     """
-    tiled = np.ascontiguousarray(np.tile(markers, (-(-frames // len(markers)), 1, 1))[:frames])
     numba_threads(os.cpu_count() or 1)
     try:
-        pipe.process(tiled[:1000])
-        best = np.inf
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            pipe.process(tiled)
-            best = min(best, time.perf_counter() - t0)
+        pipe.process(markers)
+        t0 = time.perf_counter()
+        pipe.process(markers)
+        return time.perf_counter() - t0
     finally:
         numba_threads(1)
-    return frames / best
 
 
 def clock():
@@ -404,12 +415,22 @@ def main(argv=None):
     ours, skipped = pipelines(cal)
     for _, pipe in ours:
         warm_up(pipe, trial.markers)
+    # The all-cores batch of each kernel pipeline: ALL_CORES_SAMPLES calls, spread over the
+    # blocks below, so that it is timed at the same moments as the OpenSim solves.
+    all_frames = ALL_CORES_FRAMES // 4 if args.quick else ALL_CORES_FRAMES
+    sample = tiled(trial.markers, all_frames // ALL_CORES_SAMPLES)
+    batched = [k for k, (_, pipe) in enumerate(ours) if getattr(pipe, 'kernel', '') == 'numba']
+    for k in batched:
+        all_cores_time(ours[k][1], sample[:1000])       # the parallel entry point, warm
+    n_blocks = -(-n // BLOCK)
+    sample_blocks = set(np.linspace(0, n_blocks - 1, ALL_CORES_SAMPLES).round().astype(int))
+    samples = {k: [] for k in batched}
     # Single frames, interleaved in blocks: each block goes through every OpenSim solver and
     # then every one of our pipelines, so that all see the same load of the shared machine and
     # each runs warm, as its own frames follow each other. The first call of each block of
     # ours follows OpenSim's solves (cold caches): reported apart.
     single = np.empty((len(ours), n))
-    for start in range(0, n, BLOCK):
+    for b, start in enumerate(range(0, n, BLOCK)):
         block = range(start, min(n, start + BLOCK))
         for solver in solvers.values():
             for i in block:
@@ -419,6 +440,9 @@ def main(argv=None):
                 t0 = clock()
                 pipe.process(trial.markers[i])
                 single[k, i] = clock() - t0
+        if b in sample_blocks:
+            for k in batched:
+                samples[k].append(all_cores_time(ours[k][1], sample))
     first = np.zeros(n, dtype=bool)
     first[::BLOCK] = True
     rows = []
@@ -442,8 +466,10 @@ def main(argv=None):
                      f'{fps:,.0f}', '1x', '1x', *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(solver.errors[:, recon]))])
     repeats = 3 if args.quick else 5
-    all_frames = ALL_CORES_FRAMES // 4 if args.quick else ALL_CORES_FRAMES
-    all_cores = {}
+    # All cores: the frames of all samples over their summed wall time (a mean rate, as
+    # OpenSim's frames/s), and the slowest and fastest sample.
+    all_cores = {ours[k][0]: (len(sample) * len(t) / sum(t), len(sample) / max(t),
+                              len(sample) / min(t)) for k, t in samples.items()}
     for k, (label, pipe) in enumerate(ours):
         result, batch = time_batch(pipe, trial.markers, repeats)
         dq = np.degrees(np.abs(result.q - trial.q))
@@ -461,8 +487,6 @@ def main(argv=None):
                      ' / '.join(f'{r[1]:,.0f}x' for r in ratios), *rms_max(dq),
                      *(v * 1000.0 for v in rms_max(result.errors[:, RECON_IDX]))])
         speed[label] = ratios
-        if getattr(pipe, 'kernel', 'numpy') == 'numba':
-            all_cores[label] = all_cores_fps(pipe, trial.markers, all_frames, repeats)
     print('\nb. Speed and accuracy on the same frames')
     print(table(['path', 'single ms/frame (median)', 'p99 ms', 'first of block ms (cold)',
                  'batch frames/s',
@@ -501,9 +525,10 @@ def main(argv=None):
     for label, _ in ours:
         for base, (single_x, batch_x, cold_x) in zip(bases, speed[label]):
             if label in all_cores:
-                cores_x = all_cores[label] / speed[base][1]
-                cores = (f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; '
-                         f'{all_cores[label]:,.0f} frames/s)')
+                mean, slowest, fastest = all_cores[label]
+                cores_x = mean / speed[base][1]
+                cores = (f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; {mean:,.0f} '
+                         f'frames/s, samples {slowest:,.0f}-{fastest:,.0f})')
             else:
                 cores = '- (one thread)'
             trows.append([label, f'{base} base',
@@ -513,13 +538,15 @@ def main(argv=None):
     print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (warm, as OpenSim)',
                  f'single >= {TARGET_SINGLE:.0f}x (cold, after OpenSim)',
                  f'batch >= {TARGET_BATCH:.0f}x (1 thread, {n} frames)',
-                 f'batch >= {TARGET_BATCH:.0f}x (all {os.cpu_count()} cores, {all_frames:,} '
-                 'frames)'], trows))
+                 f'batch >= {TARGET_BATCH:.0f}x (all {os.cpu_count()} cores, '
+                 f'{ALL_CORES_SAMPLES} x {len(sample):,} frames)'], trows))
     print(f'(single: OpenSim median solve over our median process() call, both in the same '
           f'blocks of {BLOCK} frames: warm, as OpenSim (its solves follow each other; the '
           f'target), or cold, the first call of a block, after the OpenSim solves. '
-          "Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
-          "best of the runs, over OpenSim's frames/s on one thread, as the issue's target)")
+          f"Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
+          f'{ALL_CORES_SAMPLES} calls spread over the same blocks (the same moments as the '
+          f"OpenSim solves): all their frames over their summed time, over OpenSim's "
+          f"frames/s on one thread, as the issue's target)")
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
     return 0 if ok else 1
 
