@@ -362,6 +362,64 @@ class HandResult:
     fitted: bool = False
     implausible: np.ndarray = None
 
+    @classmethod
+    def empty(cls, n: int) -> 'HandResult':
+        """
+        Return uninitialised arrays for ``n`` frames: ``out`` for ``HandPipeline.process``.
+
+        Parameters
+        ----------
+        n : int
+            Frames (>= 1).
+
+        Returns
+        -------
+        HandResult
+            C-contiguous arrays of the documented shapes and dtypes; ``fitted`` False.
+
+        """
+        if int(n) != n or n < 1:
+            raise ValueError(f'n must be a positive integer, got {n!r}')
+        return cls(**{name: np.empty((int(n),) + shape, dtype=dtype)
+                      for name, shape, dtype in _RESULT_ARRAYS})
+
+
+#: ``HandResult``'s arrays: name, shape after the frame axis, dtype (as documented above).
+_RESULT_ARRAYS = (
+    ('q', (len(JOINTS),), np.float64), ('Q', (len(JOINTS),), np.float64),
+    ('cors', (len(CORS), 3), np.float64), ('cor2bh', (len(CORS), 4, 4), np.float64),
+    ('markers_hat', (len(LANDMARKS), 3), np.float64), ('errors', (len(LANDMARKS),), np.float64),
+    ('bh2w', (4, 4), np.float64), ('bh_valid', (), np.bool_),
+    ('digit_valid', (len(DIGITS),), np.bool_), ('gap', (len(DIGITS),), np.float64),
+    ('skeletal_d', (len(JOINTS),), np.float64), ('cor_gap', (len(CORS),), np.float64),
+    ('implausible', (len(DIGITS),), np.bool_))
+
+
+def _write_into(out, part, start=0):
+    """Copy the HandResult ``part`` into frames ``start`` ... of the HandResult ``out``."""
+    stop = start + len(part.q)
+    for name, _, _ in _RESULT_ARRAYS:
+        getattr(out, name)[start:stop] = getattr(part, name)
+    out.fitted = part.fitted
+
+
+def _check_out(out, n):
+    """Raise ValueError unless ``out`` is a HandResult of writeable arrays for ``n`` frames."""
+    if not isinstance(out, HandResult):
+        raise ValueError(f'out must be a HandResult (HandResult.empty(n)), got '
+                         f'{type(out).__name__}')
+    for name, shape, dtype in _RESULT_ARRAYS:
+        array = getattr(out, name)
+        want = (n,) + shape
+        if not (isinstance(array, np.ndarray) and array.shape == want
+                and array.dtype == dtype and array.flags.c_contiguous
+                and array.flags.writeable):
+            got = (f'{array.dtype} {array.shape}, C-contiguous '
+                   f'{array.flags.c_contiguous}, writeable {array.flags.writeable}'
+                   if isinstance(array, np.ndarray) else type(array).__name__)
+            raise ValueError(f'out.{name}: expected a writeable C-contiguous '
+                             f'{np.dtype(dtype)} array of shape {want}, got {got}')
+
 
 class CorStep(NamedTuple):
     """One CoR step of the all-digit pass, over the digits ``rows``."""
@@ -837,7 +895,7 @@ class HandPipeline:
         self.process(frame)
         self.process(np.broadcast_to(frame, (_kernel.PARALLEL_FRAMES, len(LANDMARKS), 3)))
 
-    def process(self, markers):
+    def process(self, markers, out=None):
         """
         Process marker frames.
 
@@ -845,16 +903,23 @@ class HandPipeline:
         ----------
         markers : ndarray, shape (N, 25, 3) or (25, 3)
             Markers (m) in {W}, ``LANDMARKS`` order; NaN marks a missing marker.
+        out : HandResult, optional
+            Arrays to write the results into instead of new ones (``HandResult.empty(N)``,
+            or an earlier result of N frames): a long recording processed chunk by chunk
+            then reuses the same memory. Results are the same either way. Its contents are
+            undefined after a call that raises for millimetre data (the unit check runs
+            after the kernel); a wrong ``out`` raises before anything is written.
 
         Returns
         -------
         HandResult
-            With a leading frame axis (N = 1 for a single frame).
+            With a leading frame axis (N = 1 for a single frame); ``out`` itself if given.
 
         Raises
         ------
         ValueError
-            If the array has the wrong shape or the data look like millimetres.
+            If the array has the wrong shape, the data look like millimetres, or ``out`` is
+            not a HandResult of writeable C-contiguous arrays for N frames.
 
         """
         # Contiguous float64: what the kernel takes (a view where the input already is).
@@ -864,6 +929,21 @@ class HandPipeline:
         if m.ndim != 3 or m.shape[1:] != (len(LANDMARKS), 3):
             raise ValueError(f'markers: expected shape (N, {len(LANDMARKS)}, 3), '
                              f'got {np.shape(markers)}')
+        if out is None:
+            return self._compute(m)
+        _check_out(out, len(m))
+        if self._constants is not None and self._tilted is None and self._refiner is None:
+            # The kernel writes into out's arrays directly.
+            arrays = [getattr(out, name) for name in _kernel.RESULT_NAMES[:-1]]
+            if _kernel.solve_into(m, self._constants, arrays):
+                check_marker_units(m)      # raises if the data look like millimetres
+            out.fitted = False
+            return out
+        _write_into(out, self._compute(m))
+        return out
+
+    def _compute(self, m):
+        """Process contiguous marker frames (N, 25, 3) into new arrays; see ``process``."""
         if self._constants is not None:
             closed = self._process_kernel(m)
             return closed if self._refiner is None else self._refined(m, closed)
@@ -873,17 +953,10 @@ class HandPipeline:
         # Long batches run in chunks: the arrays of one chunk stay in the CPU cache, and each
         # chunk's results are copied out at once, so that its memory is reused (still hot)
         # by the next chunk instead of all chunks' results being held until the end.
-        out = None
+        result = HandResult.empty(len(m))
         for start in range(0, len(m), self.CHUNK):
-            part = self._process(m[start:start + self.CHUNK])
-            if out is None:
-                out = {f.name: np.empty((len(m),) + getattr(part, f.name).shape[1:],
-                                        dtype=getattr(part, f.name).dtype)
-                       for f in dataclasses.fields(HandResult) if f.name != 'fitted'}
-            stop = start + len(part.q)
-            for name, array in out.items():
-                array[start:stop] = getattr(part, name)
-        return HandResult(fitted=self._refiner is not None, **out)
+            _write_into(result, self._process(m[start:start + self.CHUNK]), start)
+        return result
 
     def _process_kernel(self, m):
         """Process contiguous marker frames (N, 25, 3) with the compiled kernel."""

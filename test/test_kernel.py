@@ -113,9 +113,19 @@ def compare(cal, markers, what, single=4, **kw):
     fast = HandPipeline(cal, kernel='numba', **kw)
     slow = HandPipeline(cal, kernel='numpy', **kw)
     assert fast.kernel == 'numba' and slow.kernel == 'numpy'
-    assert_same(fast.process(markers), slow.process(markers), f'{what} batch')
+    expected = slow.process(markers)
+    assert_same(fast.process(markers), expected, f'{what} batch')
+    # Into given arrays (``out``), filled with garbage first: the same results.
+    out = HandResult.empty(len(markers))
+    for name in (n for n in FIELDS if n != 'fitted'):
+        getattr(out, name).fill(True if getattr(out, name).dtype == bool else -7.0)
+    assert fast.process(markers, out=out) is out
+    assert_same(out, expected, f'{what} batch into out')
     for i in range(single):
         assert_same(fast.process(markers[i]), slow.process(markers[i]), f'{what} frame {i}')
+    frame = HandResult.empty(1)
+    assert_same(fast.process(markers[0], out=frame), slow.process(markers[0]),
+                f'{what} frame 0 into out')
     short = markers[:3]                                 # below the parallel threshold
     assert_same(fast.process(short), slow.process(short), f'{what} short batch')
 
@@ -277,6 +287,38 @@ def test_millimetres_raise_in_both():
             pipe.process(markers)
         with pytest.raises(ValueError, match='millimetres'):
             pipe.process(markers[0])
+        with pytest.raises(ValueError, match='millimetres'):
+            pipe.process(markers, out=HandResult.empty(len(markers)))
+
+
+def test_process_into_out_reuses_and_checks_it():
+    """``out``: the same results in the same memory, both kernels; a wrong out is refused."""
+    cal = calibrate('left', SEED + 450)
+    markers = trial_markers('left', SEED + 451, frames=32)
+    for kernel in ('numba', 'numpy'):
+        pipe = HandPipeline(cal, kernel=kernel)
+        out = HandResult.empty(len(markers))
+        q = out.q
+        first = pipe.process(markers[::-1].copy(), out=out)
+        assert first is out and out.q is q              # written in place
+        assert_same(pipe.process(markers, out=out), pipe.process(markers), f'{kernel} reused')
+        assert out.q is q and not out.fitted
+        before = out.q.copy()
+        bad = [('frames', HandResult.empty(len(markers) - 1), 'q: expected'),
+               ('dtype', dataclasses.replace(out, errors=out.errors.astype(np.float32)),
+                'errors: expected'),
+               ('layout', dataclasses.replace(out, cors=np.asfortranarray(out.cors)),
+                'cors: expected'),
+               ('type', {'q': out.q}, 'out must be a HandResult')]
+        readonly = dataclasses.replace(out, bh2w=out.bh2w.copy())
+        readonly.bh2w.flags.writeable = False
+        bad.append(('read-only', readonly, 'bh2w: expected'))
+        for what, wrong, message in bad:
+            with pytest.raises(ValueError, match=message):
+                pipe.process(markers, out=wrong)
+        np.testing.assert_array_equal(out.q, before, err_msg=f'{kernel}: a refused out')
+    with pytest.raises(ValueError, match='positive integer'):
+        HandResult.empty(0)
 
 
 def test_kernel_option():

@@ -70,7 +70,7 @@ from hand_kinematics.model.names import landmark_index
 import numpy as np
 
 __all__ = ['KernelConstants', 'kernel_constants', 'PackedConstants', 'pack', 'solve',
-           'solve_closed_form', 'finish', 'ClosedForm', 'RESULT_NAMES']
+           'solve_into', 'solve_closed_form', 'finish', 'ClosedForm', 'RESULT_NAMES']
 
 #: The kernel's outputs, in the order ``solve`` and ``finish`` return them: ``HandResult``
 #: fields (``fitted`` is always False here), then the unit check's flag.
@@ -1207,6 +1207,18 @@ def _packed_finish_parallel(s, hats, floats, ints, bools, layout):
     return _finish_results(s, r)
 
 
+@jit
+def _solve_into_serial(markers, floats, ints, bools, layout, f, r):
+    _solve_frames(markers, _unpack(floats, ints, bools, layout), 0, markers.shape[0], f, r)
+    return f[3].any()
+
+
+@jit
+def _solve_into_parallel(markers, floats, ints, bools, layout, f, r):
+    _solve_parallel(markers, _unpack(floats, ints, bools, layout), f, r)
+    return f[3].any()
+
+
 #: Below this many frames a batch runs on one thread (the thread pool's start costs more).
 PARALLEL_FRAMES = 16
 
@@ -1233,6 +1245,35 @@ def solve(markers: np.ndarray, constants: PackedConstants) -> tuple:
     if len(markers) < PARALLEL_FRAMES:
         return _solve_serial(markers, *constants)
     return _packed_solve_parallel(markers, *constants)
+
+
+def solve_into(markers: np.ndarray, constants: PackedConstants, out) -> bool:
+    """
+    Run ``solve`` into given arrays instead of new ones.
+
+    Parameters
+    ----------
+    markers : ndarray of float64, shape (N, 25, 3), C-contiguous
+        As for ``solve``.
+    constants : PackedConstants
+        As for ``solve``.
+    out : sequence of ndarray
+        ``RESULT_NAMES`` but the last: C-contiguous, writeable arrays of the dtypes and
+        shapes ``solve`` returns for N frames (the caller checks them; another layout would
+        make numba compile a new specialisation).
+
+    Returns
+    -------
+    bool
+        ``any_edge_large`` (see ``solve``).
+
+    """
+    q, Q, cors, cor2bh, hat, errors, bh2w, bh_valid, digit_valid, gap, skel_d, cor_gap, \
+        implausible = out
+    f = (bh2w, bh_valid, digit_valid, np.empty(len(markers), dtype=np.bool_))
+    r = (q, Q, cors, cor2bh, hat, errors, gap, skel_d, cor_gap, implausible)
+    entry = _solve_into_serial if len(markers) < PARALLEL_FRAMES else _solve_into_parallel
+    return bool(entry(markers, *constants, f, r))
 
 
 def solve_closed_form(markers: np.ndarray, constants: PackedConstants) -> ClosedForm:
