@@ -70,7 +70,8 @@ from hand_kinematics import compiled  # noqa: E402
 from hand_kinematics.identification import identify  # noqa: E402
 from hand_kinematics.kinematics.frames import bh_from_palm  # noqa: E402
 from hand_kinematics.model.names import DIGITS, JOINTS, landmark_index  # noqa: E402
-from hand_kinematics.pipeline import HandPipeline, model_forward, RECONSTRUCTED  # noqa: E402
+from hand_kinematics.pipeline import (  # noqa: E402
+    HandPipeline, HandResult, model_forward, RECONSTRUCTED)
 from hand_kinematics.simulator import DEFAULT_HAND_LENGTH, simulate  # noqa: E402
 from hand_kinematics.tools import machine_description, rms_max  # noqa: E402
 from hand_kinematics.tools import text_table as table  # noqa: E402
@@ -120,9 +121,12 @@ def tiled(markers, frames):
     return np.ascontiguousarray(np.tile(markers, (-(-frames // len(markers)), 1, 1))[:frames])
 
 
-def all_cores_time(pipe, markers):
+def all_cores_time(pipe, markers, out=None):
     """
-    Return the wall time (s) of a ``pipe.process`` batch call on ``markers``, all cores.
+    Return the wall times (s) of ``pipe.process`` batch calls on ``markers``, all cores.
+
+    The first is a call into new arrays (the default); the second, with a HandResult
+    ``out`` (None: not timed, NaN), a call into those arrays, reused from call to call.
 
     The issue's batch target is for both cores (``prange``): the kernel's threads are set to
     every core for these calls only. Two calls run back to back and the second is timed:
@@ -136,7 +140,13 @@ def all_cores_time(pipe, markers):
         pipe.process(markers)
         t0 = time.perf_counter()
         pipe.process(markers)
-        return time.perf_counter() - t0
+        fresh = time.perf_counter() - t0
+        into = np.nan
+        if out is not None:
+            t0 = time.perf_counter()
+            pipe.process(markers, out=out)
+            into = time.perf_counter() - t0
+        return fresh, into
     finally:
         numba_threads(1)
 
@@ -420,8 +430,11 @@ def main(argv=None):
     all_frames = ALL_CORES_FRAMES // 4 if args.quick else ALL_CORES_FRAMES
     sample = tiled(trial.markers, all_frames // ALL_CORES_SAMPLES)
     batched = [k for k, (_, pipe) in enumerate(ours) if getattr(pipe, 'kernel', '') == 'numba']
-    for k in batched:
-        all_cores_time(ours[k][1], sample[:1000])       # the parallel entry point, warm
+    # Reused outputs (``process(..., out=)``) where this HandPipeline has that option.
+    has_out = 'out' in inspect.signature(HandPipeline.process).parameters
+    outs = {k: HandResult.empty(len(sample)) if has_out else None for k in batched}
+    for k in batched:             # the parallel entry points warm, the reused outputs touched
+        all_cores_time(ours[k][1], sample, outs[k])
     n_blocks = -(-n // BLOCK)
     sample_blocks = set(np.linspace(0, n_blocks - 1, ALL_CORES_SAMPLES).round().astype(int))
     samples = {k: [] for k in batched}
@@ -442,7 +455,7 @@ def main(argv=None):
                 single[k, i] = clock() - t0
         if b in sample_blocks:
             for k in batched:
-                samples[k].append(all_cores_time(ours[k][1], sample))
+                samples[k].append(all_cores_time(ours[k][1], sample, outs[k]))
     first = np.zeros(n, dtype=bool)
     first[::BLOCK] = True
     rows = []
@@ -467,9 +480,11 @@ def main(argv=None):
                      *(v * 1000.0 for v in rms_max(solver.errors[:, recon]))])
     repeats = 3 if args.quick else 5
     # All cores: the frames of all samples over their summed wall time (a mean rate, as
-    # OpenSim's frames/s), and the slowest and fastest sample.
-    all_cores = {ours[k][0]: (len(sample) * len(t) / sum(t), len(sample) / max(t),
-                              len(sample) / min(t)) for k, t in samples.items()}
+    # OpenSim's frames/s), and the slowest and fastest sample; into new arrays, and into
+    # reused ones.
+    all_cores = {ours[k][0]: [(len(sample) * len(t) / sum(t), len(sample) / max(t),
+                               len(sample) / min(t)) for t in zip(*times)]
+                 for k, times in samples.items()}
     for k, (label, pipe) in enumerate(ours):
         result, batch = time_batch(pipe, trial.markers, repeats)
         dq = np.degrees(np.abs(result.q - trial.q))
@@ -524,29 +539,31 @@ def main(argv=None):
     trows = []
     for label, _ in ours:
         for base, (single_x, batch_x, cold_x) in zip(bases, speed[label]):
-            if label in all_cores:
-                mean, slowest, fastest = all_cores[label]
+            cores = []
+            for mean, slowest, fastest in all_cores.get(label, [(np.nan,) * 3] * 2):
                 cores_x = mean / speed[base][1]
-                cores = (f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; {mean:,.0f} '
-                         f'frames/s, samples {slowest:,.0f}-{fastest:,.0f})')
-            else:
-                cores = '- (one thread)'
+                cores.append('-' if not np.isfinite(mean) else
+                             f'{cores_x:,.0f}x ({met(cores_x >= TARGET_BATCH)}; {mean:,.0f} '
+                             f'frames/s, samples {slowest:,.0f}-{fastest:,.0f})')
             trows.append([label, f'{base} base',
                           f'{single_x:,.0f}x ({met(single_x >= TARGET_SINGLE)})',
                           f'{cold_x:,.0f}x ({met(cold_x >= TARGET_SINGLE)})',
-                          f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})', cores])
+                          f'{batch_x:,.0f}x ({met(batch_x >= TARGET_BATCH)})', *cores])
     print(table(['path', 'OpenSim model', f'single >= {TARGET_SINGLE:.0f}x (warm, as OpenSim)',
                  f'single >= {TARGET_SINGLE:.0f}x (cold, after OpenSim)',
                  f'batch >= {TARGET_BATCH:.0f}x (1 thread, {n} frames)',
                  f'batch >= {TARGET_BATCH:.0f}x (all {os.cpu_count()} cores, '
-                 f'{ALL_CORES_SAMPLES} x {len(sample):,} frames)'], trows))
+                 f'{ALL_CORES_SAMPLES} x {len(sample):,} frames)',
+                 f'batch >= {TARGET_BATCH:.0f}x (all cores, into reused out=)'], trows))
     print(f'(single: OpenSim median solve over our median process() call, both in the same '
           f'blocks of {BLOCK} frames: warm, as OpenSim (its solves follow each other; the '
           f'target), or cold, the first call of a block, after the OpenSim solves. '
           f"Batch, all cores: the kernel's prange batch on the trial repeated, wall clock, "
           f'{ALL_CORES_SAMPLES} calls spread over the same blocks (the same moments as the '
           f"OpenSim solves): all their frames over their summed time, over OpenSim's "
-          f"frames/s on one thread, as the issue's target)")
+          f"frames/s on one thread, as the issue's target; into new arrays (the default), "
+          f'or into the same arrays each time (process(markers, out=...), '
+          f'no fresh memory to fault in and zero))')
     print(f'\n(total benchmark time {time.perf_counter() - t_start:.1f} s)')
     return 0 if ok else 1
 
