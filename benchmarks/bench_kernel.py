@@ -99,12 +99,13 @@ def single_us(pipe, markers, calls):
     return np.median(times) * 1e6, np.percentile(times, 99) * 1e6
 
 
-def batch_fps(pipe, markers, runs):
-    """Return the best frames/s of ``runs`` batch ``process`` calls."""
+def batch_fps(pipe, markers, runs, out=None):
+    """Return the best frames/s of ``runs`` batch ``process`` calls (into ``out`` if given)."""
+    into = {} if out is None else {'out': out}
     best = np.inf
     for _ in range(runs):
         t0 = time.perf_counter()
-        pipe.process(markers)
+        pipe.process(markers, **into)
         best = min(best, time.perf_counter() - t0)
     return len(markers) / best
 
@@ -181,6 +182,11 @@ def main():
     s_slow = single_us(slow, markers, calls_numpy)
     b_fast = batch_fps(fast, markers, runs)
     b_slow = batch_fps(slow, markers[:n_numpy], max(2, runs // 2))
+    out = fast.process(markers)             # outputs to reuse, already touched
+    b_into = batch_fps(fast, markers, runs, out)
+    out = slow.process(markers[:n_numpy])
+    b_into_slow = batch_fps(slow, markers[:n_numpy], max(2, runs // 2), out)
+    del out
     cpu = serial_cpu_us(fast, markers[:n_numpy], runs)
     single_ok = 'met' if s_fast[0] <= TARGET_SINGLE_US else 'NOT met'
     batch_ok = 'met' if b_fast >= TARGET_BATCH_FPS else 'NOT met'
@@ -191,6 +197,8 @@ def main():
          f'{s_slow[1] / s_fast[1]:,.1f}x', ''],
         ['batch (frames/s)', f'{b_fast:,.0f}', f'{b_slow:,.0f}', f'{b_fast / b_slow:,.1f}x',
          f'>= {TARGET_BATCH_FPS:,.0f}: {batch_ok}'],
+        ['batch into reused outputs, out= (frames/s)', f'{b_into:,.0f}', f'{b_into_slow:,.0f}',
+         f'{b_into / b_into_slow:,.1f}x', ''],
         ['kernel serial batch, thread CPU (us/frame)', f'{cpu:,.2f}', '', '',
          f'{1e6 / cpu:,.0f} frames/s per core'],
     ]
