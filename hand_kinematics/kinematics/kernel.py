@@ -1104,12 +1104,17 @@ def _solve_results(f, r):
 
 
 @jit
+def _solve_outputs(markers, k):
+    """Return new frame outputs ``f`` and results ``r`` for the frames ``markers``."""
+    n = markers.shape[0]
+    return _frame_outputs(n, k.bones.shape[0]), _result_arrays(n, markers.shape[1], k)
+
+
+@jit
 def _solve_serial(markers, floats, ints, bools, layout):
     k = _unpack(floats, ints, bools, layout)
-    n = markers.shape[0]
-    f = _frame_outputs(n, k.bones.shape[0])
-    r = _result_arrays(n, markers.shape[1], k)
-    _solve_frames(markers, k, 0, n, f, r)
+    f, r = _solve_outputs(markers, k)
+    _solve_frames(markers, k, 0, markers.shape[0], f, r)
     return _solve_results(f, r)
 
 
@@ -1175,18 +1180,16 @@ def _finish_parallel(s, hats, k, r):
 # The parallel entry points, from packed constants. (A parfor cannot take the named tuple
 # built inside it, so these unpack, allocate and then call the parallel loops.) The outputs
 # are allocated here, by numba, in the OS's ordinary 4 KiB pages. numpy's allocator would
-# ask for huge pages (``madvise``) for outputs this large; where the kernel's transparent
-# huge page setting is ``defrag=madvise`` (a common default) a huge page fault may wait for
-# memory compaction, and after other work (memory fragmented) a batch then took 2-4 times as
-# long, erratically (``docs/layout.md``).
+# ask for huge pages (``madvise``) for outputs this large; where Linux's transparent huge
+# pages are ``defrag=madvise`` (a common default) a huge page fault may wait for memory
+# compaction, and after other work (memory fragmented) a batch then took 2-4 times as long,
+# erratically (``docs/layout.md``).
 
 
 @jit
 def _packed_solve_parallel(markers, floats, ints, bools, layout):
     k = _unpack(floats, ints, bools, layout)
-    n = markers.shape[0]
-    f = _frame_outputs(n, k.bones.shape[0])
-    r = _result_arrays(n, markers.shape[1], k)
+    f, r = _solve_outputs(markers, k)
     _solve_parallel(markers, k, f, r)
     return _solve_results(f, r)
 
