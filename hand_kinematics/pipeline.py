@@ -383,6 +383,18 @@ class HandResult:
         return cls(**{name: np.empty((int(n),) + shape, dtype=dtype)
                       for name, shape, dtype in _RESULT_ARRAYS})
 
+    def frames(self, start: int, stop: int) -> 'HandResult':
+        """
+        Return frames ``start`` ... ``stop`` - 1: views of these arrays, not copies.
+
+        Writing into the views writes into this result, so a view is an ``out`` for
+        ``HandPipeline.process`` on those frames (each view is C-contiguous when its array
+        is). ``fitted`` is copied: set it on this result if a process call changes it.
+        """
+        return dataclasses.replace(self, **{
+            f.name: getattr(self, f.name)[start:stop] for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)})
+
 
 #: ``HandResult``'s arrays: name, shape after the frame axis, dtype (as documented above).
 _RESULT_ARRAYS = (

@@ -317,6 +317,13 @@ def test_process_into_out_reuses_and_checks_it():
             with pytest.raises(ValueError, match=message):
                 pipe.process(markers, out=wrong)
         np.testing.assert_array_equal(out.q, before, err_msg=f'{kernel}: a refused out')
+        # Chunks into frames() views of one result: that result is the whole trial's.
+        whole = HandResult.empty(len(markers))
+        for start in range(0, len(markers), 10):
+            view = whole.frames(start, start + 10)
+            assert pipe.process(markers[start:start + 10], out=view) is view
+        assert np.shares_memory(whole.frames(5, 7).cor2bh, whole.cor2bh)
+        assert_same(whole, pipe.process(markers), f'{kernel} chunks into frames()')
     with pytest.raises(ValueError, match='positive integer'):
         HandResult.empty(0)
 

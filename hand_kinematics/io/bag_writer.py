@@ -40,7 +40,6 @@ no rclpy. The bag is written in a temporary folder beside the target and renamed
 end; a target that exists already is refused, never overwritten.
 """
 
-import dataclasses
 from dataclasses import dataclass
 import logging
 import math
@@ -504,7 +503,7 @@ def write_result_bag(path: PathLike, stamps: np.ndarray, markers: np.ndarray,
             last_estimated = None
             for start in range(0, n, CHUNK):
                 stop = min(n, start + CHUNK)
-                part = _frames(result, start, stop)
+                part = result.frames(start, stop)
                 frames = model_cor_frames(calibration, part.q)
                 for k in range(stop - start):
                     i = start + k
@@ -537,13 +536,6 @@ def write_result_bag(path: PathLike, stamps: np.ndarray, markers: np.ndarray,
     if c_est is None:
         counts.pop(topics.markers_estimated)
     return BagCounts(topics, counts)
-
-
-def _frames(result: HandResult, start: int, stop: int) -> HandResult:
-    """Return frames ``start:stop`` of ``result`` (views of its arrays)."""
-    fields = {f.name: getattr(result, f.name) for f in dataclasses.fields(result)}
-    return HandResult(**{name: value[start:stop] if isinstance(value, np.ndarray) else value
-                         for name, value in fields.items()})
 
 
 __all__ = ['BAG_VERSION', 'BagCounts', 'BagSettings', 'check_new_bag', 'DEFAULT_ESTIMATED_RATE',

@@ -55,7 +55,6 @@ nothing is written (the outputs wait in a hidden staging folder until every tria
 import argparse
 from concurrent.futures import as_completed, ProcessPoolExecutor
 import contextlib
-import dataclasses
 from dataclasses import dataclass
 import math
 import os
@@ -343,24 +342,15 @@ def process_frames(pipeline: HandPipeline, markers: np.ndarray,
     n = len(markers)
     if n <= PROCESS_CHUNK:
         return pipeline.process(markers)
-    parts = []
+    # Each chunk is written into its frames of one result: no parts to concatenate.
+    result = HandResult.empty(n)
     with progress_bar(n, 'process', 'frame', show_progress) as bar:
         for start in range(0, n, PROCESS_CHUNK):
-            parts.append(pipeline.process(markers[start:start + PROCESS_CHUNK]))
-            bar.update(len(parts[-1].q))
-    return concatenate_results(parts)
-
-
-def concatenate_results(parts: Sequence[HandResult]) -> HandResult:
-    """Return one ``HandResult`` of consecutive results (their frames in order)."""
-    fields = {}
-    for f in dataclasses.fields(HandResult):
-        values = [getattr(p, f.name) for p in parts]
-        if isinstance(values[0], np.ndarray):
-            fields[f.name] = np.concatenate(values)
-        else:
-            fields[f.name] = values[0]
-    return HandResult(**fields)
+            stop = min(n, start + PROCESS_CHUNK)
+            result.fitted = pipeline.process(markers[start:stop],
+                                             out=result.frames(start, stop)).fitted
+            bar.update(stop - start)
+    return result
 
 
 def estimate_line(fitted: bool, refine_steps: int) -> str:
